@@ -1,0 +1,28 @@
+# Two commands for a fresh machine: `make demo` and `make test`.
+# Both create .venv and install on first use; nothing needs installing by hand.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+export ANNY_CACHE_DIR ?= $(CURDIR)/.cache/anny
+
+.PHONY: demo test install clean
+
+install: $(STAMP)
+
+# torch is installed first and pinned: a looser requirement pulls a multi-GB CUDA build.
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e ".[test,smplx]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/egomocap demo --out demo_out
+
+test: $(STAMP)
+	$(PY) -m pytest -q
+
+clean:
+	rm -rf demo_out .pytest_cache

@@ -1,0 +1,308 @@
+"""The anny body (default): Apache-2.0 code and CC0 assets shipped in its wheel.
+
+anny's frame: metres, +Z up, -Y forward (the face looks along -Y), +X is the body's left; the
+origin is the root bone at the pelvis. We pose 19 bones (``POSE_BONES``) with axis-angle
+rotations in anny's ``local-ref`` parameterisation, whose axes are the world axes of the rest
+pose: a rotation about +X bends a knee, about +Z turns about the vertical. The remaining 85 bones
+(fingers, toes, twist bones, eyes) stay at rest.
+
+Two evaluation paths give the same points:
+
+* the **full mesh**: anny's own forward (all 13,718 vertices), then its COCO regressor;
+* the **fast path**: under linear blend skinning a keypoint regressed from vertices is
+  ``sum_b T_b (sum_v W_kv w_vb [v_rest_v; 1])``, and ``v_rest`` is linear in the blendshape
+  coefficients, so each keypoint reduces to a few per-bone homogeneous points precomputed once
+  (``_PointBasis``). Contact vertices and finger tips are skinned on their own. Nothing touches
+  the other vertices. ``tests/test_body_anny.py`` checks both paths agree to 1e-5.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import roma
+import torch
+
+from . import joint_sets
+from .base import BodyModel, BodyOutput, BodyParams
+from .pose_limits import JointLimit, limit_energy
+
+log = logging.getLogger(__name__)
+
+POSE_BONES = ["spine05", "spine03", "spine01", "neck01", "head",
+              "clavicle.L", "upperarm01.L", "lowerarm01.L", "wrist.L",
+              "clavicle.R", "upperarm01.R", "lowerarm01.R", "wrist.R",
+              "upperleg01.L", "lowerleg01.L", "foot.L",
+              "upperleg01.R", "lowerleg01.R", "foot.R"]
+
+# Skeleton joints reported in ``BodyOutput.joints`` (bone heads): the root and the posed bones.
+SKELETON = ["root"] + POSE_BONES
+
+PHENOTYPES = ["gender", "age", "muscle", "weight", "height", "proportions"]
+
+
+def default_cache_dir() -> Path:
+    return Path(os.environ.get("ANNY_CACHE_DIR", Path.home() / ".cache" / "anny"))
+
+
+@functools.lru_cache(maxsize=2)
+def _load_anny(dtype: torch.dtype):
+    import anny
+    from anny.paths import set_anny_cache_path
+
+    set_anny_cache_path(default_cache_dir())
+    model = anny.Anny()
+    model = model.to(dtype)
+    model.requires_grad_(False)
+    coco = anny.KeypointsRegressor.coco(model)
+    return model, coco
+
+
+class _BonesOnly:
+    """Runs anny's rest-model code with the rest vertices skipped.
+
+    anny's ``get_rest_model`` computes all 13,718 rest vertices and, from blendshapes of the bone
+    heads and orientations, the rest bone poses. Only the latter are needed on the fast path:
+    this proxy forwards every attribute to the model but answers ``get_rest_vertices`` with
+    nothing, so methods run unchanged, bound to the proxy.
+    """
+
+    def __init__(self, model):
+        object.__setattr__(self, "_m", model)
+
+    def __getattr__(self, name):
+        attr = getattr(type(self._m), name, None)
+        if callable(attr) and not isinstance(attr, (type, property)):
+            return attr.__get__(self)
+        return getattr(self._m, name)
+
+    def get_rest_vertices(self, blendshape_coeffs):
+        return None
+
+
+class _PointBasis(torch.nn.Module):
+    """Points that are fixed linear combinations of vertices, reduced to per-bone bases.
+
+    For point k: ``p_k = sum_b R_b Q_kb(c) + t_b s_kb`` with ``Q_kb(c) = Q0_kb + sum_a c_a Qa_akb``
+    where ``(R_b, t_b)`` are the skinning transforms and c the blendshape coefficients.
+    """
+
+    def __init__(self, weights: torch.Tensor, model, dense_vbw: torch.Tensor):
+        super().__init__()
+        K = weights.shape[0]
+        template, blends = model.template_vertices, model.blendshapes  # [V,3], [A,V,3]
+        A, nb = blends.shape[0], dense_vbw.shape[1]
+        q0 = torch.zeros(K, nb, 3, dtype=template.dtype)
+        qa = torch.zeros(A, K, nb, 3, dtype=template.dtype)
+        s = torch.zeros(K, nb, dtype=template.dtype)
+        for k in range(K):
+            sup = torch.nonzero(weights[k].abs() > 0).squeeze(1)
+            wk = weights[k, sup]
+            wvb = dense_vbw[sup] * wk[:, None]  # [n, nb]
+            q0[k] = wvb.T @ template[sup]
+            qa[:, k] = torch.einsum("nb,and->abd", wvb, blends[:, sup])
+            s[k] = wvb.sum(0)
+        # keep only bones that influence some point
+        used = torch.nonzero(s.abs().sum(0) > 0).squeeze(1)
+        self.register_buffer("bones", used)
+        self.register_buffer("q0", q0[:, used].contiguous())
+        self.register_buffer("qa", qa[:, :, used].contiguous())
+        self.register_buffer("s", s[:, used].contiguous())
+
+    def forward(self, coeffs: torch.Tensor, bone_transforms: torch.Tensor) -> torch.Tensor:
+        """coeffs [Bs, A] (Bs = 1 or B), bone_transforms [B, nb, 4, 4] -> points [B, K, 3]."""
+        q = self.q0 + torch.einsum("ca,akbd->ckbd", coeffs, self.qa)  # [Bs, K, nb', 3]
+        T = bone_transforms[:, self.bones]  # [B, nb', 4, 4]
+        q = q.expand(T.shape[0], -1, -1, -1)
+        rot = torch.einsum("tbij,tkbj->tkbi", T[..., :3, :3], q)
+        return rot.sum(2) + torch.einsum("tbi,kb->tki", T[..., :3, 3], self.s)
+
+
+class AnnyBody(BodyModel):
+    """anny with the fitting interface (see ``body.base``)."""
+
+    name = "anny"
+
+    def __init__(self, dtype: torch.dtype = torch.float32, contact_ids: np.ndarray | None = None):
+        super().__init__()
+        model, coco = _load_anny(dtype)
+        self._model = model  # plain attribute: shared, frozen, not a submodule of every body
+        self.dtype = dtype
+        self.pose_joint_names = list(POSE_BONES)
+        self.joint_names = list(SKELETON)
+        self.shape_dim = len(PHENOTYPES)
+        labels = list(model.bone_labels)
+        self.register_buffer("pose_bone_idx", torch.tensor([labels.index(b) for b in POSE_BONES]))
+        self.register_buffer("skeleton_idx", torch.tensor([labels.index(b) for b in SKELETON]))
+        self._labels = labels
+        self._coco_labels = list(coco.labels)
+        self.register_buffer("coco_weights", coco.regression_weights.clone())
+
+        V, nb = model.template_vertices.shape[0], len(labels)
+        dense = torch.zeros(V, nb, dtype=dtype)
+        dense.scatter_add_(1, model.vertex_bone_indices.long(), model.vertex_bone_weights.to(dtype))
+        self.register_buffer("dense_vbw", dense)
+        self.coco_basis = _PointBasis(self.coco_weights, model, dense)
+
+        rest = model()
+        self._rest_vertices = rest["vertices"][0].detach()
+        self._rest_bone_heads = rest["bone_poses"][0, :, :3, 3].detach()
+        self._tips = {f"tip:{b}": self._tip_vertex(b) for b in
+                      ["head"] + [f"finger{f}-3.{s}" for f in range(1, 6) for s in "LR"]}
+        if contact_ids is None:
+            from .contact import anny_contact_vertices
+
+            contact_ids = anny_contact_vertices(self)
+        self.register_buffer("contact_ids", torch.as_tensor(contact_ids, dtype=torch.long))
+        tip_ids = torch.tensor(list(self._tips.values()), dtype=torch.long)
+        self.register_buffer("skin_ids", torch.cat([self.contact_ids, tip_ids]))
+        self._recipes: dict[str, torch.Tensor] = {}
+        self.limits = _anny_limits(self._rest_bone_heads, labels)
+
+    # -- topology ---------------------------------------------------------------------------
+    @property
+    def faces(self) -> torch.Tensor:
+        return self._model.get_triangular_faces()
+
+    @property
+    def rest_vertices(self) -> torch.Tensor:
+        return self._rest_vertices
+
+    @property
+    def contact_vertex_ids(self) -> torch.Tensor:
+        return self.contact_ids
+
+    def _tip_vertex(self, bone: str) -> int:
+        b = self._labels.index(bone)
+        dom = self.dense_vbw.argmax(1) == b
+        ids = torch.nonzero(dom).squeeze(1)
+        head = self._rest_bone_heads[b]
+        children = [i for i, p in enumerate(list(self._model.bone_parents)) if p == b]
+        if children:
+            direction = self._rest_bone_heads[children[0]] - head
+        else:  # the bone's own vertices: along their mean offset from the head
+            direction = self._rest_vertices[ids].mean(0) - head
+        proj = (self._rest_vertices[ids] - head) @ direction
+        return int(ids[proj.argmax()])
+
+    # -- evaluation -------------------------------------------------------------------------
+    def _coeffs(self, shape: torch.Tensor) -> torch.Tensor:
+        """Unconstrained shape code [Bs, 6] -> phenotypes in (0, 1) -> blendshape coeffs [Bs, A]."""
+        phen = torch.sigmoid(shape)
+        _, ph, lc, fa = self._model.get_tensor_inputs(None, phen, None, None)
+        return self._model._get_phenotype_blendshape_coefficients(ph, lc, fa)
+
+    def _delta_transforms(self, body_pose: torch.Tensor) -> torch.Tensor:
+        B = body_pose.shape[0]
+        delta = torch.eye(4, dtype=body_pose.dtype).expand(B, len(self._labels), 4, 4).clone()
+        delta[:, self.pose_bone_idx, :3, :3] = roma.rotvec_to_rotmat(body_pose)
+        return delta
+
+    def phenotypes(self, shape: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(shape)
+
+    def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False) -> BodyOutput:
+        self.check_params(params)
+        coeffs = self._coeffs(params.shape)
+        delta = self._delta_transforms(params.body_pose)
+        if full_mesh:
+            out = self._model(delta, phenotype_kwargs=self.phenotypes(params.shape).expand(
+                params.batch_size, -1))
+            verts = out["vertices"]
+            bone_poses = out["bone_poses"]
+            coco = torch.einsum("kv,bvd->bkd", self.coco_weights, verts)
+            skin = verts[:, self.skin_ids]
+        else:
+            rest = type(self._model).get_rest_model(_BonesOnly(self._model), coeffs)
+            transforms, bone_poses = self._model.get_bone_transforms(delta, rest["rest_bone_poses"])
+            coco = self.coco_basis(coeffs, transforms)
+            skin = self._skin_subset(coeffs, transforms, self.skin_ids)
+            verts = None
+        nc = len(self.contact_ids)
+        base = {n: coco[:, i] for i, n in enumerate(self._coco_labels)}
+        for i, name in enumerate(self._tips):
+            base[name] = skin[:, nc + i]
+        heads = bone_poses[..., :3, 3]
+        kp = self._apply_recipes(joint_set, base, heads)
+        R = roma.rotvec_to_rotmat(params.global_orient)  # [B, 3, 3]
+        t = params.transl[:, None]
+        place = lambda x: torch.einsum("bij,bnj->bni", R, x) + t  # noqa: E731
+        return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
+                          contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts))
+
+    def _skin_subset(self, coeffs, transforms, ids) -> torch.Tensor:
+        """Linear blend skinning of the vertices ``ids`` only: [B, n, 3]."""
+        m = self._model
+        rest = m.template_vertices[ids] + torch.einsum("ca,and->cnd", coeffs, m.blendshapes[:, ids])
+        bi = m.vertex_bone_indices[ids].long()  # [n, 9]
+        bw = m.vertex_bone_weights[ids].to(rest.dtype)  # [n, 9]
+        T = transforms[:, bi]  # [B, n, 9, 4, 4]
+        rest = rest.expand(T.shape[0], -1, -1)
+        posed = torch.einsum("bnkij,bnj->bnki", T[..., :3, :3], rest) + T[..., :3, 3]
+        return (posed * bw[None, :, :, None]).sum(2)
+
+    def _apply_recipes(self, joint_set: str, base: dict[str, torch.Tensor],
+                       heads: torch.Tensor) -> torch.Tensor:
+        rows = []
+        for _, recipe in joint_sets.get(joint_set):
+            acc = 0.0
+            for name, w in recipe.items():
+                if name.startswith("bone:"):
+                    p = heads[:, self._labels.index(name[5:])]
+                else:
+                    p = base[name]
+                acc = acc + w * p
+            rows.append(acc)
+        return torch.stack(rows, 1)
+
+    # -- priors -----------------------------------------------------------------------------
+    def shape_prior(self, shape: torch.Tensor) -> torch.Tensor:
+        """L2 on the logit of the phenotypes: 0 at anny's mean phenotype (all 0.5)."""
+        return (shape ** 2).sum(-1)
+
+    def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
+        return limit_energy(body_pose, self.limits)
+
+
+def _anny_limits(heads: torch.Tensor, labels: list[str]) -> list[JointLimit]:
+    """Anatomical ranges of the posed bones, in each joint's rest frame (radians).
+
+    Each limit names a joint's rest segment direction ``d`` (towards its child) and the direction
+    ``b`` its child moves on positive flexion; the rotation vector is split into flexion (about
+    d x b), twist (about d) and side bending. Knees and elbows bend one way; the spine twists
+    little.
+    """
+    H = {n: heads[labels.index(n)] for n in labels}
+    up, fwd, back = torch.tensor([0, 0, 1.0]), torch.tensor([0, -1.0, 0]), torch.tensor([0, 1.0, 0])
+    out: list[JointLimit] = []
+    spec = {
+        # bone: (child, bend direction, (flex lo, hi), twist max, side max)
+        "spine05": ("spine03", fwd, (-0.3, 0.6), 0.25, 0.3),
+        "spine03": ("spine01", fwd, (-0.3, 0.6), 0.25, 0.3),
+        "spine01": ("neck01", fwd, (-0.3, 0.5), 0.25, 0.3),
+        "neck01": ("head", fwd, (-0.6, 0.8), 0.9, 0.5),
+        "head": (None, fwd, (-0.5, 0.6), 0.6, 0.4),
+    }
+    for s in "LR":
+        spec |= {
+            f"clavicle.{s}": (f"upperarm01.{s}", up, (-0.3, 0.5), 0.3, 0.4),
+            f"upperarm01.{s}": (f"lowerarm01.{s}", fwd, (-1.5, 2.6), 1.5, 2.2),
+            f"lowerarm01.{s}": (f"wrist.{s}", fwd, (0.0, 2.6), 1.2, 0.25),
+            f"wrist.{s}": (f"finger3-1.{s}", fwd, (-1.2, 1.2), 1.0, 0.6),
+            f"upperleg01.{s}": (f"lowerleg01.{s}", fwd, (-0.5, 2.2), 0.7, 0.9),
+            f"lowerleg01.{s}": (f"foot.{s}", back, (0.0, 2.5), 0.3, 0.15),
+            f"foot.{s}": (f"toe3-1.{s}", up, (-0.8, 0.7), 0.4, 0.4),
+        }
+    for bone in POSE_BONES:
+        child, bend, flex, twist, side = spec[bone]
+        d = (H[child] - H[bone]) if child else up
+        d = d / d.norm()
+        a = torch.linalg.cross(d, bend.to(d.dtype))
+        a = a / a.norm()
+        c = torch.linalg.cross(a, d)
+        out.append(JointLimit(bone, torch.stack([a, d, c]), flex, (-twist, twist), (-side, side)))
+    return out

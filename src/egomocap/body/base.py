@@ -1,0 +1,88 @@
+"""The body-model interface the fitting code uses, and nothing else.
+
+A body maps parameters (leading batch axis B) to points in its *body frame*: metres, the model's
+own axes rotated by ``global_orient`` and moved by ``transl``. The fitting then places the body in
+a camera with ``cam_from_body`` = identity (the parameters are camera-frame directly), so
+``transl`` is the paper's gamma.
+
+Parameters (:class:`BodyParams`):
+    global_orient: [B, 3] axis-angle, radians.
+    transl: [B, 3] metres.
+    body_pose: [B, P, 3] axis-angle per posed joint (``pose_joint_names``), radians.
+    shape: [B, S] unconstrained shape code (the model maps it to its own shape space).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from ..errors import InputError
+
+
+@dataclass
+class BodyParams:
+    global_orient: torch.Tensor  # [B, 3]
+    transl: torch.Tensor  # [B, 3]
+    body_pose: torch.Tensor  # [B, P, 3]
+    shape: torch.Tensor  # [B, S] or [1, S] (shared)
+
+    @property
+    def batch_size(self) -> int:
+        return self.global_orient.shape[0]
+
+
+@dataclass
+class BodyOutput:
+    keypoints: torch.Tensor  # [B, K, 3] detector keypoints of the requested joint set
+    joints: torch.Tensor  # [B, J, 3] skeleton joints (``joint_names``)
+    contact: torch.Tensor | None = None  # [B, C, 3] contact vertices
+    vertices: torch.Tensor | None = None  # [B, V, 3] full mesh, only when asked for
+
+
+class BodyModel(torch.nn.Module):
+    """Base class of body adapters. Subclasses set the names and implement ``forward``."""
+
+    name: str = "body"
+    pose_joint_names: list[str]
+    joint_names: list[str]
+    shape_dim: int
+
+    @property
+    def num_pose_joints(self) -> int:
+        return len(self.pose_joint_names)
+
+    def zero_params(self, batch_size: int, dtype=torch.float32) -> BodyParams:
+        z = lambda *s: torch.zeros(*s, dtype=dtype)  # noqa: E731
+        return BodyParams(z(batch_size, 3), z(batch_size, 3), z(batch_size, self.num_pose_joints, 3),
+                          z(batch_size, self.shape_dim))
+
+    def check_params(self, p: BodyParams) -> None:
+        """Raise a readable error naming the parameter whose shape is wrong."""
+        B = p.global_orient.shape[0] if p.global_orient.ndim == 2 else -1
+        expected = {"global_orient": (B, 3), "transl": (B, 3),
+                    "body_pose": (B, self.num_pose_joints, 3)}
+        for name, shape in expected.items():
+            t = getattr(p, name)
+            if tuple(t.shape) != shape:
+                raise InputError(f"{self.name} body: {name} has shape {list(t.shape)}, expected "
+                                 f"{list(shape)} (batch {B}, {self.num_pose_joints} posed joints)")
+        if p.shape.ndim != 2 or p.shape.shape[1] != self.shape_dim or p.shape.shape[0] not in (1, B):
+            raise InputError(f"{self.name} body: shape has shape {list(p.shape.shape)}, expected "
+                             f"[{B} or 1, {self.shape_dim}]")
+
+    def forward(self, params: BodyParams, joint_set: str, full_mesh: bool = False) -> BodyOutput:
+        raise NotImplementedError
+
+    @property
+    def faces(self) -> torch.Tensor:
+        raise NotImplementedError
+
+    def shape_prior(self, shape: torch.Tensor) -> torch.Tensor:
+        """[B] negative log-prior of the shape code (0 at the population mean)."""
+        raise NotImplementedError
+
+    def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
+        """[B] pose prior energy (0 at rest, grows outside the joints' anatomical range)."""
+        raise NotImplementedError

@@ -1,0 +1,71 @@
+"""Contact vertices in the spirit of PROX's contact set: soles, buttocks and back of the thighs,
+back, and palms.
+
+Derived from the model's own skinning weights (which bone a vertex follows) and rest-pose
+surface normals, so no annotation file is needed: a sole vertex follows a foot or toe bone and
+faces down; a buttock vertex follows the pelvis or an upper leg, faces backwards and lies near
+the hips; and so on. Each region is thinned to about ``per_region`` vertices spread over it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals [V, 3] of a triangle mesh."""
+    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    vn = np.zeros_like(vertices)
+    for i in range(3):
+        np.add.at(vn, faces[:, i], n)
+    return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-12)
+
+
+def farthest_points(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
+    """Indices of ``k`` points spread over ``points`` by farthest-point sampling (deterministic)."""
+    if len(points) <= k:
+        return np.arange(len(points))
+    chosen = [int(np.argmin(points[:, 2]))] if seed == 0 else [seed % len(points)]
+    d = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(k - 1):
+        i = int(np.argmax(d))
+        chosen.append(i)
+        d = np.minimum(d, np.linalg.norm(points - points[i], axis=1))
+    return np.array(chosen)
+
+
+def anny_contact_vertices(body, per_region: int = 60) -> np.ndarray:
+    """Contact vertex ids of an :class:`~egomocap.body.anny_body.AnnyBody` (anny axes: +Z up, -Y forward)."""
+    v = body.rest_vertices.detach().cpu().double().numpy()
+    f = body.faces.cpu().numpy()
+    n = vertex_normals(v, f)
+    labels = body._labels
+    dom = body.dense_vbw.argmax(1).cpu().numpy()
+    dom_name = np.array([labels[i] for i in dom])
+    is_ = lambda *prefixes: np.array([any(s.startswith(p) for p in prefixes) for s in dom_name])  # noqa: E731
+    zmin = v[:, 2].min()
+    hip_z = float(body._rest_bone_heads[labels.index("upperleg01.L"), 2])
+    regions = {
+        "soles": is_("foot", "toe") & (n[:, 2] < -0.7) & (v[:, 2] < zmin + 0.04),
+        "buttocks_thighs": is_("pelvis", "root", "upperleg") & (n[:, 1] > 0.6) & (v[:, 2] < hip_z + 0.05)
+        & (v[:, 2] > hip_z - 0.35),
+        "back": is_("spine") & (n[:, 1] > 0.7),
+        "palms": is_("wrist", "finger", "metacarpal") & (n[:, 2] < -0.5),
+    }
+    ids = []
+    for mask in regions.values():
+        idx = np.nonzero(mask)[0]
+        ids.append(idx[farthest_points(v[idx], per_region)])
+    return np.concatenate(ids)
+
+
+def contact_regions(body, ids: torch.Tensor | np.ndarray) -> dict[str, np.ndarray]:
+    """Split contact ids into regions by dominant bone (for tests and visualisation)."""
+    ids = np.asarray(ids)
+    dom = body.dense_vbw.argmax(1).cpu().numpy()[ids]
+    names = np.array([body._labels[i] for i in dom])
+    return {
+        "soles": ids[np.char.startswith(names, "foot") | np.char.startswith(names, "toe")],
+        "back": ids[np.char.startswith(names, "spine")],
+    }

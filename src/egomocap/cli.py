@@ -1,0 +1,278 @@
+"""The ``egomocap`` command line.
+
+``run`` does everything on a video; ``detect``, ``sfm`` and ``fit`` run the pipeline up to that
+stage (on a video with ``--out``, or again on an existing run folder); ``demo``, ``synth``,
+``bench``, ``eval``, ``render`` and ``export`` work on synthetic data and on results.
+
+Errors caused by input print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .config import RunConfig
+from .errors import EgomocapError, InputError, NotBuiltError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Capture the 3D motion of the person an egocentric camera is looking at, "
+                       "and place it in the scene reconstructed from the same video.")
+log = logging.getLogger("egomocap")
+
+# -- shared options --------------------------------------------------------------------------
+OutOpt = typer.Option(None, "--out", "-o", help="Run folder to write (created if missing).")
+ConfigOpt = typer.Option(None, "--config", "-c", help="YAML or JSON config file; flags override it.")
+FpsOpt = typer.Option(None, "--fps", help="Subsample the video to this frame rate (default 10).")
+AllFramesOpt = typer.Option(False, "--all-frames", help="Keep every frame (no temporal subsampling).")
+MaxSizeOpt = typer.Option(None, "--max-size", help="Cap the long side of frames, pixels (default 960).")
+MaxFramesOpt = typer.Option(None, "--max-frames", help="Keep at most this many frames.")
+SourceFpsOpt = typer.Option(None, "--source-fps", help="Frame rate of an image folder (or override a video's).")
+ForceOpt = typer.Option([], "--force", help="Redo this stage (frames, detect, sfm, fit) and those after it; repeatable.")
+KeypointsOpt = typer.Option(None, "--keypoints", help="Use these keypoints instead of the detector: openpose:DIR (OpenPose JSON folder).")
+PersonOpt = typer.Option(None, "--person", help="Track id of the person to follow when several are in view.")
+DetectModeOpt = typer.Option(None, "--detect-mode", help="MediaPipe mode: video (tracking) or image (per frame).")
+ColmapOpt = typer.Option(None, "--colmap-model", help="Use this COLMAP sparse model folder instead of running SfM.")
+SceneMeshOpt = typer.Option(None, "--scene-mesh", help="Use this scene mesh (PLY/OBJ) instead of building one.")
+IntrinsicsOpt = typer.Option(None, "--intrinsics", help="Fixed intrinsics fx,fy,cx,cy in pixels of the kept frames.")
+MatcherOpt = typer.Option(None, "--matcher", help="COLMAP matcher: sequential, exhaustive or vocabtree.")
+BodyOpt = typer.Option(None, "--body", help="Body model: anny (default) or smplx.")
+BodyPathOpt = typer.Option(None, "--body-model-path", help="SMPL-X model file or folder (else $EGOMOCAP_SMPLX_PATH).")
+MethodOpt = typer.Option(None, "--method", help="Fitting method: em, em+ec, em+et or full.")
+VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
+
+
+def _setup_logging(verbose: bool) -> None:
+    logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+
+
+def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_size=None,
+                  max_frames=None, person=None, detect_mode=None, intrinsics=None, matcher=None,
+                  body=None, body_model_path=None, method=None, base: dict | None = None) -> RunConfig:
+    if config is not None:
+        cfg = RunConfig.load(config)
+    elif base is not None:
+        cfg = RunConfig.from_dict(base, source="run.json")
+    else:
+        cfg = RunConfig()
+    if all_frames:
+        cfg.video.fps = None
+    elif fps is not None:
+        if fps <= 0:
+            raise InputError(f"--fps {fps}: must be positive")
+        cfg.video.fps = fps
+    if max_size is not None:
+        cfg.video.max_size = max_size
+    if max_frames is not None:
+        cfg.video.max_frames = max_frames
+    if person is not None:
+        cfg.detect.person = person
+    if detect_mode is not None:
+        if detect_mode not in ("video", "image"):
+            raise InputError(f"--detect-mode {detect_mode}: expected video or image")
+        cfg.detect.mode = detect_mode
+    if intrinsics is not None:
+        try:
+            vals = tuple(float(v) for v in intrinsics.split(","))
+            assert len(vals) == 4
+        except (ValueError, AssertionError):
+            raise InputError(f"--intrinsics {intrinsics}: expected four numbers fx,fy,cx,cy") from None
+        cfg.sfm.intrinsics = vals
+    if matcher is not None:
+        cfg.sfm.matcher = matcher
+    if body is not None:
+        cfg.fit.body = body
+    if body_model_path is not None:
+        cfg.fit.body_model_path = str(body_model_path)
+    if method is not None:
+        if method not in ("em", "em+ec", "em+et", "full"):
+            raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
+        cfg.fit.method = method
+    return cfg
+
+
+def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optional[Path],
+                  force: list[str], keypoints: Optional[str] = None, colmap_model: Optional[Path] = None,
+                  scene_mesh: Optional[Path] = None, source_fps: Optional[float] = None,
+                  **overrides) -> None:
+    from .stages import Inputs, run_stages
+    from .workspace import Workspace
+
+    if out is None and source.is_dir() and (source / "run.json").exists():
+        ws = Workspace(source)  # an existing run folder: run again with its saved inputs
+        if ws.saved_inputs is None:
+            raise InputError(f"{source / 'run.json'}: no saved inputs; run 'egomocap run VIDEO --out DIR'")
+        inputs = Inputs.from_dict(ws.saved_inputs)
+        cfg = _build_config(config, base=ws.saved_config, **overrides)
+    else:
+        if out is None:
+            raise InputError(f"{source}: give --out DIR for the run folder")
+        from .io.video import probe
+
+        probe(source)  # fail on a bad video before anything is written
+        ws = Workspace(out)
+        inputs = Inputs(video=source, keypoints=keypoints, colmap_model=colmap_model,
+                        scene_mesh=scene_mesh, source_fps=source_fps)
+        cfg = _build_config(config, **overrides)
+    for name, value in (("keypoints", keypoints), ("colmap_model", colmap_model), ("scene_mesh", scene_mesh)):
+        if value is not None:
+            setattr(inputs, name, value)
+    report = run_stages(ws, cfg, inputs, force=tuple(force), until=until)
+    for stage, r in report.items():
+        wall = r.get("wall_s")
+        typer.echo(f"{stage:8s} {r['status']:8s} {'' if wall is None else f'{wall:7.1f} s'}")
+    typer.echo(f"run folder: {ws.root}")
+
+
+@app.command()
+def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or folder of images."),
+        out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
+        fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
+        max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
+        source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
+        keypoints: Optional[str] = KeypointsOpt, person: Optional[int] = PersonOpt,
+        detect_mode: Optional[str] = DetectModeOpt, colmap_model: Optional[Path] = ColmapOpt,
+        scene_mesh: Optional[Path] = SceneMeshOpt, intrinsics: Optional[str] = IntrinsicsOpt,
+        matcher: Optional[str] = MatcherOpt, body: Optional[str] = BodyOpt,
+        body_model_path: Optional[Path] = BodyPathOpt, method: Optional[str] = MethodOpt,
+        verbose: bool = VerboseOpt) -> None:
+    """Run every stage (frames, detect, sfm, fit) on VIDEO into the run folder; resumes."""
+    _setup_logging(verbose)
+    _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps,
+                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
+                  person=person, detect_mode=detect_mode, intrinsics=intrinsics, matcher=matcher,
+                  body=body, body_model_path=body_model_path, method=method)
+
+
+@app.command()
+def detect(source: Path = typer.Argument(..., help="Video, image folder, or an existing run folder."),
+           out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
+           fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
+           max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
+           source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
+           keypoints: Optional[str] = KeypointsOpt, person: Optional[int] = PersonOpt,
+           detect_mode: Optional[str] = DetectModeOpt, verbose: bool = VerboseOpt) -> None:
+    """Detect the partner's 2D keypoints in every kept frame (writes keypoints.npz)."""
+    _setup_logging(verbose)
+    _run_pipeline(source, out, "detect", config, force, keypoints, None, None, source_fps,
+                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
+                  person=person, detect_mode=detect_mode)
+
+
+@app.command()
+def sfm(source: Path = typer.Argument(..., help="Video, image folder, or an existing run folder."),
+        out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
+        fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
+        max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
+        source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
+        colmap_model: Optional[Path] = ColmapOpt, scene_mesh: Optional[Path] = SceneMeshOpt,
+        intrinsics: Optional[str] = IntrinsicsOpt, matcher: Optional[str] = MatcherOpt,
+        verbose: bool = VerboseOpt) -> None:
+    """Recover cameras and a scene mesh with COLMAP (writes cameras.npz, scene.npz)."""
+    _setup_logging(verbose)
+    _run_pipeline(source, out, "sfm", config, force, None, colmap_model, scene_mesh, source_fps,
+                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
+                  intrinsics=intrinsics, matcher=matcher)
+
+
+@app.command()
+def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoints and cameras."),
+        config: Optional[Path] = ConfigOpt, force: list[str] = ForceOpt,
+        body: Optional[str] = BodyOpt, body_model_path: Optional[Path] = BodyPathOpt,
+        method: Optional[str] = MethodOpt, verbose: bool = VerboseOpt) -> None:
+    """Fit bodies to the keypoints in the scene (writes fit/bodies.npz, fit/summary.json)."""
+    _setup_logging(verbose)
+    if not (run_dir / "run.json").exists():
+        raise InputError(f"{run_dir}: not a run folder (no run.json); run 'egomocap run VIDEO --out DIR' first")
+    _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
+                  method=method)
+
+
+@app.command()
+def demo(out: Path = typer.Option(Path("demo_out"), "--out", "-o", help="Run folder to write."),
+         verbose: bool = VerboseOpt) -> None:
+    """Make a built-in synthetic sequence, run the pipeline on it and evaluate against its truth."""
+    _setup_logging(verbose)
+    from .demo import run_demo
+
+    run_demo(out)
+
+
+@app.command()
+def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequence."),
+          interaction: str = typer.Option("greeting", help="greeting, touring, jogging or throw_catch."),
+          distance: float = typer.Option(2.0, help="Interpersonal distance, metres."),
+          frames: int = typer.Option(60, help="Number of frames."),
+          scene_scale: float = typer.Option(0.5, help="Unknown SfM scale applied to the scene and cameras."),
+          seed: int = typer.Option(0, help="Random seed (same seed, same truth)."),
+          render: bool = typer.Option(False, help="Also render RGB frames."),
+          verbose: bool = VerboseOpt) -> None:
+    """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
+    _setup_logging(verbose)
+    raise NotBuiltError("synth is not built yet (issue 7: synthetic sequences)")
+
+
+@app.command()
+def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.json and bench.md."),
+          quick: bool = typer.Option(False, help="The small suite used in CI."),
+          verbose: bool = VerboseOpt) -> None:
+    """Run the four methods on the seeded synthetic suite and print the metrics table."""
+    _setup_logging(verbose)
+    raise NotBuiltError("bench is not built yet (issue 7: synthetic benchmark)")
+
+
+@app.command("eval")
+def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
+          gt: Path = typer.Option(..., "--gt", help="Ground-truth gt.npz of a synthetic sequence."),
+          verbose: bool = VerboseOpt) -> None:
+    """Evaluate a fit against ground truth: PJE-P/U, smoothness, MPJPE, PA-MPJPE, W-MPJPE, scale."""
+    _setup_logging(verbose)
+    raise NotBuiltError("eval is not built yet (issue 7: metrics)")
+
+
+@app.command()
+def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
+           verbose: bool = VerboseOpt) -> None:
+    """Render the overlay video and the world view of a fitted run."""
+    _setup_logging(verbose)
+    raise NotBuiltError("render is not built yet (issue 8: renders)")
+
+
+@app.command()
+def export(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
+           verbose: bool = VerboseOpt) -> None:
+    """Export the fitted motion as GLB, PLY, BVH and npz."""
+    _setup_logging(verbose)
+    raise NotBuiltError("export is not built yet (issue 8: exports)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        app(args=argv, standalone_mode=False)
+    except EgomocapError as e:
+        typer.echo(f"egomocap: error: {e}", err=True)
+        return 2
+    except KeyboardInterrupt:
+        typer.echo("egomocap: interrupted; re-run the same command to resume", err=True)
+        return 130
+    except SystemExit as e:  # typer's own exits (--help)
+        return int(e.code or 0)
+    except Exception as e:  # click usage errors
+        import click
+
+        if isinstance(e, click.exceptions.ClickException):
+            e.show()
+            return e.exit_code
+        if isinstance(e, click.exceptions.Abort):
+            return 1
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""Typed configuration for every stage, with all defaults in this one file.
+
+A :class:`RunConfig` holds one dataclass per stage. It loads from and saves to YAML or JSON; an
+unknown key is an error (a misspelt option must never vanish silently). The fitting schedule is
+a list of *named* stages, each with its own weights, iterations and learning rate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+
+
+@dataclass
+class VideoConfig:
+    fps: float | None = 10.0
+    """Target frame rate of the kept frames; None keeps every frame."""
+    max_size: int | None = 960
+    """Cap on the long side of kept frames in pixels; None keeps the original size."""
+    max_frames: int | None = None
+    """Keep at most this many frames (after subsampling); None keeps all."""
+
+
+@dataclass
+class DetectConfig:
+    detector: str = "mediapipe"
+    """``mediapipe``, or ``openpose:DIR`` to read OpenPose JSON instead."""
+    mode: str = "video"
+    """``video`` (tracking between frames) or ``image`` (each frame on its own)."""
+    person: int | None = None
+    """Track id to follow when several people are in view; None picks the partner automatically."""
+    min_confidence: float = 0.3
+    """Joints below this confidence are set to 0 (not observed)."""
+
+
+@dataclass
+class SfmConfig:
+    matcher: str = "sequential"
+    """``sequential`` (video), ``exhaustive`` (photos) or ``vocabtree``."""
+    mapper: str = "incremental"
+    """``incremental`` or ``global``."""
+    intrinsics: tuple[float, float, float, float] | None = None
+    """Fixed (fx, fy, cx, cy) in pixels of the kept frames; None estimates them."""
+    min_registered: float = 0.5
+    """Stop before fitting when fewer than this fraction of frames register."""
+    mask_person: bool = True
+    """Mask the partner out of feature extraction (a moving body breaks static geometry)."""
+
+
+@dataclass
+class FitStage:
+    """One named stage of the multi-stage optimisation (the paper's Sec. 3.5)."""
+
+    name: str
+    iterations: int
+    lr: float
+    w_contact: float = 0.0
+    w_temporal: float = 0.0
+    optimise_cameras: bool = False
+    optimise_scale: bool = False
+
+
+def _default_stages() -> list[FitStage]:
+    # The paper's schedule: data terms only; then contact (0.1) with cameras frozen, solving S;
+    # then temporal (0.1) with cameras free.
+    return [
+        FitStage("data", iterations=300, lr=0.03),
+        FitStage("contact", iterations=150, lr=0.01, w_contact=0.1, optimise_scale=True),
+        FitStage("temporal", iterations=150, lr=0.01, w_contact=0.1, w_temporal=0.1,
+                 optimise_cameras=True, optimise_scale=True),
+    ]
+
+
+@dataclass
+class FitConfig:
+    body: str = "anny"
+    """Body model: ``anny`` (default, ships with the package) or ``smplx`` (needs model files)."""
+    body_model_path: str | None = None
+    """Folder or file of the SMPL-X model; falls back to $EGOMOCAP_SMPLX_PATH."""
+    method: str = "full"
+    """``em`` | ``em+ec`` | ``em+et`` | ``full``: the paper's four ablation rows."""
+    sigma_joint_px: float = 100.0
+    """Geman-McClure sigma of the reprojection term, pixels."""
+    sigma_contact: float = 0.05
+    """Geman-McClure sigma of the contact term, metres (body units)."""
+    sigma_temporal: float = 0.05
+    """Geman-McClure sigma of the acceleration term, metres per frame^2."""
+    w_shape: float = 1.0
+    w_pose: float = 1.0
+    stages: list[FitStage] = field(default_factory=_default_stages)
+    seed: int = 0
+
+
+@dataclass
+class RunConfig:
+    video: VideoConfig = field(default_factory=VideoConfig)
+    detect: DetectConfig = field(default_factory=DetectConfig)
+    sfm: SfmConfig = field(default_factory=SfmConfig)
+    fit: FitConfig = field(default_factory=FitConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], source: str = "config") -> "RunConfig":
+        return _build(cls, d, source)
+
+    def save(self, path: str | Path) -> None:
+        from .atomic import write_json, write_text
+
+        path = Path(path)
+        if path.suffix in (".yaml", ".yml"):
+            write_text(path, yaml.safe_dump(self.to_dict(), sort_keys=False))
+        else:
+            write_json(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "RunConfig":
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"{path}: config file not found")
+        try:
+            text = path.read_text()
+            d = json.loads(text) if path.suffix == ".json" else yaml.safe_load(text)
+        except (json.JSONDecodeError, yaml.YAMLError) as e:
+            raise InputError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'} ({e})") from e
+        if not isinstance(d, dict):
+            raise InputError(f"{path}: expected a mapping of stage sections at the top level")
+        return cls.from_dict(d, source=str(path))
+
+
+def _build(cls: type, d: dict[str, Any], where: str) -> Any:
+    """Construct a (nested) dataclass from a dict, rejecting unknown keys by name."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(d) - set(fields)
+    if unknown:
+        raise InputError(f"{where}: unknown option(s) {sorted(unknown)} for {cls.__name__}; "
+                         f"known: {sorted(fields)}")
+    kwargs = {}
+    for name, value in d.items():
+        default = getattr(cls(), name) if _has_defaults(cls) else None
+        if dataclasses.is_dataclass(default) and isinstance(value, dict):
+            kwargs[name] = _build(type(default), value, f"{where}.{name}")
+        elif name == "stages":
+            kwargs[name] = [_build(FitStage, s, f"{where}.stages[{i}]") for i, s in enumerate(value)]
+        elif isinstance(value, list) and isinstance(default, tuple | type(None)) and name == "intrinsics":
+            kwargs[name] = tuple(float(v) for v in value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def _has_defaults(cls: type) -> bool:
+    return all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+               for f in dataclasses.fields(cls))

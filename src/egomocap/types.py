@@ -1,0 +1,247 @@
+"""Typed containers for the data that flows between stages, each with an npz round trip.
+
+Conventions, fixed once for the whole package:
+
+* **Pixels** are ``(x, y)`` with the origin at the *top-left corner* of the top-left pixel, so
+  that pixel's centre is ``(0.5, 0.5)``. This is COLMAP's convention and MediaPipe's (normalised
+  coordinates times the image size). OpenPose and OpenCV put the origin at the first pixel's
+  centre: convert with :func:`egomocap.io.openpose.to_internal_pixels` at the edge.
+* **Cameras** follow OpenCV/COLMAP: x right, y down, z forward. ``K`` maps camera coordinates to
+  pixels in the convention above.
+* **Transforms** are named by their frames: ``world_from_cam`` (4x4) maps camera coordinates to
+  world coordinates.
+* **Time** is the first axis. ``frame_indices`` are indices into the *original* video, so a kept
+  frame can always be found again in the source.
+* **Confidence** 0 means "not observed"; a joint outside the image is not observed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .atomic import write_npz
+from .errors import InputError
+
+
+class NpzContainer:
+    """Mixin: save every dataclass field to an npz and load it back, naming the file on errors."""
+
+    kind: ClassVar[str] = "container"
+
+    def save(self, path: str | Path) -> None:
+        arrays: dict[str, Any] = {"__kind__": np.array(self.kind)}
+        for f in dataclasses.fields(self):  # type: ignore[arg-type]
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    arrays[f"{f.name}.{k}"] = np.asarray(v)
+            else:
+                arrays[f.name] = np.asarray(value)
+        write_npz(path, **arrays)
+
+    @classmethod
+    def load(cls, path: str | Path):
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"{path}: file not found")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                data = {k: z[k] for k in z.files}
+        except Exception as e:  # zipfile / pickle / value errors all mean "not an npz"
+            raise InputError(f"{path}: not a readable npz file ({e})") from e
+        kind = str(data.pop("__kind__", ""))
+        if kind != cls.kind:
+            raise InputError(f"{path}: holds a '{kind or 'unknown'}' container, expected '{cls.kind}'")
+        kwargs: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+            if f.name in data:
+                v = data[f.name]
+                kwargs[f.name] = v.item() if v.ndim == 0 else v  # scalars come back as 0-d arrays
+            else:
+                sub = {k.split(".", 1)[1]: v for k, v in data.items() if k.startswith(f.name + ".")}
+                if sub:
+                    kwargs[f.name] = sub
+                elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                    raise InputError(f"{path}: missing array '{f.name}' for {cls.kind}")
+        try:
+            return cls(**kwargs)
+        except (ValueError, TypeError) as e:
+            raise InputError(f"{path}: {e}") from e
+
+
+@dataclass
+class Frames(NpzContainer):
+    """The kept frames of a video; the images themselves are files listed in ``paths``.
+
+    frame_indices: [T] int, index of each kept frame in the original video.
+    times: [T] float, seconds from the start of the video.
+    image_size: (2,) int, (width, height) of the kept (possibly downscaled) frames.
+    fps: frame rate of the kept sequence (after subsampling).
+    source_fps: frame rate of the original video (NaN for image folders).
+    scale: kept size / original size (1.0 when not downscaled).
+    """
+
+    kind: ClassVar[str] = "frames"
+    frame_indices: np.ndarray
+    times: np.ndarray
+    paths: np.ndarray
+    image_size: np.ndarray
+    fps: float
+    source_fps: float
+    scale: float
+    source: str
+
+    def __post_init__(self) -> None:
+        self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
+        self.times = np.asarray(self.times, dtype=np.float64)
+        self.paths = np.asarray(self.paths, dtype=str)
+        self.image_size = np.asarray(self.image_size, dtype=np.int64)
+        if not (len(self.frame_indices) == len(self.times) == len(self.paths)):
+            raise ValueError("frame_indices, times and paths must have the same length")
+
+    def __len__(self) -> int:
+        return len(self.frame_indices)
+
+
+@dataclass
+class Keypoints2D(NpzContainer):
+    """2D keypoints of one tracked person.
+
+    xyc: [T, J, 3] float, pixel x, y (internal convention) and confidence in [0, 1].
+    joint_set: name of the joint set, e.g. ``"mediapipe33"``, ``"body25"``.
+    frame_indices: [T] int, original video frame of each row.
+    image_size: (2,) int, (width, height).
+    partial: [T] bool, frame labelled "partially visible" (see ``keypoints.truncation``).
+    """
+
+    kind: ClassVar[str] = "keypoints2d"
+    xyc: np.ndarray
+    joint_set: str
+    frame_indices: np.ndarray
+    image_size: np.ndarray
+    partial: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.xyc = np.asarray(self.xyc, dtype=np.float32)
+        self.joint_set = str(self.joint_set)
+        self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
+        self.image_size = np.asarray(self.image_size, dtype=np.int64)
+        if self.xyc.ndim != 3 or self.xyc.shape[2] != 3:
+            raise ValueError(f"xyc must be [T, J, 3], got {list(self.xyc.shape)}")
+        if len(self.frame_indices) != len(self.xyc):
+            raise ValueError("xyc and frame_indices must have the same length")
+        if self.partial is not None:
+            self.partial = np.asarray(self.partial, dtype=bool)
+
+    def __len__(self) -> int:
+        return len(self.xyc)
+
+
+@dataclass
+class CameraTrack(NpzContainer):
+    """Per-frame camera poses and shared intrinsics.
+
+    world_from_cam: [T, 4, 4] float64, camera-to-world (OpenCV axes).
+    K: [3, 3] intrinsics (pixel convention of this module).
+    dist: [k] distortion coefficients (COLMAP's model order), empty for none.
+    registered: [T] bool, False where the pose was interpolated from neighbours.
+    frame_indices: [T] int.
+    image_size: (2,) int (width, height).
+    """
+
+    kind: ClassVar[str] = "cameras"
+    world_from_cam: np.ndarray
+    K: np.ndarray
+    registered: np.ndarray
+    frame_indices: np.ndarray
+    image_size: np.ndarray
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self) -> None:
+        self.world_from_cam = np.asarray(self.world_from_cam, dtype=np.float64)
+        self.K = np.asarray(self.K, dtype=np.float64)
+        self.registered = np.asarray(self.registered, dtype=bool)
+        self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
+        self.image_size = np.asarray(self.image_size, dtype=np.int64)
+        self.dist = np.asarray(self.dist, dtype=np.float64)
+        T = len(self.frame_indices)
+        if self.world_from_cam.shape != (T, 4, 4):
+            raise ValueError(f"world_from_cam must be [{T}, 4, 4], got {list(self.world_from_cam.shape)}")
+        if self.K.shape != (3, 3):
+            raise ValueError(f"K must be [3, 3], got {list(self.K.shape)}")
+        if self.registered.shape != (T,):
+            raise ValueError("registered must have one flag per frame")
+
+    def __len__(self) -> int:
+        return len(self.frame_indices)
+
+
+@dataclass
+class SceneMesh(NpzContainer):
+    """The scene as a triangle mesh in the SfM world frame (gravity-aligned, +Z up, SfM scale).
+
+    vertices: [N, 3], faces: [F, 3] int.
+    ground: (4,) plane ``n . x + d = 0`` with unit normal n (+Z after alignment), or None.
+    """
+
+    kind: ClassVar[str] = "scene"
+    vertices: np.ndarray
+    faces: np.ndarray
+    ground: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.vertices = np.asarray(self.vertices, dtype=np.float64)
+        self.faces = np.asarray(self.faces, dtype=np.int64)
+        if self.vertices.ndim != 2 or self.vertices.shape[1] != 3:
+            raise ValueError(f"vertices must be [N, 3], got {list(self.vertices.shape)}")
+        if self.faces.size and (self.faces.ndim != 2 or self.faces.shape[1] != 3):
+            raise ValueError(f"faces must be [F, 3], got {list(self.faces.shape)}")
+        if self.ground is not None:
+            self.ground = np.asarray(self.ground, dtype=np.float64)
+
+
+@dataclass
+class BodySequence(NpzContainer):
+    """Fitted bodies, one per frame.
+
+    model: body model name (``"anny"``, ``"smplx"``).
+    params: dict of per-frame parameter arrays, each with leading axis T.
+    joints_world: [T, J, 3] skeleton joints in the metric world (SfM world divided by ``scale``).
+    joints_cam: [T, J, 3] the same joints in each frame's camera (metric).
+    keypoints_world: [T, K, 3] detector keypoints (joint set ``joint_set``) in the metric world.
+    scale: the solved scale S (scene units per body metre).
+    frame_indices: [T] int.
+    """
+
+    kind: ClassVar[str] = "bodies"
+    model: str
+    params: dict
+    joints_world: np.ndarray
+    joints_cam: np.ndarray
+    keypoints_world: np.ndarray
+    joint_set: str
+    scale: float
+    frame_indices: np.ndarray
+    world_from_cam: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.model = str(self.model)
+        self.joint_set = str(self.joint_set)
+        self.scale = float(self.scale)
+        self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
+        T = len(self.frame_indices)
+        for name in ("joints_world", "joints_cam", "keypoints_world"):
+            a = np.asarray(getattr(self, name), dtype=np.float64)
+            if a.ndim != 3 or a.shape[0] != T or a.shape[2] != 3:
+                raise ValueError(f"{name} must be [{T}, J, 3], got {list(a.shape)}")
+            setattr(self, name, a)
+
+    def __len__(self) -> int:
+        return len(self.frame_indices)

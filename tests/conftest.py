@@ -1,0 +1,36 @@
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_DATA = ROOT.parent / "shared" / "data"
+# anny fills a cache on its first model build (about a minute); keep it in one stable place.
+os.environ.setdefault("ANNY_CACHE_DIR", str(ROOT / ".cache" / "anny"))
+
+
+def shared(rel: str) -> Path:
+    """Path under ../shared/data, or skip the test when that material is absent."""
+    p = SHARED_DATA / rel
+    if not p.exists():
+        pytest.skip(f"needs ../shared/data/{rel} (absent in this checkout)")
+    return p
+
+
+def make_video(path: Path, n: int = 30, fps: float = 30.0, size=(160, 120)) -> Path:
+    """A video whose frame i shows the number i as a grey level, so decoding can be checked."""
+    w, h = size
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    assert vw.isOpened()
+    for i in range(n):
+        img = np.full((h, w, 3), (i * 8) % 256, np.uint8)
+        vw.write(img)
+    vw.release()
+    return path
+
+
+@pytest.fixture
+def video30(tmp_path) -> Path:
+    return make_video(tmp_path / "clip.mp4")

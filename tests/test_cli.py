@@ -1,0 +1,45 @@
+import subprocess
+import sys
+
+import pytest
+
+from egomocap.cli import main
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "egomocap.cli", *args], capture_output=True, text=True)
+
+
+def test_missing_video_is_one_line(tmp_path):
+    r = _cli("run", "missing.mp4", "--out", str(tmp_path / "x"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert lines == ["egomocap: error: missing.mp4: file not found"]
+    assert not (tmp_path / "x").exists()
+
+
+def test_corrupt_video_leaves_nothing(tmp_path):
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"\x00" * 1000)
+    assert main(["run", str(bad), "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("cmd", ["run", "demo", "detect", "sfm", "fit", "synth", "bench", "eval",
+                                 "render", "export"])
+def test_every_subcommand_has_help(cmd):
+    r = _cli(cmd, "--help")
+    assert r.returncode == 0, r.stderr
+    assert "--help" in r.stdout and len(r.stdout) > 200
+
+
+def test_fit_on_non_run_folder(tmp_path, capsys):
+    assert main(["fit", str(tmp_path)]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+
+
+def test_bad_option_values(tmp_path, video30, capsys):
+    assert main(["run", str(video30), "--out", str(tmp_path / "r"), "--method", "magic"]) == 2
+    assert "--method magic" in capsys.readouterr().err
+    assert main(["run", str(video30), "--out", str(tmp_path / "r"), "--intrinsics", "1,2"]) == 2
+    assert "fx,fy,cx,cy" in capsys.readouterr().err
