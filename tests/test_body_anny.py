@@ -1,0 +1,114 @@
+"""anny adapter: keypoints where named, fast path equals full mesh, gradients, contact set, priors."""
+import numpy as np
+import pytest
+import torch
+
+from egomocap.body import joint_sets
+from egomocap.body.anny_body import AnnyBody
+from egomocap.body.contact import contact_regions
+from egomocap.errors import InputError
+
+
+@pytest.fixture(scope="module")
+def body64():
+    return AnnyBody(torch.float64)
+
+
+def _random_params(body, B, seed=0, scale=0.3):
+    g = torch.Generator().manual_seed(seed)
+    p = body.zero_params(B, torch.float64)
+    p.body_pose = scale * torch.randn(p.body_pose.shape, generator=g, dtype=torch.float64)
+    p.shape = torch.randn(p.shape.shape, generator=g, dtype=torch.float64)
+    p.global_orient = torch.randn(B, 3, generator=g, dtype=torch.float64)
+    p.transl = torch.randn(B, 3, generator=g, dtype=torch.float64)
+    return p
+
+
+@pytest.mark.parametrize("js", sorted(joint_sets.JOINT_SETS))
+def test_fast_path_equals_full_mesh(body64, js):
+    p = _random_params(body64, 4)
+    fast, full = body64(p, js), body64(p, js, full_mesh=True)
+    assert fast.keypoints.shape == (4, len(joint_sets.names(js)), 3)
+    torch.testing.assert_close(fast.keypoints, full.keypoints, atol=1e-5, rtol=0)
+    torch.testing.assert_close(fast.contact, full.contact, atol=1e-5, rtol=0)
+    torch.testing.assert_close(fast.joints, full.joints, atol=1e-5, rtol=0)
+    # contact points are mesh vertices
+    torch.testing.assert_close(full.contact, full.vertices[:, body64.contact_vertex_ids], atol=1e-12, rtol=0)
+
+
+def test_keypoints_sit_where_named(body64):
+    out = body64(body64.zero_params(1, torch.float64), "mediapipe33", full_mesh=True)
+    k = dict(zip(joint_sets.names("mediapipe33"), out.keypoints[0]))
+    v = out.vertices[0]
+    # anny: -Y forward, +Z up, +X the body's left
+    head = v[v[:, 2] > k["left_shoulder"][2] + 0.1]
+    assert k["nose"][1] < k["left_ear"][1] - 0.05 and k["nose"][1] < head[:, 1].quantile(0.05)
+    assert k["nose"][2] > k["left_shoulder"][2] + 0.1
+    for side in ("left", "right"):
+        assert k[f"{side}_ankle"][2] > k[f"{side}_heel"][2]
+        assert k[f"{side}_knee"][2] > k[f"{side}_ankle"][2] + 0.3
+        assert k[f"{side}_hip"][2] > k[f"{side}_knee"][2] + 0.3
+    for part in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle", "eye", "ear"):
+        assert k[f"left_{part}"][0] > 0 > k[f"right_{part}"][0], part
+    # every keypoint is within 8 cm of the mesh surface (joint centres such as the hips sit ~7 cm deep)
+    for name, p in k.items():
+        assert (v - p).norm(dim=1).min() < 0.08, name
+
+
+def test_gradcheck_keypoints(body64):
+    p = _random_params(body64, 2, seed=1)
+    sub = [0, 6, 14]  # a spine, an elbow and a knee bone
+
+    def f(orient, transl, pose_sub, shape):
+        pose = p.body_pose.clone()
+        pose[:, sub] = pose_sub
+        q = type(p)(orient, transl, pose, shape)
+        return body64(q, "body25").keypoints
+
+    inputs = tuple(t.clone().requires_grad_(True) for t in
+                   (p.global_orient, p.transl, p.body_pose[:, sub], p.shape))
+    assert torch.autograd.gradcheck(f, inputs, eps=1e-6, atol=1e-5)
+
+
+def test_soles_are_lowest_vertices_standing(body64):
+    out = body64(body64.zero_params(1, torch.float64), "coco17", full_mesh=True)
+    v = out.vertices[0]
+    regions = contact_regions(body64, body64.contact_vertex_ids.numpy())
+    soles = v[torch.as_tensor(regions["soles"])]
+    assert len(soles) >= 30
+    ground = v[:, 2].min()
+    assert (soles[:, 2] - ground).max() < 0.02
+    back = v[torch.as_tensor(regions["back"])]
+    assert len(back) >= 30 and (back[:, 1] > 0.02).all()  # the back faces +Y (backwards)
+
+
+def test_priors(body64):
+    z = body64.zero_params(2, torch.float64)
+    assert torch.all(body64.shape_prior(z.shape) == 0) and torch.all(body64.pose_prior(z.body_pose) == 0)
+    knee = body64.pose_joint_names.index("lowerleg01.L")
+    good, bad = z.body_pose.clone(), z.body_pose.clone()
+    good[:, knee, 0] = 1.2  # flex the knee: the shin goes back
+    bad[:, knee, 0] = -1.2  # hyperextend it
+    assert body64.pose_prior(bad)[0] > 10 * body64.pose_prior(good)[0]
+    spine = body64.pose_joint_names.index("spine03")
+    twist = z.body_pose.clone()
+    twist[:, spine, 2] = 1.0
+    assert body64.pose_prior(twist)[0] > 0.3
+    # flexing the knee by +x moves the ankle backwards (+Y) and up
+    out = body64(type(z)(z.global_orient, z.transl, good, z.shape), "coco17")
+    rest = body64(z, "coco17")
+    ank = joint_sets.names("coco17").index("left_ankle")
+    assert out.keypoints[0, ank, 1] > rest.keypoints[0, ank, 1] + 0.2
+
+
+def test_wrong_shapes_name_the_parameter(body64):
+    p = body64.zero_params(2, torch.float64)
+    p.body_pose = torch.zeros(2, 5, 3, dtype=torch.float64)
+    with pytest.raises(InputError, match=r"body_pose has shape \[2, 5, 3\], expected \[2, 19, 3\]"):
+        body64(p)
+    p = body64.zero_params(2, torch.float64)
+    p.shape = torch.zeros(2, 10, dtype=torch.float64)
+    with pytest.raises(InputError, match="shape has shape"):
+        body64(p)
+    with pytest.raises(InputError, match="unknown joint set 'body99'"):
+        body64(body64.zero_params(1, torch.float64), "body99")
