@@ -189,8 +189,27 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     _setup_logging(verbose)
     if not (run_dir / "run.json").exists():
         raise InputError(f"{run_dir}: not a run folder (no run.json); run 'egomocap run VIDEO --out DIR' first")
-    _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
-                  method=method)
+    from .workspace import Workspace
+
+    ws = Workspace(run_dir)
+    if (ws.saved_inputs or {}).get("video"):
+        _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
+                      method=method)
+        return
+    # no video behind this folder (a synthetic sequence, or keypoints and cameras brought by the
+    # user): run the fit stage alone on the files that are there
+    import time
+
+    from .fitting.stage import run_fit
+    from .workspace import fingerprint
+
+    cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method)
+    fp = fingerprint("fit-only", cfg.to_dict()["fit"])
+    ws.mark_running("fit", fp)
+    t0 = time.perf_counter()
+    info = run_fit(ws, cfg.fit)
+    ws.mark_done("fit", fp, time.perf_counter() - t0, info)
+    typer.echo(f"fit      done     {time.perf_counter() - t0:7.1f} s   S = {info['scale']:.4f}")
 
 
 @app.command()
@@ -214,7 +233,18 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
-    raise NotBuiltError("synth is not built yet (issue 7: synthetic sequences)")
+    if render:
+        raise NotBuiltError("--render is not built yet (issue 7: rendered RGB frames); omit it for keypoint-level sequences")
+    from .synth.run_folder import write_synthetic_run
+    from .synth.sequence import SynthSpec
+
+    try:
+        spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed)
+        ws, seq = write_synthetic_run(out, spec)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    typer.echo(f"wrote {ws.root}: keypoints.npz, cameras.npz, scene.npz, gt.npz "
+               f"({frames} frames, {seq.keypoints.partial.mean():.0%} partial)")
 
 
 @app.command()
@@ -223,7 +253,11 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
           verbose: bool = VerboseOpt) -> None:
     """Run the four methods on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
-    raise NotBuiltError("bench is not built yet (issue 7: synthetic benchmark)")
+    from .synth.bench import run_bench, table_markdown
+
+    result = run_bench(out, quick=quick, log=typer.echo)
+    typer.echo(table_markdown(result["rows"]))
+    typer.echo(f"wrote {out / 'bench.json'} and {out / 'bench.md'} ({result['wall_s']:.0f} s)")
 
 
 @app.command("eval")
@@ -232,7 +266,27 @@ def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies
           verbose: bool = VerboseOpt) -> None:
     """Evaluate a fit against ground truth: PJE-P/U, smoothness, MPJPE, PA-MPJPE, W-MPJPE, scale."""
     _setup_logging(verbose)
-    raise NotBuiltError("eval is not built yet (issue 7: metrics)")
+    import numpy as np
+
+    from .atomic import write_json
+    from .eval.evaluate import evaluate
+    from .types import BodySequence, Keypoints2D
+
+    bodies = BodySequence.load(run_dir / "fit" / "bodies.npz")
+    if not gt.is_file():
+        raise InputError(f"{gt}: ground truth file not found")
+    with np.load(gt) as z:
+        truth = {k: z[k] for k in z.files}
+    cams_k = truth["K"]
+    kcam = np.einsum("tji,tnj->tni", bodies.world_from_cam[:, :3, :3],
+                     bodies.keypoints_world - bodies.world_from_cam[:, None, :3, 3] / bodies.scale)
+    kp = Keypoints2D.load(run_dir / "keypoints.npz")
+    m = evaluate({"keypoints_cam": kcam, "keypoints_world": bodies.keypoints_world,
+                  "world_from_cam": bodies.world_from_cam, "scale": bodies.scale}, truth, kp.image_size)
+    del cams_k
+    write_json(run_dir / "eval.json", m)
+    for k, v in m.items():
+        typer.echo(f"{k:20s} {v:10.3f}")
 
 
 @app.command()

@@ -51,6 +51,12 @@ def default_cache_dir() -> Path:
 
 @functools.lru_cache(maxsize=2)
 def _load_anny(dtype: torch.dtype):
+    try:
+        import warp
+
+        warp.config.quiet = True  # anny's skinning backend greets on stdout otherwise
+    except ImportError:
+        pass
     import anny
     from anny.paths import set_anny_cache_path
 

@@ -1,7 +1,103 @@
-"""The 'fitting' stage of the pipeline."""
+"""The 'fit' stage: bodies from keypoints.npz, cameras.npz and scene.npz of a run folder."""
 
-from ..errors import NotBuiltError
+from __future__ import annotations
+
+import logging
+import os
+from typing import Any
+
+import numpy as np
+
+from ..atomic import atomic_path, write_json
+from ..config import FitConfig
+from ..errors import EgomocapError, InputError
+from ..types import BodySequence, CameraTrack, Keypoints2D, SceneMesh
+
+log = logging.getLogger(__name__)
 
 
-def run_fit(ws, cfg, *args):
-    raise NotBuiltError("this stage is not built yet (issue 6)")
+def make_body(cfg: FitConfig):
+    import torch
+
+    if cfg.body == "anny":
+        from ..body.anny_body import AnnyBody
+
+        return AnnyBody(torch.float32)
+    if cfg.body == "smplx":
+        path = cfg.body_model_path or os.environ.get("EGOMOCAP_SMPLX_PATH")
+        if not path:
+            raise InputError("--body smplx needs --body-model-path P or $EGOMOCAP_SMPLX_PATH")
+        raise EgomocapError(f"{path}: the SMPL-X adapter is not built yet (issue 3); use --body anny")
+    raise InputError(f"--body {cfg.body}: unknown body model; expected anny or smplx")
+
+
+def run_fit(ws, cfg: FitConfig, *args) -> dict[str, Any]:
+    from tqdm import tqdm
+
+    from .optimise import FitDivergedError, Fitter
+
+    kps = Keypoints2D.load(ws.require(ws.keypoints_npz, "detect"))
+    cams = CameraTrack.load(ws.require(ws.cameras_npz, "sfm"))
+    scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
+    if len(kps) != len(cams):
+        raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(cams)}")
+    body = make_body(cfg)
+    fitter = Fitter(body, kps, cams, scene, cfg)
+    bars: dict[str, Any] = {}
+
+    def progress(stage, it, logs):
+        if stage not in bars:
+            total = next(s.iterations for s in cfg.stages if s.name == stage)
+            bars[stage] = tqdm(total=total, desc=f"fit:{stage}", leave=False)
+        b = bars[stage]
+        b.update(it + 1 - b.n)
+        b.set_postfix({k: f"{v:.3g}" for k, v in logs.items() if k in ("total", "reprojection", "scale")})
+
+    try:
+        result = fitter.run(progress)
+    except FitDivergedError:
+        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True)
+        raise
+    finally:
+        for b in bars.values():
+            b.close()
+    return _write(ws, result, kps, cfg, fitter)
+
+
+def _write(ws, r, kps, cfg, fitter, diverged: bool = False) -> dict[str, Any]:
+    ws.fit_dir.mkdir(parents=True, exist_ok=True)
+    seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
+                       keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,
+                       frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam)
+    seq.save(ws.bodies_npz)
+    summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
+               "stages": {name: {"iterations": len(h) and h[-1]["iteration"] + 1, "final": h[-1] if h else {}}
+                          for name, h in r.history.items()},
+               "history": r.history}
+    write_json(ws.fit_summary, summary)
+    plot_losses(r.history, ws.fit_dir / "loss.png")
+    return {"scale": r.scale, "method": cfg.method, "frames": len(kps)}
+
+
+def plot_losses(history: dict[str, list[dict]], path, size=(640, 360)) -> None:
+    """Total energy per stage against iteration, log scale, drawn with OpenCV (no plotting deps)."""
+    import cv2
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    xs, ys = [], []
+    off = 0
+    for name, hist in history.items():
+        for e in hist:
+            xs.append(off + e["iteration"])
+            ys.append(np.log10(max(e["total"], 1e-9)))
+        off = (xs[-1] + 1) if xs else off
+    if len(xs) >= 2:
+        x0, x1, y0, y1 = min(xs), max(xs), min(ys), max(ys) + 1e-9
+        pts = np.array([[40 + (x - x0) / max(x1 - x0, 1) * (w - 60), h - 30 - (y - y0) / (y1 - y0) * (h - 60)]
+                        for x, y in zip(xs, ys)], np.int32)
+        cv2.polylines(img, [pts], False, (200, 60, 0), 2)
+        cv2.putText(img, f"log10 E: {y0:.2f} .. {y1:.2f}", (45, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
+        cv2.putText(img, " | ".join(history), (45, h - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1)
+    with atomic_path(path) as tmp:
+        cv2.imwrite(str(tmp), img)

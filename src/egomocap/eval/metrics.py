@@ -1,0 +1,102 @@
+"""Metrics: the paper's (PJE-P, PJE-U, smoothness) and 3D ones the synthetic truth allows.
+
+Units: pixels for PJE, millimetres for joint errors, mm/frame^2 for smoothness (joint
+acceleration in the metric world, i.e. after dividing the SfM world by the method's scale).
+All functions take numpy arrays with time first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def pje(pred_2d: np.ndarray, gt_2d: np.ndarray, visible: np.ndarray, frames: np.ndarray) -> float:
+    """Mean 2D joint error (px) over visible ground-truth joints of the selected frames.
+
+    pred_2d, gt_2d: [T, J, 2]; visible: [T, J] bool; frames: [T] bool.
+    """
+    m = visible & frames[:, None]
+    if not m.any():
+        return float("nan")
+    return float(np.linalg.norm(pred_2d - gt_2d, axis=-1)[m].mean())
+
+
+def smoothness(joints_world: np.ndarray) -> float:
+    """Mean joint acceleration magnitude |x_{t+1} - 2 x_t + x_{t-1}|, mm/frame^2 (input metres)."""
+    if len(joints_world) < 3:
+        return float("nan")
+    a = joints_world[2:] - 2 * joints_world[1:-1] + joints_world[:-2]
+    return float(1000 * np.linalg.norm(a, axis=-1).mean())
+
+
+def mpjpe(pred: np.ndarray, gt: np.ndarray, root: list[int] | None = None) -> float:
+    """Mean per-joint position error (mm) after aligning the mean of the ``root`` joints."""
+    if root is not None:
+        pred = pred - pred[:, root].mean(1, keepdims=True)
+        gt = gt - gt[:, root].mean(1, keepdims=True)
+    return float(1000 * np.linalg.norm(pred - gt, axis=-1).mean())
+
+
+def procrustes(x: np.ndarray, y: np.ndarray, scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity (s, R, t) minimising |s R x + t - y|^2 (Umeyama). x, y: [N, 3]."""
+    mx, my = x.mean(0), y.mean(0)
+    xc, yc = x - mx, y - my
+    U, D, Vt = np.linalg.svd(yc.T @ xc)
+    S = np.eye(3)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[2, 2] = -1
+    R = U @ S @ Vt
+    s = float((D * np.diag(S)).sum() / max((xc ** 2).sum(), 1e-12)) if scale else 1.0
+    return s, R, my - s * R @ mx
+
+
+def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
+    """MPJPE (mm) after a per-frame similarity (Procrustes) alignment."""
+    errs = []
+    for p, g in zip(pred, gt):
+        s, R, t = procrustes(p, g)
+        errs.append(np.linalg.norm(s * p @ R.T + t - g, axis=-1).mean())
+    return float(1000 * np.mean(errs))
+
+
+def align_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid (R, t) taking the method's metric world onto the truth, through the cameras.
+
+    R is the rotation mean of ``R_gt R_pred^T`` over frames (orientations pin it down even when
+    the wearer stands still and the camera centres nearly coincide); t aligns the centres' mean.
+    Rigid, not similarity: the method's own scale is part of what is measured.
+    Inputs [T, 4, 4] with the predicted translations already in metres (SfM / S).
+    """
+    M = np.einsum("tij,tkj->ik", world_from_cam_gt[:, :3, :3], world_from_cam_pred[:, :3, :3])
+    U, _, Vt = np.linalg.svd(M)
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
+    R = U @ D @ Vt
+    t = (world_from_cam_gt[:, :3, 3] - world_from_cam_pred[:, :3, 3] @ R.T).mean(0)
+    return R, t
+
+
+def w_mpjpe(joints_pred_world: np.ndarray, joints_gt_world: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
+    """World-frame joint error (mm) after the camera alignment (R, t)."""
+    aligned = joints_pred_world @ R.T + t
+    return float(1000 * np.linalg.norm(aligned - joints_gt_world, axis=-1).mean())
+
+
+def scale_error(S: float, S_true: float) -> float:
+    return float(abs(S / S_true - 1))
+
+
+def foot_skating(feet_world: np.ndarray, contact_height: float = 0.05) -> float:
+    """Mean horizontal foot speed (mm/frame) while a foot is within ``contact_height`` of z = 0.
+
+    feet_world: [T, F, 3] foot joints in a gravity-aligned world whose ground is z = 0.
+    """
+    if len(feet_world) < 2:
+        return float("nan")
+    v = np.linalg.norm(feet_world[1:, :, :2] - feet_world[:-1, :, :2], axis=-1)
+    down = (feet_world[1:, :, 2] < contact_height) & (feet_world[:-1, :, 2] < contact_height)
+    return float(1000 * v[down].mean()) if down.any() else 0.0
+
+
+def ground_penetration(points_world: np.ndarray) -> float:
+    """Mean depth (mm) below the ground z = 0 over all points (0 when nothing penetrates)."""
+    return float(1000 * np.clip(-points_world[..., 2], 0, None).mean())

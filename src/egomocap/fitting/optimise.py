@@ -1,0 +1,259 @@
+"""The multi-stage optimisation of the paper (Sec. 3.5), all frames together, batched.
+
+    E = sum_t E_M^t + lambda_C E_C + lambda_T E_T,   E_M = E_J + l_b E_b + l_t E_t
+
+Variables: per-frame camera-frame body pose, orientation and translation (metric, the paper's
+gamma); the shape (per frame in the data stage, then the median of those, shared); the scale
+S (scene units per metre, optimised as log S); and a per-frame correction of world_from_cam.
+Stages are :class:`~egomocap.config.FitStage` objects; ``method`` picks the paper's ablation rows.
+
+World coordinates: ``X_world_sfm = world_from_cam (S X_cam)``; the metric world is the SfM world
+divided by S, which is where contact and acceleration are measured.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import roma
+import torch
+
+from ..body import joint_sets
+from ..config import FitConfig, FitStage
+from ..errors import EgomocapError
+from ..types import CameraTrack, Keypoints2D, SceneMesh
+from .init import initial_params
+from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Temporal
+
+log = logging.getLogger(__name__)
+
+METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
+           "full": ("data", "contact", "temporal")}
+
+# Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
+# not say how far they may move): 0.5 degree and 2 cm of standard deviation.
+CAM_SIGMA_ROT = math.radians(0.5)
+CAM_SIGMA_T = 0.02
+# Torso joints lead the first part of the data stage (SMPLify-X's annealing of per-joint weights):
+# limbs start at this weight and reach 1 after ANNEAL_FRACTION of the iterations.
+LIMB_WEIGHT_START = 0.1
+ANNEAL_FRACTION = 0.3
+TORSO = {"left_shoulder", "right_shoulder", "left_hip", "right_hip", "LShoulder", "RShoulder", "LHip",
+         "RHip", "Neck", "MidHip"}
+
+
+class FitDivergedError(EgomocapError):
+    pass
+
+
+@dataclass
+class FitResult:
+    params: dict[str, np.ndarray]
+    scale: float
+    world_from_cam: np.ndarray  # [T, 4, 4] corrected cameras (SfM units)
+    keypoints_world: np.ndarray  # [T, K, 3] metric world
+    keypoints_cam: np.ndarray
+    joints_world: np.ndarray
+    joints_cam: np.ndarray
+    history: dict[str, list[dict[str, float]]] = field(default_factory=dict)
+    wall_s: dict[str, float] = field(default_factory=dict)
+
+
+def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: float = 1.6) -> float:
+    """S0 = the cameras' height above the SfM ground divided by a wearer's eye height."""
+    z = cameras.world_from_cam[:, 2, 3]
+    ground = scene.ground if scene is not None and scene.ground is not None else None
+    if ground is not None:
+        n, d = ground[:3], ground[3]
+        h = np.median(cameras.world_from_cam[:, :3, 3] @ n + d)
+    elif scene is not None and len(scene.vertices):
+        h = np.median(z) - np.quantile(scene.vertices[:, 2], 0.1)
+    else:
+        return 1.0
+    return float(max(abs(h), 1e-6) / eye_height_m)
+
+
+class Fitter:
+    def __init__(self, body, keypoints: Keypoints2D, cameras: CameraTrack, scene: SceneMesh | None,
+                 cfg: FitConfig):
+        if len(keypoints) != len(cameras):
+            raise EgomocapError(f"keypoints have {len(keypoints)} frames but cameras {len(cameras)}")
+        self.body, self.cfg, self.scene = body, cfg, scene
+        self.joint_set = keypoints.joint_set
+        dt = body.dtype
+        self.T = len(keypoints)
+        self.obs = torch.as_tensor(keypoints.xyc, dtype=dt)
+        self.K = torch.as_tensor(cameras.K, dtype=dt)
+        w = torch.as_tensor(cameras.world_from_cam, dtype=dt)
+        self.R_wc0, self.t_wc0 = w[:, :3, :3], w[:, :3, 3]
+        names = joint_sets.names(self.joint_set)
+        self.base_k = torch.tensor(joint_sets.joint_weights(self.joint_set), dtype=dt)
+        self.torso = torch.tensor([n in TORSO for n in names])
+        init = initial_params(body, keypoints.xyc, self.joint_set, cameras.K,
+                              np.transpose(cameras.world_from_cam[:, :3, :3], (0, 2, 1)))
+        T, P = self.T, body.num_pose_joints
+        self.v = {
+            "global_orient": torch.tensor(init["global_orient"], dtype=dt),
+            "transl": torch.tensor(init["transl"], dtype=dt),
+            "body_pose": torch.zeros(T, P, 3, dtype=dt),
+            "shape": torch.zeros(T, body.shape_dim, dtype=dt),
+            # S is solved only with the contact term; without it (em, em+et) the body enters the
+            # SfM world with S = 1, as the paper's baseline does
+            "log_scale": torch.tensor(math.log(initial_scale(cameras, scene))
+                                      if scene is not None and "contact" in METHODS[cfg.method] else 0.0, dtype=dt),
+            "cam_rot": torch.zeros(T, 3, dtype=dt),
+            "cam_t": torch.zeros(T, 3, dtype=dt),
+        }
+        self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone())
+        self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body)
+        self.contact = Contact(scene, cfg.sigma_contact) if scene is not None and len(scene.faces) else None
+        self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
+        self.history: dict[str, list[dict[str, float]]] = {}
+        self.wall: dict[str, float] = {}
+
+    # -- forward ----------------------------------------------------------------------------
+    def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
+        R = self.R_wc0 @ roma.rotvec_to_rotmat(self.v["cam_rot"])
+        return R, self.t_wc0 + self.v["cam_t"]
+
+    def state(self) -> FitState:
+        from ..body.base import BodyParams
+
+        v = self.v
+        out = self.body(BodyParams(v["global_orient"], v["transl"], v["body_pose"], v["shape"]), self.joint_set)
+        S = v["log_scale"].exp()
+        R, t = self.cameras()
+        to_world = lambda x: torch.einsum("tij,tnj->tni", R, x) + (t / S)[:, None]  # noqa: E731
+        self._joints_cam = out.joints
+        return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
+                        contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
+                        scale=S)
+
+    def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
+        s = self.state()
+        terms = {"reprojection": (1.0, self.reproj), "shape": (self.cfg.w_shape, self.shape_prior),
+                 "pose": (self.cfg.w_pose, self.pose_prior)}
+        if stage.w_contact > 0 and self.contact is not None:
+            terms["contact"] = (stage.w_contact, self.contact)
+        if stage.w_temporal > 0:
+            terms["temporal"] = (stage.w_temporal, self.temporal)
+        total = 0.0
+        logs = {}
+        for name, (w, term) in terms.items():
+            e, _ = term(s)
+            total = total + w * e
+            logs[name] = float(e.detach())
+        if stage.optimise_cameras:
+            cam = (self.v["cam_rot"] / CAM_SIGMA_ROT).square().sum() + \
+                  (self.v["cam_t"] / s.scale / CAM_SIGMA_T).square().sum()
+            total = total + cam
+            logs["camera"] = float(cam.detach())
+        return total, logs
+
+    # -- the schedule -----------------------------------------------------------------------
+    def stages(self) -> list[FitStage]:
+        wanted = METHODS[self.cfg.method]
+        return [s for s in self.cfg.stages if s.name in wanted]
+
+    def run(self, progress=None) -> FitResult:
+        for stage in self.stages():
+            if stage.name != "data" and self.v["shape"].shape[0] > 1:
+                # the paper: one consistent shape, the median of the per-frame shapes
+                self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
+            self.run_stage(stage, progress)
+        return self.result()
+
+    def branch(self, method: str, cameras: CameraTrack) -> "Fitter":
+        """A copy that continues from the current state with another method's later stages.
+
+        The four methods share their first stage, so a benchmark runs it once and branches.
+        """
+        import copy
+
+        other = copy.copy(self)
+        other.cfg = copy.deepcopy(self.cfg)
+        other.cfg.method = method
+        other.v = {k: t.detach().clone() for k, t in self.v.items()}
+        if "contact" in METHODS[method] and self.scene is not None:
+            other.v["log_scale"] = torch.tensor(math.log(initial_scale(cameras, self.scene)), dtype=self.body.dtype)
+        other.history = {k: list(v) for k, v in self.history.items()}
+        other.wall = dict(self.wall)
+        return other
+
+    def run_remaining(self, progress=None) -> FitResult:
+        for stage in self.stages():
+            if stage.name in self.history:
+                continue
+            if self.v["shape"].shape[0] > 1:
+                self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
+            self.run_stage(stage, progress)
+        return self.result()
+
+    def trainable(self, stage: FitStage) -> list[str]:
+        names = ["global_orient", "transl", "body_pose", "shape"]
+        if stage.optimise_scale and self.contact is not None and self.cfg.method in ("em+ec", "full"):
+            names.append("log_scale")
+        if stage.optimise_cameras:
+            names += ["cam_rot", "cam_t"]
+        return names
+
+    def run_stage(self, stage: FitStage, progress=None) -> None:
+        t0 = time.perf_counter()
+        names = self.trainable(stage)
+        for k, t in self.v.items():
+            self.v[k] = t.detach().requires_grad_(k in names)
+        opt = torch.optim.Adam([self.v[k] for k in names], lr=stage.lr)
+        hist = self.history.setdefault(stage.name, [])
+        good = {k: t.detach().clone() for k, t in self.v.items()}
+        first = None
+        for it in range(stage.iterations):
+            if stage.name == "data":
+                a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
+                limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
+                self.reproj.k = self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k)
+            else:
+                self.reproj.k = self.base_k
+            opt.zero_grad()
+            total, logs = self.energy(stage)
+            val = float(total.detach())
+            if first is None:
+                first = val
+            if not math.isfinite(val) or val > 1e4 * max(first, 1.0):
+                bad = [k for k, x in logs.items() if not math.isfinite(x)] or ["total"]
+                for k, t in good.items():
+                    self.v[k] = t
+                raise FitDivergedError(f"fit diverged in stage '{stage.name}' at iteration {it}: "
+                                       f"term {bad[0]} = {logs.get(bad[0], val)}")
+            total.backward()
+            opt.step()
+            if it % 10 == 0 or it == stage.iterations - 1:
+                good = {k: t.detach().clone() for k, t in self.v.items()}
+                logs = {"iteration": it, "total": val, **logs,
+                        "scale": float(self.v["log_scale"].exp())}
+                hist.append(logs)
+                if progress is not None:
+                    progress(stage.name, it, logs)
+        self.wall[stage.name] = time.perf_counter() - t0
+
+    def result(self) -> FitResult:
+        with torch.no_grad():
+            s = self.state()
+            R, t = self.cameras()
+            S = float(s.scale)
+            joints_cam = self._joints_cam
+            joints_world = torch.einsum("tij,tnj->tni", R, joints_cam) + (t / S)[:, None]
+            w = torch.eye(4, dtype=R.dtype).repeat(self.T, 1, 1)
+            w[:, :3, :3], w[:, :3, 3] = R, t
+        shape = self.v["shape"].detach()
+        return FitResult(
+            params={"global_orient": self.v["global_orient"].detach().numpy(),
+                    "transl": self.v["transl"].detach().numpy(),
+                    "body_pose": self.v["body_pose"].detach().numpy(),
+                    "shape": shape.expand(self.T, -1).numpy()},
+            scale=S, world_from_cam=w.numpy(), keypoints_world=s.keypoints_world.numpy(),
+            keypoints_cam=s.keypoints_cam.numpy(), joints_world=joints_world.numpy(),
+            joints_cam=joints_cam.numpy(), history=self.history, wall_s=self.wall)

@@ -1,0 +1,144 @@
+"""Energy terms of the paper (Sec. 3.1-3.4), one small object each.
+
+Every term is called with a :class:`FitState` view of the current bodies and returns the scalar
+energy and its per-frame breakdown ``[T]``, so the optimiser can log, ablate and debug terms by
+name. Units: pixels for reprojection, metres for contact and acceleration (the metric world, i.e.
+the SfM world divided by the scale S).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+def geman_mcclure(e2: torch.Tensor, sigma: float) -> torch.Tensor:
+    """rho(e) = e^2 / (sigma^2 + e^2), given the squared residual e^2 (the paper's robust kernel)."""
+    return e2 / (sigma ** 2 + e2)
+
+
+def project(points_cam: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+    """Pinhole projection [..., 3] -> [..., 2] in the internal pixel convention.
+
+    Depth is clamped at 1 cm: a point behind the camera would otherwise flip through the image
+    and give the optimiser a gradient pointing the wrong way.
+    """
+    z = points_cam[..., 2:3].clamp(min=0.01)
+    xy = points_cam[..., :2] / z
+    return xy * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
+
+
+@dataclass
+class FitState:
+    """What the terms see at one iteration (all leading axis T)."""
+
+    keypoints_cam: torch.Tensor  # [T, K, 3] metric, camera frame
+    keypoints_world: torch.Tensor  # [T, K, 3] metric world
+    contact_world: torch.Tensor  # [T, C, 3] metric world
+    shape: torch.Tensor  # [T or 1, S]
+    body_pose: torch.Tensor  # [T, P, 3]
+    scale: torch.Tensor  # scalar S
+
+
+class Reprojection:
+    """E_J = sum_i k_i w_i rho_J(|Pi_K(X_i) - x_i|): confidence-weighted Geman-McClure (px)."""
+
+    name = "reprojection"
+
+    def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma_px: float, joint_weights: torch.Tensor):
+        self.xy = observed[..., :2]
+        self.conf = observed[..., 2]
+        self.K = K
+        self.sigma = sigma_px
+        self.k = joint_weights  # [K], annealed by the optimiser
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        e2 = (project(s.keypoints_cam, self.K) - self.xy).square().sum(-1)
+        per_frame = (self.k * self.conf * geman_mcclure(e2, self.sigma)).sum(-1)
+        return per_frame.sum(), per_frame
+
+
+class ShapePrior:
+    name = "shape"
+
+    def __init__(self, body):
+        self.body = body
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        e = self.body.shape_prior(s.shape)
+        per_frame = e.expand(s.body_pose.shape[0]) if e.shape[0] == 1 else e
+        return per_frame.sum(), per_frame
+
+
+class PosePrior:
+    name = "pose"
+
+    def __init__(self, body):
+        self.body = body
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        e = self.body.pose_prior(s.body_pose)
+        return e.sum(), e
+
+
+class Contact:
+    """E_C = sum_t sum_v rho_C(dist(v, scene)) over contact vertices, in metres.
+
+    ``min over the scene`` is a KD-tree query (scipy) over points sampled densely on the mesh
+    surface, with their face normals; the residual is the point-to-plane distance to the
+    nearest sample, exact on planar patches and differentiable in the body point. (The paper's
+    KD-tree over the scene *vertices* fails on coarse meshes such as a ground plane of large
+    triangles, whose vertices are metres apart.)
+    """
+
+    name = "contact"
+
+    def __init__(self, scene, sigma_m: float, samples: int = 200_000, seed: int = 0):
+        import trimesh
+        from scipy.spatial import cKDTree
+
+        mesh = trimesh.Trimesh(scene.vertices, scene.faces, process=False)
+        pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+        self.points = torch.as_tensor(np.concatenate([pts, scene.vertices]))
+        self.normals = torch.as_tensor(np.concatenate([mesh.face_normals[face], mesh.vertex_normals]))
+        self.tree = cKDTree(self.points.numpy())
+        self.sigma = sigma_m
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        T, C, _ = s.contact_world.shape
+        pts_sfm = (s.contact_world * s.scale).reshape(-1, 3)  # the scene lives in SfM units
+        _, idx = self.tree.query(pts_sfm.detach().double().cpu().numpy())
+        idx = torch.as_tensor(idx)
+        c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
+        d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
+        per_frame = geman_mcclure(d.square(), self.sigma).reshape(T, C).sum(-1)
+        return per_frame.sum(), per_frame
+
+
+class Temporal:
+    """E_T = sum_t sum_v (1 - w_v) rho_T(|a_v,t|): zero-acceleration prior on world keypoints.
+
+    Acts where the 2D evidence is weak: ``w`` is the detection confidence of each keypoint (for
+    a keypoint, the nearest keypoint is itself), in metres per frame^2 of the metric world.
+    """
+
+    name = "temporal"
+
+    def __init__(self, conf: torch.Tensor, sigma_m: float, floor: float = 0.0):
+        # weight of the acceleration at t: (1 - w) averaged over the three frames it spans
+        w = 1.0 - conf
+        self.w = (w[:-2] + w[1:-1] + w[2:]) / 3.0 + floor
+        self.sigma = sigma_m
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        x = s.keypoints_world
+        T = x.shape[0]
+        if T < 3:
+            z = x.sum() * 0
+            return z, torch.zeros(T, dtype=x.dtype)
+        acc2 = (x[2:] - 2 * x[1:-1] + x[:-2]).square().sum(-1)
+        per = (self.w * geman_mcclure(acc2, self.sigma)).sum(-1)
+        per_frame = torch.cat([per.new_zeros(1), per, per.new_zeros(1)])
+        return per.sum(), per_frame

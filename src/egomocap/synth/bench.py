@@ -1,0 +1,105 @@
+"""The synthetic benchmark: the paper's four methods on a fixed, seeded suite (``egomocap bench``).
+
+The suite covers the four interactions at close and far range; every sequence has its own
+seeded unknown scene scale between 0.3 and 4. All four methods share the data stage (it is the
+same computation), which runs once per sequence.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import write_json, write_text
+from ..config import FitConfig
+from ..eval.evaluate import evaluate
+from .sequence import SynthSpec, make_sequence
+
+METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
+               ("full", "E_M + E_C + E_T (full)")]
+PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
+         "full": (66.03, 24.03, 1.82)}
+COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
+           "foot_skating", "ground_penetration"]
+
+
+def suite(quick: bool = False) -> list[SynthSpec]:
+    rng = np.random.default_rng(2024)
+    if quick:
+        specs = [("greeting", 1.2), ("touring", 2.0)]
+        frames = 20
+    else:
+        specs = [(i, d) for i in ("greeting", "touring", "jogging", "throw_catch") for d in (1.0, 3.0)]
+        frames = 30
+    out = []
+    for k, (inter, d) in enumerate(specs):
+        scale = float(np.exp(rng.uniform(np.log(0.3), np.log(4.0))))
+        out.append(SynthSpec(interaction=inter, distance=d, frames=frames, scene_scale=scale, seed=100 + k))
+    return out
+
+
+def quick_config(cfg: FitConfig) -> FitConfig:
+    for s in cfg.stages:
+        s.iterations = max(20, s.iterations // 3)
+    return cfg
+
+
+def run_bench(out_dir: Path, quick: bool = False, log=print) -> dict:
+    import torch
+
+    from ..body.anny_body import AnnyBody
+    from ..fitting.optimise import Fitter
+
+    out_dir = Path(out_dir)
+    body = AnnyBody(torch.float32)
+    per_method: dict[str, list[dict]] = {m: [] for m, _ in METHOD_ROWS}
+    t0 = time.perf_counter()
+    for spec in suite(quick):
+        seq = make_sequence(spec, body)
+        cfg = FitConfig(method="em")
+        if quick:
+            quick_config(cfg)
+        base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+        base.run_stage(base.stages()[0])
+        for method, _ in METHOD_ROWS:
+            f = base.branch(method, seq.cameras)
+            r = f.run_remaining()
+            m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
+                          "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
+            m["sequence"] = f"{spec.interaction}@{spec.distance}m"
+            m["scale"] = r.scale
+            per_method[method].append(m)
+        log(f"{spec.interaction:12s} d={spec.distance:.1f} m  S_true={spec.scene_scale:.3f}  "
+            + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
+                        for meth, _ in METHOD_ROWS))
+    rows = []
+    for method, label in METHOD_ROWS:
+        ms = per_method[method]
+        row = {"method": method, "label": label}
+        for c in COLUMNS:
+            vals = [m[c] for m in ms if np.isfinite(m[c])]
+            row[c] = float(np.mean(vals)) if vals else float("nan")
+        rows.append(row)
+    result = {"suite": [asdict(s) for s in suite(quick)], "rows": rows, "per_sequence": per_method,
+              "wall_s": time.perf_counter() - t0, "quick": quick}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_json(out_dir / "bench.json", result)
+    md = table_markdown(rows)
+    write_text(out_dir / "bench.md", md)
+    return result
+
+
+def table_markdown(rows: list[dict]) -> str:
+    head = ("| method | PJE-P px | PJE-U px | smooth mm/f² | MPJPE mm | PA-MPJPE mm | W-MPJPE mm | "
+            "scale err | skate mm/f | penetr. mm | paper PJE-P / PJE-U / smooth |")
+    lines = [head, "|" + "---|" * 11]
+    for r in rows:
+        p = PAPER[r["method"]]
+        lines.append(f"| {r['label']} | {r['PJE-P']:.1f} | {r['PJE-U']:.1f} | {r['smoothness']:.1f} | "
+                     f"{r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['W-MPJPE']:.0f} | {r['scale_error']:.3f} | "
+                     f"{r['foot_skating']:.1f} | {r['ground_penetration']:.1f} | {p[0]} / {p[1]} / {p[2]} |")
+    return "\n".join(lines) + "\n"

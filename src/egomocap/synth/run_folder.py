@@ -1,0 +1,25 @@
+"""Write a synthetic sequence as a run folder, so ``egomocap fit`` and ``eval`` work on it."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from pathlib import Path
+
+from ..workspace import Workspace
+from .sequence import Sequence, SynthSpec, make_sequence
+
+
+def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None) -> tuple[Workspace, Sequence]:
+    import torch
+
+    from ..body.anny_body import AnnyBody
+
+    ws = Workspace(out)
+    body = body or AnnyBody(torch.float32)
+    seq = make_sequence(spec, body)
+    seq.keypoints.save(ws.keypoints_npz)
+    seq.cameras.save(ws.cameras_npz)
+    seq.scene.save(ws.scene_npz)
+    seq.save_gt(ws.root / "gt.npz")
+    ws.set_config({}, {"synthetic": asdict(spec)})
+    return ws, seq

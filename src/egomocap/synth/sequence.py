@@ -1,0 +1,161 @@
+"""Synthetic egocentric sequences with full 3D ground truth, at the keypoint level.
+
+A sequence is built in a metric, gravity-aligned world (+Z up, ground z = 0), then handed to the
+method as SfM would: cameras with SfM-like noise, in a frame that is rotated about the vertical,
+shifted, and **scaled by an unknown factor** ``scene_scale`` (SfM units per metre), with the
+scene mesh in that same frame. The truth (``gt.npz``) stays metric.
+
+Keypoints are the true projections with pixel noise, dropouts, outliers and truncation: a joint
+outside the image has confidence 0, like a detector's missing joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import roma
+import torch
+
+from ..atomic import write_npz
+from ..body.base import BodyParams
+from ..keypoints.truncation import inside_image, partial_frames
+from ..types import CameraTrack, Keypoints2D, SceneMesh
+from .motion import make_motion
+
+
+@dataclass
+class SynthSpec:
+    interaction: str = "greeting"
+    distance: float = 2.0
+    frames: int = 40
+    fps: float = 10.0
+    scene_scale: float = 0.5
+    seed: int = 0
+    image_size: tuple[int, int] = (640, 360)
+    focal: float = 420.0  # px: about 75 degrees of horizontal field of view, a head-mounted camera
+    joint_set: str = "body25"
+    pixel_noise: float = 2.0  # px, at confidence 1
+    dropout: float = 0.05
+    outliers: float = 0.03
+    cam_rot_noise_deg: float = 0.3
+    cam_t_noise_m: float = 0.015
+
+
+@dataclass
+class Sequence:
+    spec: SynthSpec
+    keypoints: Keypoints2D
+    cameras: CameraTrack  # noisy, SfM frame
+    scene: SceneMesh  # SfM frame
+    gt: dict[str, np.ndarray]
+
+    def save_gt(self, path: str | Path) -> None:
+        write_npz(path, **self.gt, spec=np.array(repr(asdict(self.spec))))
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+    """world_from_cam (OpenCV axes: x right, y down, z forward) looking from eye to target."""
+    f = target - eye
+    f = f / np.linalg.norm(f)
+    # head turn: rotate the gaze about the vertical, then tilt it
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    f = np.array([cy * f[0] - sy * f[1], sy * f[0] + cy * f[1], f[2]])
+    f[2] += pitch
+    f /= np.linalg.norm(f)
+    x = np.cross(f, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(f, x)
+    m = np.eye(4)
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, f, eye
+    return m
+
+
+def ground_mesh(half: float = 25.0, step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """A flat square grid at z = 0: [N, 3] vertices and [F, 3] faces."""
+    g = np.arange(-half, half + 1e-9, step)
+    n = len(g)
+    xx, yy = np.meshgrid(g, g, indexing="ij")
+    v = np.stack([xx.ravel(), yy.ravel(), np.zeros(n * n)], 1)
+    i = np.arange(n - 1)
+    a = (i[:, None] * n + i[None, :]).ravel()
+    faces = np.concatenate([np.stack([a, a + n, a + 1], 1), np.stack([a + 1, a + n, a + n + 1], 1)])
+    return v, faces
+
+
+def make_sequence(spec: SynthSpec, body) -> Sequence:
+    rng = np.random.default_rng(spec.seed)
+    T = spec.frames
+    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng)
+    dt = body.dtype
+    pose = torch.as_tensor(m.body_pose, dtype=dt)
+    shape = torch.as_tensor(rng.normal(0, 0.5, (1, body.shape_dim)), dtype=dt)
+    R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
+                     for h in m.heading])
+    zero = torch.zeros(T, 3, dtype=dt)
+    with torch.no_grad():
+        local = body(BodyParams(zero, zero, pose, shape), spec.joint_set)
+    # stand on the ground: the lowest contact vertex (a sole) touches z = 0 in every frame
+    contact_w = np.einsum("tij,tnj->tni", R_wb, local.contact.double().numpy())
+    root = np.concatenate([m.root_xy, -contact_w[..., 2].min(1, keepdims=True)], 1)
+    orient = roma.rotmat_to_rotvec(torch.as_tensor(R_wb)).numpy()
+    params_world = BodyParams(torch.as_tensor(orient, dtype=dt), torch.as_tensor(root, dtype=dt), pose,
+                              shape)
+    with torch.no_grad():
+        world = body(params_world, spec.joint_set, full_mesh=True)
+    kp_w = world.keypoints.double().numpy()
+    joints_w = world.joints.double().numpy()
+    pelvis = joints_w[:, 0]
+    w_from_c = np.stack([look_at(m.eye[t], pelvis[t] + [0, 0, 0.15], m.look_yaw_offset[t], m.look_pitch[t])
+                         for t in range(T)])
+    c_from_w = np.linalg.inv(w_from_c)
+    K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])
+    kp_c = np.einsum("tij,tnj->tni", c_from_w[:, :3, :3], kp_w) + c_from_w[:, None, :3, 3]
+    uv = kp_c[..., :2] / np.clip(kp_c[..., 2:3], 1e-3, None) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
+
+    # detections: confidence, noise growing as confidence falls, dropouts, outliers
+    J = kp_w.shape[1]
+    conf = rng.uniform(0.55, 1.0, (T, J))
+    noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * (1 + 3 * (1 - conf)))[..., None]
+    xy = uv + noise
+    drop = rng.random((T, J)) < spec.dropout
+    out = rng.random((T, J)) < spec.outliers
+    xy[out] += rng.uniform(40, 120, (out.sum(), 1)) * rng.normal(0, 1, (out.sum(), 2))
+    conf[out] = rng.uniform(0.3, 0.6, out.sum())
+    conf[drop | ~in_view] = 0.0
+    xy[conf == 0] = 0.0
+    xyc = np.concatenate([xy, conf[..., None]], -1)
+    true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
+    partial = partial_frames(true_xyc, spec.joint_set, spec.image_size)
+    kps = Keypoints2D(xyc=xyc, joint_set=spec.joint_set, frame_indices=np.arange(T),
+                      image_size=spec.image_size, partial=partial)
+
+    # SfM's view of the world: noisy cameras, rotated about +Z, shifted and scaled by s
+    s = spec.scene_scale
+    yaw = rng.uniform(-np.pi, np.pi)
+    R_a = roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, yaw])).double().numpy()
+    o = rng.normal(0, 3.0, 3)
+    sfm_from_world = lambda x: s * (x @ R_a.T + o)  # noqa: E731
+    noisy = w_from_c.copy()
+    for t in range(T):
+        dR = roma.rotvec_to_rotmat(torch.as_tensor(rng.normal(0, np.radians(spec.cam_rot_noise_deg), 3))).numpy()
+        noisy[t, :3, :3] = noisy[t, :3, :3] @ dR
+        noisy[t, :3, 3] += rng.normal(0, spec.cam_t_noise_m, 3)
+    sfm_cams = noisy.copy()
+    sfm_cams[:, :3, :3] = R_a @ noisy[:, :3, :3]
+    sfm_cams[:, :3, 3] = sfm_from_world(noisy[:, :3, 3])
+    cams = CameraTrack(world_from_cam=sfm_cams, K=K, registered=np.ones(T, bool), frame_indices=np.arange(T),
+                       image_size=spec.image_size)
+    gv, gf = ground_mesh()
+    gv = gv + [pelvis[:, 0].mean(), pelvis[:, 1].mean(), 0]
+    scene = SceneMesh(vertices=sfm_from_world(gv), faces=gf, ground=np.array([0, 0, 1.0, -s * o[2]]))
+
+    gt = {"keypoints_world": kp_w, "keypoints_cam": kp_c, "keypoints_2d": true_xyc, "joints_world": joints_w,
+          "joints_cam": np.einsum("tij,tnj->tni", c_from_w[:, :3, :3], joints_w) + c_from_w[:, None, :3, 3],
+          "vertices_world": world.vertices.float().numpy(), "world_from_cam": w_from_c, "K": K,
+          "scene_scale": np.array(s), "sfm_from_world_R": R_a, "sfm_from_world_t": o,
+          "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
+          "shape": shape.double().numpy(), "partial": partial, "joint_set": np.array(spec.joint_set)}
+    return Sequence(spec, kps, cams, scene, gt)
