@@ -233,7 +233,7 @@ class Fitter:
             if it % 10 == 0 or it == stage.iterations - 1:
                 good = {k: t.detach().clone() for k, t in self.v.items()}
                 logs = {"iteration": it, "total": val, **logs,
-                        "scale": float(self.v["log_scale"].exp())}
+                        "scale": float(self.v["log_scale"].detach().exp())}
                 hist.append(logs)
                 if progress is not None:
                     progress(stage.name, it, logs)

@@ -1,0 +1,67 @@
+"""Each metric on hand-made cases with known values."""
+import numpy as np
+import pytest
+
+from egomocap.eval import metrics
+
+
+def test_pje_on_selected_frames():
+    gt = np.zeros((2, 2, 2))
+    pred = gt.copy()
+    pred[0, :, 0] = 3.0  # frame 0: every joint 3 px off
+    pred[1, 0] = [3.0, 4.0]  # frame 1: joint 0 5 px off, joint 1 exact
+    vis = np.ones((2, 2), bool)
+    assert metrics.pje(pred, gt, vis, np.array([True, False])) == pytest.approx(3.0)
+    assert metrics.pje(pred, gt, vis, np.array([False, True])) == pytest.approx(2.5)
+    vis[1, 1] = False  # an invisible joint does not count
+    assert metrics.pje(pred, gt, vis, np.array([False, True])) == pytest.approx(5.0)
+    assert np.isnan(metrics.pje(pred, gt, vis, np.array([False, False])))
+
+
+def test_smoothness_constant_velocity_is_zero_and_parabola_known():
+    t = np.arange(10, dtype=float)
+    lin = np.stack([t, 2 * t, 0 * t], -1)[:, None]
+    assert metrics.smoothness(lin) == pytest.approx(0.0)
+    par = np.stack([0.5 * 0.01 * t ** 2, 0 * t, 0 * t], -1)[:, None]  # a = 0.01 m/frame^2
+    assert metrics.smoothness(par) == pytest.approx(10.0)
+
+
+def test_mpjpe_and_pa_mpjpe():
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(3, 17, 3))
+    assert metrics.mpjpe(gt + [1.0, 0, 0], gt, root=[0, 1]) == pytest.approx(0.0, abs=1e-9)
+    assert metrics.mpjpe(gt + [0.01, 0, 0], gt) == pytest.approx(10.0)
+    # a similarity-transformed copy has zero PA-MPJPE
+    R = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1.0]])
+    assert metrics.pa_mpjpe(2.0 * gt @ R.T + 5.0, gt) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_camera_alignment_and_w_mpjpe():
+    rng = np.random.default_rng(1)
+    T = 6
+    gt = np.tile(np.eye(4), (T, 1, 1))
+    gt[:, :3, 3] = 0.01 * rng.normal(size=(T, 3))  # a wearer standing still: centres nearly equal
+    ang = 0.7
+    R = np.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1]])
+    t = np.array([1.0, -2.0, 0.5])
+    pred = gt.copy()  # pred world = R^T (gt world - t)
+    pred[:, :3, :3] = R.T @ gt[:, :3, :3]
+    pred[:, :3, 3] = (gt[:, :3, 3] - t) @ R
+    Ra, ta = metrics.align_through_cameras(pred, gt)
+    np.testing.assert_allclose(Ra, R, atol=1e-9)
+    np.testing.assert_allclose(ta, t, atol=1e-9)
+    joints_gt = rng.normal(size=(T, 5, 3))
+    joints_pred = (joints_gt - t) @ R
+    assert metrics.w_mpjpe(joints_pred, joints_gt, Ra, ta) == pytest.approx(0.0, abs=1e-6)
+    assert metrics.w_mpjpe(joints_pred + R.T @ [0, 0, 0.02], joints_gt, Ra, ta) == pytest.approx(20.0)
+
+
+def test_scale_skating_penetration():
+    assert metrics.scale_error(1.03, 1.0) == pytest.approx(0.03)
+    feet = np.zeros((3, 1, 3))
+    feet[:, 0, 0] = [0.0, 0.01, 0.02]  # sliding 10 mm per frame on the ground
+    assert metrics.foot_skating(feet) == pytest.approx(10.0)
+    feet[:, 0, 2] = 0.5  # in the air: not skating
+    assert metrics.foot_skating(feet) == 0.0
+    pts = np.array([[[0, 0, -0.01], [0, 0, 0.3]]])
+    assert metrics.ground_penetration(pts) == pytest.approx(5.0)
