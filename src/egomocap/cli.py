@@ -277,13 +277,11 @@ def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies
         raise InputError(f"{gt}: ground truth file not found")
     with np.load(gt) as z:
         truth = {k: z[k] for k in z.files}
-    cams_k = truth["K"]
     kcam = np.einsum("tji,tnj->tni", bodies.world_from_cam[:, :3, :3],
                      bodies.keypoints_world - bodies.world_from_cam[:, None, :3, 3] / bodies.scale)
     kp = Keypoints2D.load(run_dir / "keypoints.npz")
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": bodies.keypoints_world,
                   "world_from_cam": bodies.world_from_cam, "scale": bodies.scale}, truth, kp.image_size)
-    del cams_k
     write_json(run_dir / "eval.json", m)
     for k, v in m.items():
         typer.echo(f"{k:20s} {v:10.3f}")

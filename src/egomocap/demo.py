@@ -37,7 +37,7 @@ def run_demo(out: Path) -> dict:
     rows, results = [], {}
     for method, label in METHOD_ROWS:
         f = base.branch(method, seq.cameras)
-        r = f.run_remaining()
+        r = f.run()
         results[method] = r
         m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
                       "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, DEMO_SPEC.image_size)

@@ -19,7 +19,7 @@ import numpy as np
 
 from .atomic import atomic_path
 from .config import RunConfig
-from .errors import EgomocapError, NotBuiltError
+from .errors import EgomocapError
 from .io.video import iter_frames
 from .types import Frames
 from .workspace import STAGES, Workspace, file_fingerprint, fingerprint
@@ -76,12 +76,6 @@ def extract_frames(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, A
                     source=str(inputs.video))
     frames.save(ws.frames_npz)
     return {"frames": len(frames), "image_size": list(size), "fps": frames.fps}
-
-
-def _not_built(stage: str, issue: str) -> Callable[[Workspace, RunConfig, Inputs], dict[str, Any]]:
-    def run(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:
-        raise NotBuiltError(f"stage '{stage}' is not built yet ({issue})")
-    return run
 
 
 def _detect(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:

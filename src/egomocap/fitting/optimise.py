@@ -101,10 +101,7 @@ class Fitter:
             "transl": torch.tensor(init["transl"], dtype=dt),
             "body_pose": torch.zeros(T, P, 3, dtype=dt),
             "shape": torch.zeros(T, body.shape_dim, dtype=dt),
-            # S is solved only with the contact term; without it (em, em+et) the body enters the
-            # SfM world with S = 1, as the paper's baseline does
-            "log_scale": torch.tensor(math.log(initial_scale(cameras, scene))
-                                      if scene is not None and "contact" in METHODS[cfg.method] else 0.0, dtype=dt),
+            "log_scale": self._initial_log_scale(cfg.method, cameras),
             "cam_rot": torch.zeros(T, 3, dtype=dt),
             "cam_t": torch.zeros(T, 3, dtype=dt),
         }
@@ -159,8 +156,17 @@ class Fitter:
         wanted = METHODS[self.cfg.method]
         return [s for s in self.cfg.stages if s.name in wanted]
 
+    def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
+        # S is solved only with the contact term; without it (em, em+et) the body enters the
+        # SfM world with S = 1, as the paper's baseline does
+        S = initial_scale(cameras, self.scene) if self.scene is not None and "contact" in METHODS[method] else 1.0
+        return torch.tensor(math.log(S), dtype=self.body.dtype)
+
     def run(self, progress=None) -> FitResult:
+        """Run every stage of the method that has not run yet (all of them on a new Fitter)."""
         for stage in self.stages():
+            if stage.name in self.history:
+                continue
             if stage.name != "data" and self.v["shape"].shape[0] > 1:
                 # the paper: one consistent shape, the median of the per-frame shapes
                 self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
@@ -178,20 +184,10 @@ class Fitter:
         other.cfg = copy.deepcopy(self.cfg)
         other.cfg.method = method
         other.v = {k: t.detach().clone() for k, t in self.v.items()}
-        if "contact" in METHODS[method] and self.scene is not None:
-            other.v["log_scale"] = torch.tensor(math.log(initial_scale(cameras, self.scene)), dtype=self.body.dtype)
+        other.v["log_scale"] = other._initial_log_scale(method, cameras)
         other.history = {k: list(v) for k, v in self.history.items()}
         other.wall = dict(self.wall)
         return other
-
-    def run_remaining(self, progress=None) -> FitResult:
-        for stage in self.stages():
-            if stage.name in self.history:
-                continue
-            if self.v["shape"].shape[0] > 1:
-                self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
-            self.run_stage(stage, progress)
-        return self.result()
 
     def trainable(self, stage: FitStage) -> list[str]:
         names = ["global_orient", "transl", "body_pose", "shape"]

@@ -67,7 +67,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print) -> dict:
         base.run_stage(base.stages()[0])
         for method, _ in METHOD_ROWS:
             f = base.branch(method, seq.cameras)
-            r = f.run_remaining()
+            r = f.run()
             m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
                           "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
             m["sequence"] = f"{spec.interaction}@{spec.distance}m"
