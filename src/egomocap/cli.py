@@ -33,7 +33,7 @@ MaxSizeOpt = typer.Option(None, "--max-size", help="Cap the long side of frames,
 MaxFramesOpt = typer.Option(None, "--max-frames", help="Keep at most this many frames.")
 SourceFpsOpt = typer.Option(None, "--source-fps", help="Frame rate of an image folder (or override a video's).")
 ForceOpt = typer.Option([], "--force", help="Redo this stage (frames, detect, sfm, fit) and those after it; repeatable.")
-KeypointsOpt = typer.Option(None, "--keypoints", help="Use these keypoints instead of the detector: openpose:DIR (OpenPose JSON folder).")
+KeypointsOpt = typer.Option(None, "--keypoints", help="Use these keypoints instead of the detector: openpose:DIR (OpenPose JSON folder) or a keypoints .npz.")
 PersonOpt = typer.Option(None, "--person", help="Track id of the person to follow when several are in view.")
 DetectModeOpt = typer.Option(None, "--detect-mode", help="MediaPipe mode: video (tracking) or image (per frame).")
 ColmapOpt = typer.Option(None, "--colmap-model", help="Use this COLMAP sparse model folder instead of running SfM.")

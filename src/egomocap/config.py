@@ -38,6 +38,14 @@ class DetectConfig:
     """Track id to follow when several people are in view; None picks the partner automatically."""
     min_confidence: float = 0.3
     """Joints below this confidence are set to 0 (not observed)."""
+    max_people: int = 3
+    """People the scan looks for per frame (1 turns the scan off: one person assumed)."""
+    scan_every: int = 3
+    """Scan for people every this many frames (tracks are interpolated between scans); the scan
+    costs about five times Holistic's time per scanned frame (benchmarks/detect_speed.py)."""
+    openpose_skeleton: str = "auto"
+    """Skeleton of an OpenPose folder: ``auto`` (from the point count and geometry), ``body25``,
+    ``body25b`` or ``coco18``."""
 
 
 @dataclass

@@ -119,6 +119,7 @@ class Keypoints2D(NpzContainer):
     frame_indices: [T] int, original video frame of each row.
     image_size: (2,) int, (width, height).
     partial: [T] bool, frame labelled "partially visible" (see ``keypoints.truncation``).
+    face: [T, F, 3] optional face landmarks (MediaPipe's 468), recorded but not fitted.
     """
 
     kind: ClassVar[str] = "keypoints2d"
@@ -127,9 +128,14 @@ class Keypoints2D(NpzContainer):
     frame_indices: np.ndarray
     image_size: np.ndarray
     partial: np.ndarray | None = None
+    face: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xyc = np.asarray(self.xyc, dtype=np.float32)
+        if self.face is not None:
+            self.face = np.asarray(self.face, dtype=np.float32)
+            if self.face.ndim != 3 or len(self.face) != len(self.xyc):
+                raise ValueError(f"face must be [T, F, 3] with T = {len(self.xyc)}, got {list(self.face.shape)}")
         self.joint_set = str(self.joint_set)
         self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
         self.image_size = np.asarray(self.image_size, dtype=np.int64)

@@ -102,16 +102,45 @@ LOW_WEIGHT = {"left_eye_inner", "left_eye_outer", "right_eye_inner",
               "right_eye_outer", "mouth_left", "mouth_right"}
 
 
+# Hand points: 21 per hand against one posed wrist (the body model's fingers are not fitted), so
+# each counts little (0.05: the 21 points weigh about one body joint per hand; a guess the
+# synthetic benchmark has not measured yet, because it has no hand keypoints).
+# Together they still orient the hand.
+HAND_WEIGHT = 0.05
+
+
 def joint_weights(joint_set: str) -> list[float]:
-    return [0.2 if name in LOW_WEIGHT else 1.0 for name, _ in get(joint_set)]
+    return [0.2 if name in LOW_WEIGHT else HAND_WEIGHT if "_hand_" in name else 1.0
+            for name, _ in get(joint_set)]
+
+
+HANDS_SUFFIX = "+hands"
+
+
+def with_hands(joint_set: str) -> list[tuple[str, Recipe]]:
+    """A body set followed by the left and the right 21-point hand (``left_hand_f1_1`` ...)."""
+    out = list(JOINT_SETS[joint_set])
+    for side in ("left", "right"):
+        out += [(f"{side}_hand_{n}", r) for n, r in JOINT_SETS[f"hand21_{side}"]]
+    return out
 
 
 def get(joint_set: str) -> list[tuple[str, Recipe]]:
+    """The recipes of a joint set; ``NAME+hands`` appends both hands to body set NAME."""
     from ..errors import InputError
 
-    if joint_set not in JOINT_SETS:
-        raise InputError(f"unknown joint set '{joint_set}'; known: {', '.join(sorted(JOINT_SETS))}")
-    return JOINT_SETS[joint_set]
+    base = joint_set[: -len(HANDS_SUFFIX)] if joint_set.endswith(HANDS_SUFFIX) else joint_set
+    if base not in JOINT_SETS or base.startswith("hand21"):
+        if joint_set in JOINT_SETS:
+            return JOINT_SETS[joint_set]
+        raise InputError(f"unknown joint set '{joint_set}'; known: {', '.join(sorted(JOINT_SETS))}"
+                         f" (body sets also with '{HANDS_SUFFIX}')")
+    return with_hands(base) if base != joint_set else JOINT_SETS[base]
+
+
+def body_set(joint_set: str) -> str:
+    """The body part of a joint set name (``mediapipe33+hands`` -> ``mediapipe33``)."""
+    return joint_set[: -len(HANDS_SUFFIX)] if joint_set.endswith(HANDS_SUFFIX) else joint_set
 
 
 def names(joint_set: str) -> list[str]:

@@ -1,7 +1,246 @@
-"""The 'keypoints' stage of the pipeline."""
+"""The 'detect' stage: 2D keypoints of the partner in every kept frame.
 
-from ..errors import NotBuiltError
+Sources: the MediaPipe detector (default), a folder of OpenPose JSON (``openpose:DIR``), or a
+``keypoints.npz`` written by this package. Every source goes through the same cleaning
+(:func:`clean`) and is written as ``keypoints.npz``, ``keypoints.png`` (contact sheet),
+``keypoints_tracks.json`` (the people seen and which one was followed) and ``openpose/`` (one
+OpenPose JSON per frame, BODY_25 with hands, for SMPLify-X-style tools).
+
+Inputs are read and checked completely before anything is written, so a bad input leaves the
+run folder as it was.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..atomic import write_json
+from ..body import joint_sets
+from ..config import DetectConfig
+from ..errors import InputError
+from ..io import openpose
+from ..io.video import probe
+from ..types import Frames, Keypoints2D
+from .tracking import MIN_IOU, Track, box_of, build_tracks, choose_partner, iou
+from .truncation import inside_image, partial_frames
+
+log = logging.getLogger(__name__)
+SHEET_FRAMES = 6
 
 
-def run_detect(ws, cfg, *args):
-    raise NotBuiltError("this stage is not built yet (issue 4)")
+def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
+    """Zero the confidence of joints outside the image or below ``min_confidence``; label frames."""
+    xyc = kps.xyc.copy()
+    bad = (xyc[..., 2] < min_confidence) | ~inside_image(xyc[..., :2], kps.image_size)
+    xyc[bad] = 0.0
+    face = None
+    if kps.face is not None:
+        face = kps.face.copy()
+        face[(face[..., 2] < min_confidence) | ~inside_image(face[..., :2], kps.image_size)] = 0.0
+    partial = partial_frames(xyc[:, : len(joint_sets.names(joint_sets.body_set(kps.joint_set)))],
+                             joint_sets.body_set(kps.joint_set), kps.image_size)
+    return Keypoints2D(xyc=xyc, joint_set=kps.joint_set, frame_indices=kps.frame_indices,
+                       image_size=kps.image_size, partial=partial, face=face)
+
+
+# -- MediaPipe ------------------------------------------------------------------------------
+
+def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tuple[Keypoints2D, dict]:
+    from tqdm import tqdm
+
+    from .mediapipe_detector import JOINT_SET, MediaPipeDetector
+
+    def load(i: int) -> np.ndarray:
+        img = cv2.imread(str(frames_dir / frames.paths[i]))
+        if img is None:
+            raise InputError(f"{frames_dir / frames.paths[i]}: cannot read the frame")
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+    T = len(frames)
+    with MediaPipeDetector(cfg.mode) as det:
+        people: list[list[np.ndarray]] = []
+        t0 = time.perf_counter()
+        if cfg.max_people > 1:
+            for i in tqdm(range(T), desc="detect:people", unit="frame", leave=False):
+                scan = i % cfg.scan_every == 0 or i == T - 1
+                people.append(det.scan_people(load(i), cfg.max_people) if scan else [])
+        t1 = time.perf_counter()
+        boxes = [[b for b in (box_of(p) for p in ps) if b is not None] for ps in people]
+        tracks = build_tracks(boxes) if people else []
+        partner = choose_partner(tracks, frames.image_size, cfg.person)
+        # one person in view: no painting, no checks, Holistic follows them on its own
+        alone = len(tracks) <= 1
+        xyc = np.zeros((T, 75, 3))
+        face = np.zeros((T, 468, 3))
+        rejected = 0
+        for i in tqdm(range(T), desc="detect:keypoints", unit="frame", leave=False):
+            if alone:
+                xyc[i], face[i] = det.holistic(load(i))
+                continue
+            box = partner.box_at(i)
+            if box is None:  # the partner is not in view: nobody else is taken instead
+                continue
+            paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
+            kp, fc = det.holistic_crop(load(i), box, paint=paint)
+            if belongs_to_partner(kp, i, partner, tracks):
+                xyc[i], face[i] = kp, fc
+            else:
+                rejected += 1
+    info = tracks_info(tracks, partner, frames.image_size)
+    info["rejected_other_person"] = rejected
+    info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)
+    info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
+    kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
+                      image_size=frames.image_size, face=face)
+    return kps, info
+
+
+def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:
+    """Whether a detection at frame t is the partner: it must not match another track's box
+    (observed or interpolated) better than the partner's, and at least ``MIN_IOU`` well.
+
+    Frames where the scan missed everyone keep the detection (video-mode Holistic tracks the
+    person it followed in the frames before, which were the partner's).
+    """
+    box = box_of(kp)
+    if box is None:
+        return True  # nobody: an all-zero entry either way
+    others = [b for b in (tr.box_at(t) for tr in tracks if tr is not partner) if b is not None]
+    best_other = max((iou(box, b) for b in others), default=0.0)
+    mine = iou(box, partner.box_at(t)) if partner.box_at(t) is not None else 0.0
+    return not (best_other >= MIN_IOU and best_other > mine)
+
+
+def tracks_info(tracks: list[Track], partner: Track | None, image_size) -> dict[str, Any]:
+    return {"partner": None if partner is None else partner.id,
+            "rule": "largest and most central over time (sum of box area x centrality)",
+            "tracks": [{"id": tr.id, "first_frame": tr.frames[0], "last_frame": tr.frames[-1],
+                        "frames_seen": len(tr.frames), "score": round(tr.score(image_size), 4)}
+                       for tr in tracks]}
+
+
+# -- OpenPose JSON --------------------------------------------------------------------------
+
+def read_openpose_folder(folder: Path, frames: Frames, cfg: DetectConfig,
+                         skeleton: str | None = None) -> tuple[Keypoints2D, dict]:
+    """The partner's keypoints from an OpenPose folder with one file per video frame.
+
+    The folder holds either one file per frame of the source video (the kept frames are
+    picked by their original index) or one per kept frame. Coordinates are scaled to the kept
+    frames' size.
+    """
+    files = openpose.list_files(folder)
+    n_source = probe(frames.source).num_frames if Path(frames.source).exists() else None
+    if len(files) == len(frames):
+        chosen = files
+    elif n_source is not None and abs(len(files) - n_source) <= 1 and frames.frame_indices.max() < len(files):
+        # containers report frame counts to within a frame; one file per decoded frame is required
+        chosen = [files[i] for i in frames.frame_indices]
+    else:
+        raise InputError(f"{folder}: {len(files)} OpenPose files, but the video {frames.source} has "
+                         f"{n_source if n_source is not None else '?'} frames ({len(frames)} kept); "
+                         "expected one file per video frame or per kept frame")
+    per_frame = [openpose.read_file(f) for f in chosen]
+    poses = [p["pose"] for ps in per_frame for p in ps]
+    if not poses:
+        raise InputError(f"{folder}: no person in any of the {len(chosen)} files")
+    n0 = len(poses[0])
+    for f, ps in zip(chosen, per_frame):
+        for p in ps:
+            if len(p["pose"]) != n0:
+                raise InputError(f"{f}: {len(p['pose'])} pose points, but other files have {n0}; "
+                                 "one skeleton per folder")
+    body = skeleton or openpose.guess_skeleton(poses)
+    if n0 != len(joint_sets.names(body)):
+        raise InputError(f"{folder}: {n0} pose points per person, but skeleton {body} has "
+                         f"{len(joint_sets.names(body))}")
+    has_hands = any(p["hand_left"] is not None or p["hand_right"] is not None for p in
+                    (q for ps in per_frame for q in ps))
+    joint_set = body + (joint_sets.HANDS_SUFFIX if has_hands else "")
+    J = len(joint_sets.names(joint_set))
+    s = frames.scale
+    boxes = [[b for b in (box_of(p["pose"]) for p in ps)] for ps in per_frame]
+    for fb in boxes:  # people without two confident points cannot be tracked; keep list positions
+        for k, b in enumerate(fb):
+            if b is None:
+                fb[k] = np.array([-1e6, -1e6, -1e6 + 1, -1e6 + 1])
+    tracks = build_tracks([[b * s for b in fb] for fb in boxes])
+    partner = choose_partner(tracks, frames.image_size, cfg.person)
+    xyc = np.zeros((len(chosen), J, 3))
+    if partner is not None:
+        for t, j in zip(partner.frames, partner.members):
+            p = per_frame[t][j]
+            parts = [p["pose"]]
+            if has_hands:
+                parts += [p["hand_left"] if p["hand_left"] is not None else np.zeros((21, 3)),
+                          p["hand_right"] if p["hand_right"] is not None else np.zeros((21, 3))]
+            a = np.concatenate(parts)
+            a[:, :2] *= s
+            xyc[t] = a
+    kps = Keypoints2D(xyc=xyc, joint_set=joint_set, frame_indices=frames.frame_indices,
+                      image_size=frames.image_size)
+    info = tracks_info(tracks, partner, frames.image_size)
+    info["skeleton"] = body
+    return kps, info
+
+
+# -- writing --------------------------------------------------------------------------------
+
+def write_openpose_folder(kps: Keypoints2D, frames: Frames, folder: Path) -> None:
+    """Our keypoints as OpenPose BODY_25 (+ hands) JSON, one file per kept frame."""
+    from .convert import to_body25
+
+    body, left, right = openpose.split_hands(kps.xyc, kps.joint_set)
+    base = joint_sets.body_set(kps.joint_set)
+    if base in ("body25", "mediapipe33"):
+        body = to_body25(body, base)
+    folder.mkdir(parents=True, exist_ok=True)
+    for t in range(len(kps)):
+        name = Path(str(frames.paths[t])).stem + "_keypoints.json"
+        openpose.write_frame(folder / name, body[t], None if left is None else left[t],
+                             None if right is None else right[t])
+
+
+def write_contact_sheet(kps: Keypoints2D, frames: Frames, frames_dir: Path, path: Path) -> None:
+    from ..viz.contact_sheet import contact_sheet
+
+    T = len(kps)
+    pick = np.unique(np.linspace(0, T - 1, min(SHEET_FRAMES, T)).round().astype(int))
+    images = [cv2.imread(str(frames_dir / frames.paths[t])) for t in pick]
+    labels = [f"frame {frames.frame_indices[t]}{' partial' if kps.partial[t] else ''}"
+              f"{' none' if not (kps.xyc[t, :, 2] > 0).any() else ''}" for t in pick]
+    ok = [i for i, im in enumerate(images) if im is not None]
+    contact_sheet([images[i] for i in ok], [kps.xyc[pick[i]] for i in ok], [labels[i] for i in ok],
+                  kps.joint_set, path)
+
+
+def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, Any]:
+    frames = Frames.load(ws.require(ws.frames_npz, "frames"))
+    if source is None or source == "mediapipe":
+        kps, info = detect_mediapipe(frames, ws.frames_dir, cfg)
+    elif source.startswith("openpose:"):
+        kps, info = read_openpose_folder(Path(source.split(":", 1)[1]), frames, cfg,
+                                         None if cfg.openpose_skeleton == "auto" else cfg.openpose_skeleton)
+    elif source.endswith(".npz"):
+        kps = Keypoints2D.load(source)
+        if len(kps) != len(frames):
+            raise InputError(f"{source}: {len(kps)} frames, but the run has {len(frames)} kept frames")
+        info = {}
+    else:
+        raise InputError(f"--keypoints {source}: expected openpose:DIR or a keypoints .npz file")
+    kps = clean(kps, cfg.min_confidence)
+    found = (kps.xyc[..., 2] > 0).any(1)
+    kps.save(ws.keypoints_npz)
+    write_json(ws.root / "keypoints_tracks.json", info)
+    write_contact_sheet(kps, frames, ws.frames_dir, ws.keypoints_png)
+    write_openpose_folder(kps, frames, ws.root / "openpose")
+    return {"joint_set": kps.joint_set, "frames": len(kps), "detected": int(found.sum()),
+            "detection_rate": float(found.mean()), "partial": int(kps.partial.sum()),
+            "partner_track": info.get("partner"), "tracks": len(info.get("tracks", [])),
+            **{k: info[k] for k in ("scan_ms_per_frame", "keypoints_ms_per_frame") if k in info}}

@@ -1,0 +1,143 @@
+"""Person tracks over a video from per-frame detections, and the choice of the partner.
+
+Detections are boxes (from keypoints). Tracks are built greedily frame by frame: each detection
+joins the live track whose last box overlaps it most (IoU at least ``MIN_IOU``), a track lives
+through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new track. Track
+ids count up in order of first appearance, so ``--person ID`` names the same person on a rerun.
+
+The partner, by default, is the track that is *largest and most central over time*: the sum over
+its frames of box area (as a fraction of the image) times centrality (1 at the image centre,
+0 at a corner). The camera wearer looks at the person they interact with, so that person is
+both close (large) and in the middle of the view most of the time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MIN_IOU = 0.2
+MAX_GAP = 5  # frames (of the kept sequence)
+# Linking: a track that ends and one that starts within MAX_LINK_GAP frames, with no frame in
+# common and boxes that still overlap (IoU >= LINK_IOU), are one person whom the detector lost
+# for a while (BlazePose in image mode misses a small person seen from behind for many frames).
+MAX_LINK_GAP = 30
+LINK_IOU = 0.1
+# A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
+# (a head or a pair of legs fitted as a whole person) and are dropped.
+MIN_TRACK_FRAMES = 3
+
+
+@dataclass
+class Track:
+    id: int
+    frames: list[int] = field(default_factory=list)
+    boxes: list[np.ndarray] = field(default_factory=list)  # x0, y0, x1, y1
+    members: list[int] = field(default_factory=list)       # index of the detection in its frame
+
+    def box_at(self, t: int) -> np.ndarray | None:
+        """The box at frame t: observed, or linearly interpolated inside the track's span."""
+        if not self.frames or t < self.frames[0] or t > self.frames[-1]:
+            return None
+        f = np.asarray(self.frames)
+        b = np.stack(self.boxes)
+        return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
+
+    def score(self, image_size) -> float:
+        w, h = image_size
+        half_diag = 0.5 * np.hypot(w, h)
+        s = 0.0
+        for b in self.boxes:
+            area = max(b[2] - b[0], 0) * max(b[3] - b[1], 0) / (w * h)
+            c = np.array([(b[0] + b[2]) / 2 - w / 2, (b[1] + b[3]) / 2 - h / 2])
+            s += area * max(0.0, 1.0 - np.linalg.norm(c) / half_diag)
+        return float(s)
+
+
+def box_of(xyc: np.ndarray, min_conf: float = 0.1) -> np.ndarray | None:
+    """Bounding box [x0, y0, x1, y1] of the confident keypoints of one person, or None."""
+    ok = xyc[:, 2] > min_conf
+    if ok.sum() < 2:
+        return None
+    p = xyc[ok, :2]
+    return np.concatenate([p.min(0), p.max(0)])
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return float(inter / union) if union > 0 else 0.0
+
+
+def build_tracks(boxes: list[list[np.ndarray]]) -> list[Track]:
+    """Tracks from per-frame lists of boxes: associated, linked over gaps, ghosts dropped."""
+    tracks = link_tracks(associate(boxes))
+    tracks = [tr for tr in tracks if len(tr.frames) >= min(MIN_TRACK_FRAMES, len(boxes))]
+    for k, tr in enumerate(sorted(tracks, key=lambda tr: tr.frames[0])):
+        tr.id = k
+    return sorted(tracks, key=lambda tr: tr.id)
+
+
+def link_tracks(tracks: list[Track]) -> list[Track]:
+    """Join tracks that continue each other across a gap (see ``MAX_LINK_GAP``)."""
+    tracks = sorted(tracks, key=lambda tr: tr.frames[0])
+    changed = True
+    while changed:
+        changed = False
+        best = None
+        for a in tracks:
+            for b in tracks:
+                gap = b.frames[0] - a.frames[-1]
+                if a is b or gap <= 0 or gap > MAX_LINK_GAP:
+                    continue
+                v = iou(a.boxes[-1], b.boxes[0])
+                if v >= LINK_IOU and (best is None or (gap, -v) < best[0]):
+                    best = ((gap, -v), a, b)
+        if best is not None:
+            _, a, b = best
+            a.frames += b.frames
+            a.boxes += b.boxes
+            a.members += b.members
+            tracks.remove(b)
+            changed = True
+    return tracks
+
+
+def associate(boxes: list[list[np.ndarray]]) -> list[Track]:
+    """Greedy frame-to-frame association by IoU (see the module docstring)."""
+    tracks: list[Track] = []
+    for t, frame_boxes in enumerate(boxes):
+        live = [tr for tr in tracks if t - tr.frames[-1] <= MAX_GAP + 1]
+        pairs = sorted(((iou(tr.boxes[-1], b), k, j) for k, tr in enumerate(live)
+                        for j, b in enumerate(frame_boxes)), reverse=True)
+        used_t, used_d = set(), set()
+        for v, k, j in pairs:
+            if v < MIN_IOU or k in used_t or j in used_d:
+                continue
+            used_t.add(k)
+            used_d.add(j)
+            live[k].frames.append(t)
+            live[k].boxes.append(np.asarray(frame_boxes[j], float))
+            live[k].members.append(j)
+        for j, b in enumerate(frame_boxes):
+            if j not in used_d:
+                tracks.append(Track(id=len(tracks), frames=[t], boxes=[np.asarray(b, float)], members=[j]))
+    return tracks
+
+
+def choose_partner(tracks: list[Track], image_size, person: int | None = None) -> Track | None:
+    """The track to follow: ``person`` by id, or the largest and most central one."""
+    from ..errors import InputError
+
+    if person is not None:
+        for tr in tracks:
+            if tr.id == person:
+                return tr
+        raise InputError(f"--person {person}: no such track; tracks are "
+                         + ", ".join(f"{tr.id} ({len(tr.frames)} frames)" for tr in tracks))
+    if not tracks:
+        return None
+    return max(tracks, key=lambda tr: tr.score(image_size))

@@ -1,0 +1,273 @@
+"""Detection: pixel convention, OpenPose JSON in and out, tracking, cleaning, bad inputs."""
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from conftest import shared
+from egomocap.body import joint_sets
+from egomocap.config import DetectConfig
+from egomocap.errors import InputError
+from egomocap.io import openpose
+from egomocap.keypoints import tracking
+from egomocap.keypoints.convert import to_body25
+from egomocap.keypoints.mediapipe_detector import landmarks_to_pixels, merge_fragments, windows
+from egomocap.keypoints.stage import clean, read_openpose_folder, run_detect, write_openpose_folder
+from egomocap.types import Frames, Keypoints2D
+from egomocap.workspace import Workspace
+
+
+def _frames(n, size=(640, 360), source="none.mp4", scale=1.0):
+    return Frames(frame_indices=np.arange(n), times=np.arange(n) / 10, paths=[f"{i:06d}.jpg" for i in range(n)],
+                  image_size=size, fps=10.0, source_fps=10.0, scale=scale, source=source)
+
+
+def test_mediapipe_normalised_coordinates_map_exactly_to_corner_origin_pixels():
+    lms = SimpleNamespace(landmark=[SimpleNamespace(x=0.0, y=0.0, visibility=0.9),
+                                    SimpleNamespace(x=1.0, y=1.0, visibility=1.2),
+                                    SimpleNamespace(x=0.5, y=0.25, visibility=-0.1)])
+    px = landmarks_to_pixels(lms, 640, 360)
+    # the image's top-left corner is (0, 0), its bottom-right corner (W, H); the centre W/2, H/2
+    np.testing.assert_array_equal(px[:, :2], [[0, 0], [640, 360], [320, 90]])
+    np.testing.assert_array_equal(px[:, 2], [0.9, 1.0, 0.0])  # visibility clipped to [0, 1]
+
+
+def test_openpose_pixel_origin_is_half_a_pixel_from_ours():
+    xy = np.array([[0.0, 0.0], [10.0, 20.0]])
+    np.testing.assert_array_equal(openpose.to_internal_pixels(xy), xy + 0.5)
+    np.testing.assert_array_equal(openpose.to_openpose_pixels(openpose.to_internal_pixels(xy)), xy)
+
+
+def test_openpose_round_trip_is_exact(tmp_path):
+    rng = np.random.default_rng(0)
+    T, J = 5, len(joint_sets.names("body25+hands"))
+    xyc = np.concatenate([rng.uniform(1, 600, (T, J, 2)), rng.uniform(0.3, 1, (T, J, 1))], -1).astype(np.float32)
+    xyc[1, 3] = 0.0  # an unobserved joint stays unobserved
+    xyc[2, 30:40] = 0.0
+    kps = Keypoints2D(xyc=xyc, joint_set="body25+hands", frame_indices=np.arange(T), image_size=(640, 360))
+    frames = _frames(T)
+    write_openpose_folder(kps, frames, tmp_path / "op")
+    assert len(list((tmp_path / "op").glob("*_keypoints.json"))) == T
+    back, info = read_openpose_folder(tmp_path / "op", frames, DetectConfig(), skeleton="body25")
+    assert back.joint_set == "body25+hands"
+    np.testing.assert_allclose(back.xyc, xyc, atol=1e-6, rtol=0)
+
+
+def test_mediapipe_to_body25_builds_neck_and_midhip_from_pairs():
+    names = joint_sets.names("mediapipe33")
+    mp = np.zeros((33, 3))
+    for i in range(33):
+        mp[i] = [10 * i, 5 * i, 0.9]
+    mp[names.index("left_shoulder"), 2] = 0.4
+    b = to_body25(mp, "mediapipe33")
+    n25 = joint_sets.names("body25")
+    ls, rs = mp[names.index("left_shoulder")], mp[names.index("right_shoulder")]
+    np.testing.assert_allclose(b[n25.index("Neck"), :2], (ls[:2] + rs[:2]) / 2)
+    assert b[n25.index("Neck"), 2] == pytest.approx(0.4)  # the lower confidence of the pair
+    np.testing.assert_allclose(b[n25.index("LBigToe")], mp[names.index("left_foot_index")])
+    assert b[n25.index("LSmallToe"), 2] == 0  # no MediaPipe counterpart
+
+
+def test_openpose_skeleton_guess_on_pose2sim_body25b(tmp_path):
+    folder = shared("openpose_json/pose2sim_cam01")
+    files = openpose.list_files(folder)
+    poses = [p["pose"] for f in files[:20] for p in openpose.read_file(f)]
+    assert openpose.guess_skeleton(poses) == "body25b"
+    # the same people as BODY_25 (neck between the shoulders) are recognised as BODY_25
+    assert openpose.guess_skeleton([_as_body25(p) for p in poses]) == "body25"
+
+
+def _as_body25(p25b):
+    """A BODY_25B person rewritten in BODY_25 order, through the joint-set recipes."""
+    base = dict(zip(joint_sets.COCO23[:17], p25b[:17]))
+    names_b = joint_sets.names("body25b")
+    for coco, name in (("left_big_toe", "LBigToe"), ("left_small_toe", "LSmallToe"), ("left_heel", "LHeel"),
+                       ("right_big_toe", "RBigToe"), ("right_small_toe", "RSmallToe"), ("right_heel", "RHeel")):
+        base[coco] = p25b[names_b.index(name)]
+    out = np.zeros((25, 3))
+    for j, (_, recipe) in enumerate(joint_sets.BODY25):
+        out[j, :2] = sum(w * base[n][:2] for n, w in recipe.items())
+        out[j, 2] = min(base[n][2] for n in recipe)
+    return out
+
+
+def test_pose2sim_partner_is_one_consistent_track(tmp_path):
+    folder = shared("openpose_json/pose2sim_cam01")
+    frames = _frames(100, size=(540, 960), source=str(folder.parent / "pose2sim_cam01.mp4"), scale=0.5)
+    kps, info = read_openpose_folder(folder, frames, DetectConfig())
+    assert kps.joint_set == "body25b" and info["skeleton"] == "body25b"
+    assert len(info["tracks"]) == 2 and info["partner"] == 0
+    body = kps.xyc
+    assert (body[..., 2] > 0).any(1).all()
+    centres = np.array([body[t][body[t, :, 2] > 0.1, :2].mean(0) for t in range(len(body))])
+    # coordinates were scaled to the kept (half-size) frames
+    assert body[..., 0].max() <= 540 and body[..., 1].max() <= 960
+    # --person 1 gives the other person (standing at the left edge, x about 30 px at half size);
+    # in no frame does either track take the other's keypoints
+    other, _ = read_openpose_folder(folder, frames, DetectConfig(person=1))
+    oc = np.array([other.xyc[t][other.xyc[t, :, 2] > 0.1, :2].mean(0) for t in range(100)])
+    assert oc[:, 0].max() < 60 and centres[:, 0].min() > 150
+    with pytest.raises(InputError, match="--person 7"):
+        read_openpose_folder(folder, frames, DetectConfig(person=7))
+
+
+def test_tracks_link_over_gaps_drop_ghosts_and_pick_the_large_central_one():
+    big = lambda t: np.array([300 + t, 100, 360 + t, 300.0])  # noqa: E731
+    small = lambda t: np.array([20 + t, 150, 40 + t, 200.0])  # noqa: E731
+    boxes = []
+    for t in range(40):
+        fb = []
+        if not 10 <= t < 22:  # the detector loses the partner for 12 frames
+            fb.append(big(t))
+        fb.append(small(t))
+        if t == 5:
+            fb.append(np.array([500, 10, 510, 20.0]))  # a one-frame ghost
+        boxes.append(fb)
+    tracks = tracking.build_tracks(boxes)
+    assert len(tracks) == 2
+    partner = tracking.choose_partner(tracks, (640, 360))
+    assert partner.frames[0] == 0 and partner.frames[-1] == 39 and len(partner.frames) == 28
+    np.testing.assert_allclose(partner.box_at(15), big(15))  # interpolated through the gap
+    assert tracking.choose_partner(tracks, (640, 360), person=1 - partner.id) is not partner
+
+
+def test_scan_merges_fragments_and_windows_cover_the_long_side():
+    person = np.array([[100, 100, 1], [160, 400, 1.0]])
+    head = np.array([[120, 100, 1], [140, 130, 1.0]])
+    elsewhere = np.array([[400, 100, 1], [450, 300, 1.0]])
+    kept = merge_fragments([head, person, elsewhere])
+    assert len(kept) == 2 and any(k is person for k in kept) and any(k is elsewhere for k in kept)
+    w = windows(960, 410)
+    assert w[0] == (0, 0, 410) and w[-1][0] + 410 == 960
+    assert all(b[0] - a[0] <= 205 for a, b in zip(w[:-1], w[1:]))
+    assert windows(640, 600) == []
+
+
+def test_clean_zeroes_outside_and_low_confidence_joints_and_labels_partial():
+    J = len(joint_sets.names("coco17"))
+    xyc = np.full((2, J, 3), 0.9, np.float32)
+    xyc[..., 0], xyc[..., 1] = 100, 100
+    xyc[0, 3, 2] = 0.1                  # low confidence
+    xyc[1, 11:, 1] = 500                # hips, knees, ankles below the image
+    kps = clean(Keypoints2D(xyc=xyc, joint_set="coco17", frame_indices=[0, 1], image_size=(640, 360)), 0.3)
+    assert kps.xyc[0, 3, 2] == 0 and kps.xyc[1, 11:, 2].max() == 0 and kps.xyc[1, 10, 2] > 0
+    assert kps.partial.tolist() == [False, True]
+
+
+def _run_with_frames(tmp_path, n):
+    ws = Workspace(tmp_path / "run")
+    ws.frames_dir.mkdir(parents=True)
+    for i in range(n):
+        cv2.imwrite(str(ws.frames_dir / f"{i:06d}.jpg"), np.zeros((360, 640, 3), np.uint8))
+    _frames(n).save(ws.frames_npz)
+    return ws
+
+
+def _op_folder(tmp_path, n, points=25):
+    d = tmp_path / "op"
+    d.mkdir()
+    for i in range(n):
+        j = np.arange(points)
+        pose = np.stack([100.0 + 5 * j, 100.0 + 10 * j, np.full(points, 0.9)], 1).reshape(-1)
+        (d / f"{i:06d}_keypoints.json").write_text(json.dumps({"version": 1.3, "people": [
+            {"pose_keypoints_2d": pose.tolist()}]}))
+    return d
+
+
+@pytest.mark.parametrize("problem", ["malformed", "skeleton", "count"])
+def test_bad_openpose_folder_names_the_file_and_touches_nothing(tmp_path, problem):
+    ws = _run_with_frames(tmp_path, 4)
+    before = sorted(p.name for p in ws.root.rglob("*"))
+    if problem == "malformed":
+        d = _op_folder(tmp_path, 4)
+        (d / "000002_keypoints.json").write_text('{"version": 1.3, "people": [')
+        match = "000002_keypoints.json: not valid JSON"
+    elif problem == "skeleton":
+        d = _op_folder(tmp_path, 4, points=19)
+        match = "000000_keypoints.json: 19 pose points is not a known OpenPose skeleton"
+    else:
+        d = _op_folder(tmp_path, 7)
+        match = "7 OpenPose files, but the video none.mp4 has .* frames \\(4 kept\\)"
+    with pytest.raises(InputError, match=match):
+        run_detect(ws, DetectConfig(), f"openpose:{d}")
+    assert sorted(p.name for p in ws.root.rglob("*")) == before
+
+
+def test_detect_from_openpose_writes_every_output(tmp_path):
+    ws = _run_with_frames(tmp_path, 4)
+    info = run_detect(ws, DetectConfig(openpose_skeleton="body25"), f"openpose:{_op_folder(tmp_path, 4)}")
+    assert info["detection_rate"] == 1.0 and info["joint_set"] == "body25"
+    kps = Keypoints2D.load(ws.keypoints_npz)
+    np.testing.assert_allclose(kps.xyc[0, 0], [100.5, 100.5, 0.9], rtol=1e-6)
+    assert ws.keypoints_png.stat().st_size > 0
+    assert len(list((ws.root / "openpose").glob("*.json"))) == 4
+    assert json.loads((ws.root / "keypoints_tracks.json").read_text())["partner"] == 0
+
+
+# -- the real detector ------------------------------------------------------------------------
+
+def _video_frames(path, n, size=None):
+    cap = cv2.VideoCapture(str(path))
+    out = []
+    while len(out) < n:
+        ok, f = cap.read()
+        if not ok:
+            break
+        out.append(cv2.resize(f, size) if size else f)
+    return out
+
+
+def _write_video(path, frames, fps=10):
+    h, w = frames[0].shape[:2]
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    for f in frames:
+        vw.write(f)
+    vw.release()
+    return path
+
+
+def _detect(tmp_path, video, **cfg):
+    from egomocap.config import RunConfig
+    from egomocap.stages import Inputs, run_stages
+
+    rc = RunConfig()
+    rc.video.fps = None
+    for k, v in cfg.items():
+        setattr(rc.detect, k, v)
+    ws = Workspace(tmp_path / f"run_{cfg.get('person')}")
+    run_stages(ws, rc, Inputs(video=video), until="detect")
+    return Keypoints2D.load(ws.keypoints_npz), json.loads((ws.root / "keypoints_tracks.json").read_text())
+
+
+def test_mediapipe_finds_the_walker_and_follows_image_shifts(tmp_path):
+    frames = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 8)
+    kps, _ = _detect(tmp_path, _write_video(tmp_path / "walk.mp4", frames))
+    seen = kps.xyc[:, :33, 2] > 0.5
+    assert seen.any(1).all()
+    # the same frames shifted by (40, 24) pixels: the keypoints shift with them
+    shifted = [cv2.copyMakeBorder(f, 24, 0, 40, 0, cv2.BORDER_REPLICATE)[:540, :960] for f in frames]
+    moved, _ = _detect(tmp_path / "s", _write_video(tmp_path / "shift.mp4", shifted))
+    both = seen & (moved.xyc[:, :33, 2] > 0.5)
+    d = np.median((moved.xyc[:, :33, :2] - kps.xyc[:, :33, :2])[both], axis=0)
+    np.testing.assert_allclose(d, [40, 24], atol=2.0)
+
+
+def test_two_people_in_view_one_track_and_person_picks_the_other(tmp_path):
+    """Two people side by side: full-frame MediaPipe finds neither; the scan finds both."""
+    a = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 6)
+    b = _video_frames(shared("openpose_json/pose2sim_cam01.mp4"), 6, size=(304, 540))
+    video = _write_video(tmp_path / "two.mp4", [np.hstack([x, y]) for x, y in zip(a, b)])
+    xs = {}
+    for person in (0, 1):
+        kps, info = _detect(tmp_path, video, person=person, scan_every=1)
+        assert len(info["tracks"]) == 2 and info["partner"] == person
+        body = kps.xyc[:, :33]
+        assert (body[..., 2] > 0).any(1).all(), "the partner is found in every frame"
+        xs[person] = np.array([body[t][body[t, :, 2] > 0, 0].mean() for t in range(len(body))])
+        assert np.ptp(xs[person]) < 30, "the track never jumps to the other person"
+    # the two tracks are the two different people, on either side of the seam (x = 960 * 0.76)
+    assert sorted([xs[0].mean() < 730, xs[1].mean() < 730]) == [False, True]
