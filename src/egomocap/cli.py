@@ -38,7 +38,7 @@ PersonOpt = typer.Option(None, "--person", help="Track id of the person to follo
 DetectModeOpt = typer.Option(None, "--detect-mode", help="MediaPipe mode: video (tracking) or image (per frame).")
 ColmapOpt = typer.Option(None, "--colmap-model", help="Use this COLMAP sparse model folder instead of running SfM.")
 SceneMeshOpt = typer.Option(None, "--scene-mesh", help="Use this scene mesh (PLY/OBJ) instead of building one.")
-IntrinsicsOpt = typer.Option(None, "--intrinsics", help="Fixed intrinsics fx,fy,cx,cy in pixels of the kept frames.")
+IntrinsicsOpt = typer.Option(None, "--intrinsics", help="Fixed intrinsics fx,fy,cx,cy in pixels of the kept frames, or a JSON/YAML file with them (or K).")
 MatcherOpt = typer.Option(None, "--matcher", help="COLMAP matcher: sequential, exhaustive or vocabtree.")
 BodyOpt = typer.Option(None, "--body", help="Body model: anny (default) or smplx.")
 BodyPathOpt = typer.Option(None, "--body-model-path", help="SMPL-X model file or folder (else $EGOMOCAP_SMPLX_PATH).")
@@ -77,12 +77,7 @@ def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_siz
             raise InputError(f"--detect-mode {detect_mode}: expected video or image")
         cfg.detect.mode = detect_mode
     if intrinsics is not None:
-        try:
-            vals = tuple(float(v) for v in intrinsics.split(","))
-            assert len(vals) == 4
-        except (ValueError, AssertionError):
-            raise InputError(f"--intrinsics {intrinsics}: expected four numbers fx,fy,cx,cy") from None
-        cfg.sfm.intrinsics = vals
+        cfg.sfm.intrinsics = _parse_intrinsics(intrinsics)
     if matcher is not None:
         cfg.sfm.matcher = matcher
     if body is not None:
@@ -94,6 +89,29 @@ def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_siz
             raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
         cfg.fit.method = method
     return cfg
+
+
+def _parse_intrinsics(value: str) -> tuple[float, float, float, float]:
+    """``fx,fy,cx,cy``, or a JSON/YAML calibration file with fx, fy, cx, cy or a 3x3 ``K``."""
+    import yaml
+
+    path = Path(value)
+    if path.is_file():
+        try:
+            d = yaml.safe_load(path.read_text())  # YAML is a superset of JSON
+            if "K" in d:
+                K = [[float(v) for v in row] for row in d["K"]]
+                return K[0][0], K[1][1], K[0][2], K[1][2]
+            return tuple(float(d[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
+        except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError) as e:
+            raise InputError(f"{path}: calibration file needs fx, fy, cx, cy or a 3x3 K ({e})") from None
+    try:
+        vals = tuple(float(v) for v in value.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 4:
+        raise InputError(f"--intrinsics {value}: expected four numbers fx,fy,cx,cy or a calibration file")
+    return vals  # type: ignore[return-value]
 
 
 def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optional[Path],

@@ -52,6 +52,8 @@ class DetectConfig:
 class SfmConfig:
     matcher: str = "sequential"
     """``sequential`` (video), ``exhaustive`` (photos) or ``vocabtree``."""
+    vocab_tree: str | None = None
+    """COLMAP vocabulary-tree file for ``matcher: vocabtree`` (none ships; nothing is downloaded)."""
     mapper: str = "incremental"
     """``incremental`` or ``global``."""
     intrinsics: tuple[float, float, float, float] | None = None

@@ -75,6 +75,19 @@ def align_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_gt: np
     return R, t
 
 
+def similarity_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_gt: np.ndarray
+                               ) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity (s, R, t) with ``s R c_pred + t`` close to ``c_gt``: R from the orientations
+    (as :func:`align_through_cameras`; camera centres on a near-straight path leave a rotation
+    about the path free), then s and t by least squares on the centres given R."""
+    R, _ = align_through_cameras(world_from_cam_pred, world_from_cam_gt)
+    cp = world_from_cam_pred[:, :3, 3] @ R.T
+    cg = world_from_cam_gt[:, :3, 3]
+    dp, dg = cp - cp.mean(0), cg - cg.mean(0)
+    s = float((dp * dg).sum() / max((dp ** 2).sum(), 1e-12))
+    return s, R, cg.mean(0) - s * cp.mean(0)
+
+
 def w_mpjpe(joints_pred_world: np.ndarray, joints_gt_world: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     """World-frame joint error (mm) after the camera alignment (R, t)."""
     aligned = joints_pred_world @ R.T + t

@@ -1,0 +1,36 @@
+"""COLMAP's own log (glog) into a file of the run folder instead of the terminal."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Iterator
+
+
+@contextlib.contextmanager
+def colmap_log_to(path: Path) -> Iterator[None]:
+    import pycolmap
+
+    lg = pycolmap.logging
+    saved = (lg.logtostderr, lg.alsologtostderr, lg.stderrthreshold, lg.minloglevel)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    lg.logtostderr = False
+    lg.alsologtostderr = False
+    lg.stderrthreshold = int(lg.ERROR)
+    lg.minloglevel = int(lg.INFO)
+    lg.set_log_destination(lg.INFO, str(path) + ".")
+    try:
+        yield
+    finally:
+        lg.logtostderr, lg.alsologtostderr, lg.stderrthreshold, lg.minloglevel = saved
+        _collect(path)
+
+
+def _collect(path: Path) -> None:
+    """glog writes ``PATH.<date>.<pid>`` files; append them to PATH and remove them."""
+    parts = sorted(path.parent.glob(path.name + ".*"))
+    with open(path, "a") as out:
+        for p in parts:
+            if p.is_file() and not p.is_symlink():
+                out.write(p.read_text(errors="replace"))
+            p.unlink()

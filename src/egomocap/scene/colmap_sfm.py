@@ -1,0 +1,147 @@
+"""Structure-from-Motion with pycolmap (COLMAP): features, matching, mapping, on the kept frames.
+
+Steps, each logged with its wall time:
+
+1. SIFT features on every kept frame, the partner masked out (a moving body breaks the static
+   scene's geometry). COLMAP reads a mask per image from ``masks/NAME.png``: black is ignored.
+2. Matching: ``sequential`` (each frame against its neighbours, with loop detection off; right for
+   video), ``exhaustive`` (every pair; right for a few photos) or ``vocabtree`` (sequential with
+   vocabulary-tree loop closure, needs a vocabulary file).
+3. Mapping: COLMAP's incremental mapper (default) or its global mapper (GLOMAP). One shared
+   camera (``SIMPLE_RADIAL``) with intrinsics estimated, or fixed when the user gives them.
+
+The largest model is kept when COLMAP splits the video into several.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..config import SfmConfig
+from ..errors import EgomocapError, InputError
+
+log = logging.getLogger(__name__)
+CAMERA_MODEL = "SIMPLE_RADIAL"
+SEQUENTIAL_OVERLAP = 10  # neighbours each frame is matched with
+
+
+@dataclass
+class SfmOutput:
+    reconstruction: object  # pycolmap.Reconstruction (the largest model)
+    num_models: int
+    model_sizes: list[int]
+    timings: dict[str, float]
+
+
+def write_masks(mask_dir: Path, names: list[str], boxes: list[np.ndarray | None], size) -> None:
+    """One mask PNG per image: white everywhere except the partner's (grown) box."""
+    import cv2
+
+    w, h = size
+    mask_dir.mkdir(parents=True, exist_ok=True)
+    for name, box in zip(names, boxes):
+        m = np.full((h, w), 255, np.uint8)
+        if box is not None:
+            x0, y0, x1, y1 = box
+            m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
+        cv2.imwrite(str(mask_dir / f"{name}.png"), m)
+
+
+def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
+               mask_dir: Path | None = None, per_image_cameras: bool = False) -> SfmOutput:
+    """Features, matching and mapping into ``work``; the largest model and what it took.
+
+    ``per_image_cameras``: one camera per image (photos of different sizes) instead of the one
+    shared camera of a video.
+    """
+    import pycolmap
+
+    work.mkdir(parents=True, exist_ok=True)
+    db = work / "database.db"
+    if db.exists():
+        db.unlink()  # a half-written database from a killed run is not reused
+    timings: dict[str, float] = {}
+    pycolmap.set_random_seed(0)
+
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = CAMERA_MODEL
+    if cfg.intrinsics is not None:
+        fx, fy, cx, cy = cfg.intrinsics
+        if abs(fx - fy) > 1e-6 * fx:
+            reader.camera_model = "PINHOLE"
+            reader.camera_params = f"{fx},{fy},{cx},{cy}"
+        else:
+            reader.camera_params = f"{fx},{cx},{cy},0"
+    if mask_dir is not None:
+        reader.mask_path = mask_dir
+    extraction = pycolmap.FeatureExtractionOptions()
+    extraction.use_gpu = False
+    extraction.num_threads = -1
+
+    t = time.perf_counter()
+    log.info("sfm: features on %d frames", len(names))
+    pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=(pycolmap.CameraMode.PER_IMAGE if per_image_cameras
+                                           else pycolmap.CameraMode.SINGLE),
+                              reader_options=reader, extraction_options=extraction,
+                              device=pycolmap.Device.cpu)
+    timings["features_s"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    log.info("sfm: %s matching", cfg.matcher)
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.use_gpu = False
+    verification = pycolmap.TwoViewGeometryOptions()
+    if cfg.matcher == "sequential":
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = SEQUENTIAL_OVERLAP
+        pairing.quadratic_overlap = True
+        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
+                                  verification_options=verification, device=pycolmap.Device.cpu)
+    elif cfg.matcher == "exhaustive":
+        pycolmap.match_exhaustive(db, matching_options=matching, verification_options=verification,
+                                  device=pycolmap.Device.cpu)
+    elif cfg.matcher == "vocabtree":
+        if not cfg.vocab_tree:
+            raise InputError("--matcher vocabtree needs a vocabulary tree file (sfm.vocab_tree); "
+                             "none ships with pycolmap and nothing is downloaded")
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = SEQUENTIAL_OVERLAP
+        pairing.loop_detection = True
+        pairing.vocab_tree_path = str(cfg.vocab_tree)
+        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
+                                  verification_options=verification, device=pycolmap.Device.cpu)
+    else:
+        raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
+    timings["matching_s"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    log.info("sfm: %s mapping", cfg.mapper)
+    models_dir = work / "models"
+    if models_dir.exists():
+        shutil.rmtree(models_dir)
+    models_dir.mkdir()
+    if cfg.mapper == "incremental":
+        opts = pycolmap.IncrementalPipelineOptions()
+        opts.random_seed = 0
+        if cfg.intrinsics is not None:
+            opts.ba_refine_focal_length = False
+            opts.ba_refine_principal_point = False
+            opts.ba_refine_extra_params = False
+        recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
+    elif cfg.mapper == "global":
+        recs = pycolmap.global_mapping(db, image_dir, models_dir)
+    else:
+        raise InputError(f"--mapper {cfg.mapper}: expected incremental or global")
+    timings["mapping_s"] = time.perf_counter() - t
+    if not recs:
+        raise EgomocapError(f"{work}: COLMAP could not reconstruct any model from {len(names)} frames "
+                            "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")
+    sizes = sorted((r.num_reg_images() for r in recs.values()), reverse=True)
+    best = max(recs.values(), key=lambda r: r.num_reg_images())
+    return SfmOutput(best, len(recs), sizes, timings)

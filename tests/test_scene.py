@@ -1,0 +1,172 @@
+"""Cameras and scene: interpolation, name matching, ground and gravity, mesh, real COLMAP runs."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import shared
+from egomocap.config import RunConfig, SfmConfig
+from egomocap.errors import EgomocapError, InputError
+from egomocap.eval.metrics import similarity_through_cameras
+from egomocap.scene.cameras import interpolate_poses, match_frames
+from egomocap.scene.ground import fit_ground, gravity_alignment, transform_plane
+from egomocap.scene.mesh import height_field
+from egomocap.stages import Inputs, run_stages
+from egomocap.synth.textured_scene import default_scene, render, walk_cameras
+from egomocap.types import CameraTrack, SceneMesh
+from egomocap.workspace import Workspace
+
+
+def _pose(yaw_deg, centre):
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
+    T[:3, 3] = centre
+    return T
+
+
+def test_unregistered_frames_are_slerped_between_neighbours_and_held_at_the_ends():
+    poses = np.stack([_pose(10 * t, [t, 2 * t, 0]) for t in range(8)])
+    reg = np.array([False, True, True, False, False, True, True, False])
+    holes = poses.copy()
+    holes[~reg] = np.nan
+    out = interpolate_poses(holes, reg)
+    np.testing.assert_allclose(out[3], poses[3], atol=1e-9)  # rotation about one axis: slerp is exact
+    np.testing.assert_allclose(out[4], poses[4], atol=1e-9)
+    np.testing.assert_allclose(out[0], poses[1], atol=1e-9)  # before the first: the first's pose
+    np.testing.assert_allclose(out[7], poses[6], atol=1e-9)
+    np.testing.assert_array_equal(out[reg], poses[reg])
+
+
+def test_model_images_match_frames_by_name_stem_or_number():
+    model = {"000010.jpg": 1, "000020.png": 2, "frame_0030.jpg": 3}
+    ids = match_frames(model, ["000010.jpg", "000020.jpg", "000030.jpg", "000040.jpg"], [10, 20, 30, 40])
+    assert ids == [1, 2, 3, None]
+
+
+def _ground_scene(rng, tilt_deg=12.0):
+    """Points on a tilted ground, on a wall, and clutter; cameras 1.6 above the ground."""
+    R = Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
+    ground = np.c_[rng.uniform(-5, 5, (800, 2)), rng.normal(0, 0.005, 800)]
+    wall = np.c_[rng.uniform(-5, 5, 1500), np.full(1500, 4.0), rng.uniform(0, 3, 1500)]  # more points than ground
+    clutter = rng.uniform(-5, 5, (200, 3)) + [0, 0, 2.5]
+    pts = np.concatenate([ground, wall, clutter]) @ R.T
+    cams = np.stack([_pose(0, [x, 0, 1.6]) for x in np.linspace(-2, 2, 10)])
+    cams[:, :3, :3] = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])  # looking along +y, image up = +z
+    cams = np.stack([np.block([[R, np.zeros((3, 1))], [0, 0, 0, 1]]) @ c for c in cams])
+    return pts, cams, R @ np.array([0, 0, 1.0])
+
+
+def test_ground_is_found_despite_a_larger_wall_and_gravity_aligned_to_z():
+    rng = np.random.default_rng(0)
+    pts, cams, normal = _ground_scene(rng)
+    plane, inliers, tau = fit_ground(pts, cams)
+    assert np.degrees(np.arccos(plane[:3] @ normal)) < 0.5
+    assert inliers[:800].mean() > 0.95 and inliers[800:2300].mean() < 0.05
+    A = gravity_alignment(plane, cams)
+    aligned = A @ cams
+    np.testing.assert_allclose(transform_plane(plane, A)[:3], [0, 0, 1], atol=1e-9)
+    np.testing.assert_allclose(aligned[:, 2, 3], 1.6, atol=0.02)  # cameras 1.6 above z = 0
+    # rotation and translation only: distances (the SfM scale) are kept
+    d0 = np.linalg.norm(cams[0, :3, 3] - cams[-1, :3, 3])
+    assert np.linalg.norm(aligned[0, :3, 3] - aligned[-1, :3, 3]) == pytest.approx(d0)
+
+
+def test_height_field_follows_a_step_and_covers_the_camera_path():
+    rng = np.random.default_rng(1)
+    xy = rng.uniform(-4, 4, (6000, 2))
+    z = np.where(xy[:, 0] > 1.0, 0.15, 0.0) + rng.normal(0, 0.003, len(xy))
+    verts, faces = height_field(np.c_[xy, z], tau=0.03, camera_xy=np.array([[-3.0, 0], [3.0, 0]]))
+    assert len(faces) > 100 and faces.max() < len(verts)
+    low = verts[(verts[:, 0] < 0.5) & (np.abs(verts[:, 1]) < 3)]
+    high = verts[(verts[:, 0] > 1.6) & (np.abs(verts[:, 1]) < 3)]
+    assert np.abs(low[:, 2]).max() < 0.02 and np.abs(high[:, 2] - 0.15).max() < 0.02
+    n = np.cross(verts[faces[:, 1]] - verts[faces[:, 0]], verts[faces[:, 2]] - verts[faces[:, 0]])
+    assert (n[:, 2] > 0).all()  # faces point up
+
+
+# -- COLMAP on rendered frames with known cameras --------------------------------------------
+
+K_SYN = np.array([[300.0, 0, 240], [0, 300.0, 135], [0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def synthetic_sfm(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synsfm")
+    scene = default_scene(0)
+    truth = walk_cameras(24, step=0.3)  # see walk_cameras on why 0.3 m per frame
+    frames = root / "frames_in"
+    frames.mkdir()
+    for i, T in enumerate(truth):
+        cv2.imwrite(str(frames / f"{i:04d}.png"), render(scene, T, K_SYN, (480, 270)))
+    cfg = RunConfig()
+    cfg.video.fps = None
+    cfg.sfm.mask_person = False
+    ws = Workspace(root / "run")
+    run_stages(ws, cfg, Inputs(video=frames), until="frames")
+    ws.mark_done("detect", "none", 0.0)  # no person in these frames: detection is not needed
+    from egomocap.scene.stage import run_sfm
+
+    info = run_sfm(ws, cfg.sfm)
+    return ws, truth, info
+
+
+def test_sfm_recovers_known_cameras_and_the_ground(synthetic_sfm):
+    ws, truth, info = synthetic_sfm
+    cams = CameraTrack.load(ws.cameras_npz)
+    assert cams.registered.all() and info["registration_rate"] == 1.0
+    c_est, c_true = cams.world_from_cam[:, :3, 3], truth[:, :3, 3]
+    s, R, t = similarity_through_cameras(cams.world_from_cam, truth)
+    c_al = s * c_est @ R.T + t
+    extent = np.linalg.norm(c_true - c_true.mean(0), axis=1).max()
+    assert np.linalg.norm(c_al - c_true, axis=1).max() / extent < 0.02
+    rot_err = [np.degrees(Rotation.from_matrix(R @ e[:3, :3] @ g[:3, :3].T).magnitude())
+               for e, g in zip(cams.world_from_cam, truth)]
+    assert max(rot_err) < 1.0
+    # the aligned world's +Z is the true up, within 2 degrees
+    assert np.degrees(np.arccos((R @ [0, 0, 1.0])[2])) < 2.0
+    scene = SceneMesh.load(ws.scene_npz)
+    np.testing.assert_allclose(scene.ground[:3], [0, 0, 1], atol=1e-9)
+    # the mesh lies on the true ground: true z of its vertices near 0 (in true units)
+    v_true = s * scene.vertices @ R.T + t
+    assert np.median(np.abs(v_true[:, 2])) < 0.05
+    # camera heights above the estimated ground match the true eye heights (1.6 m, head bob)
+    np.testing.assert_allclose(s * cams.world_from_cam[:, 2, 3], truth[:, 2, 3], atol=0.03)
+    report = json.loads((ws.sfm_dir / "report.json").read_text())
+    assert report["mean_reprojection_error_px"] < 1.5
+    assert (ws.sfm_dir / "colmap.log").stat().st_size > 0 and (ws.sfm_dir / "scene.png").exists()
+
+
+def test_existing_colmap_model_gives_the_same_cameras(synthetic_sfm, tmp_path):
+    ws, truth, _ = synthetic_sfm
+    cfg = RunConfig()
+    cfg.video.fps = None
+    ws2 = Workspace(tmp_path / "run2")
+    run_stages(ws2, cfg, Inputs(video=ws.root.parent / "frames_in"), until="frames")
+    from egomocap.scene.stage import run_sfm
+
+    run_sfm(ws2, cfg.sfm, colmap_model=ws.sfm_dir / "model")
+    a, b = CameraTrack.load(ws.cameras_npz), CameraTrack.load(ws2.cameras_npz)
+    np.testing.assert_allclose(a.world_from_cam, b.world_from_cam, atol=1e-6)
+    with pytest.raises(InputError, match="no COLMAP model"):
+        run_sfm(ws2, cfg.sfm, colmap_model=tmp_path)
+
+
+def test_too_few_registered_frames_stop_before_the_fit(synthetic_sfm, tmp_path):
+    ws, _, _ = synthetic_sfm
+    cfg = SfmConfig(min_registered=1.01)
+    from egomocap.scene.stage import run_sfm
+
+    with pytest.raises(EgomocapError, match="frames registered .* stopping before the fit"):
+        run_sfm(ws, cfg, colmap_model=ws.sfm_dir / "model")
+
+
+def test_sacre_coeur_photos_all_register(tmp_path):
+    folder = shared("sfm/sacre_coeur")
+    from egomocap.scene.colmap_sfm import run_colmap
+
+    names = sorted(p.name for p in folder.iterdir())
+    out = run_colmap(folder, names, tmp_path, SfmConfig(matcher="exhaustive"), per_image_cameras=True)
+    assert out.reconstruction.num_reg_images() == 10
