@@ -101,6 +101,20 @@ def test_full_method_recovers_scale(body, scale):
     assert abs(r.scale / scale - 1) < 0.03, r.scale
 
 
+def test_high_camera_scale_is_found_from_ground_contact(body):
+    """A camera 2.1 m up: the eye-height guess of S is 27% off and leaves the feet ~0.5 m from
+    the ground, where the contact term is flat; the ground-contact start recovers S."""
+    spec = SynthSpec(interaction="touring", distance=2.0, frames=16, scene_scale=0.5, seed=3, eye_height=2.1)
+    seq = make_sequence(spec, body)
+    cfg = FitConfig(method="em+ec")
+    for s in cfg.stages:
+        s.iterations = {"data": 150, "contact": 100, "temporal": 60}[s.name]
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    r = f.run()
+    assert f.scale_init is not None and abs(f.scale_init / 0.5 - 1) < 0.15, f.scale_init
+    assert abs(r.scale / 0.5 - 1) < 0.1, r.scale
+
+
 def test_synthetic_sequence_is_deterministic(body):
     a = make_sequence(SynthSpec(frames=8, seed=5), body)
     b = make_sequence(SynthSpec(frames=8, seed=5), body)

@@ -271,3 +271,20 @@ def test_two_people_in_view_one_track_and_person_picks_the_other(tmp_path):
         assert np.ptp(xs[person]) < 30, "the track never jumps to the other person"
     # the two tracks are the two different people, on either side of the seam (x = 960 * 0.76)
     assert sorted([xs[0].mean() < 730, xs[1].mean() < 730]) == [False, True]
+
+
+def test_cli_detect_with_openpose_folder_picks_the_kept_frames(tmp_path, video30):
+    from egomocap.cli import main
+
+    d = tmp_path / "op"
+    d.mkdir()
+    for i in range(30):  # one file per source frame; the x of every point encodes the frame
+        j = np.arange(25)
+        pose = np.stack([np.full(25, 10.0 + i), 10.0 + 3 * j, np.full(25, 0.9)], 1)
+        pose[:, 0] += j % 2 * 20
+        (d / f"clip_{i:012d}_keypoints.json").write_text(json.dumps({"people": [{"pose_keypoints_2d": pose.ravel().tolist()}]}))
+    out = tmp_path / "run"
+    assert main(["detect", str(video30), "-o", str(out), "--keypoints", f"openpose:{d}"]) == 0
+    kps = Keypoints2D.load(out / "keypoints.npz")
+    assert kps.frame_indices.tolist() == [0, 3, 6, 9, 12, 15, 18, 21, 24, 27]
+    np.testing.assert_allclose(kps.xyc[:, 0, 0], 10.5 + kps.frame_indices)

@@ -77,6 +77,9 @@ def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: f
     return float(max(abs(h), 1e-6) / eye_height_m)
 
 
+GROUND_INIT_TRIGGER_M = 0.3  # see Fitter.ground_contact_scale
+
+
 class Fitter:
     def __init__(self, body, keypoints: Keypoints2D, cameras: CameraTrack, scene: SceneMesh | None,
                  cfg: FitConfig):
@@ -111,6 +114,7 @@ class Fitter:
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
+        self.scale_init: float | None = None  # S when the first scale-solving stage began
 
     # -- forward ----------------------------------------------------------------------------
     def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -170,8 +174,49 @@ class Fitter:
             if stage.name != "data" and self.v["shape"].shape[0] > 1:
                 # the paper: one consistent shape, the median of the per-frame shapes
                 self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
+            if stage.optimise_scale and "log_scale" in self.trainable(stage) and self.scale_init is None:
+                S0 = self.ground_contact_scale(float(self.v["log_scale"].exp()))
+                if S0 is not None:
+                    self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
+                self.scale_init = float(self.v["log_scale"].exp())
             self.run_stage(stage, progress)
         return self.result()
+
+    def ground_contact_scale(self, S_eye: float) -> float | None:
+        """A better starting S when the eye-height guess leaves the body far from the ground.
+
+        After the data stage the body's pose and its metric offset from the camera are known;
+        a world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
+        lowest contact vertex touches the plane n.x + d = 0 at ``S_t = -(n.c_t + d) / (n.R_t v)``.
+        If, at ``S_eye`` (:func:`initial_scale`: the wearer's eye at 1.6 m), that vertex is more
+        than ``GROUND_INIT_TRIGGER_M`` from the ground in the median frame, the median of S_t is
+        returned; otherwise None (keep S_eye).
+
+        Evidence: on the pexels clip (camera about 2.1 m up) S_eye put the feet 0.5 m under the
+        road; every contact vertex then sat in the flat tail of the Geman-McClure term (sigma
+        5 cm), and the contact stage pulled the body flat onto the ground (reprojection 0.7 ->
+        55) instead of solving S; from the ground-contact S it kept the fit (0.7 -> 2.3, S 3.2).
+        On the synthetic quick suite, whose wearers' eyes are at 1.6 m, S_eye is the better start
+        (scale error 0.16 against 0.22 from the ground-contact S), and the feet start within
+        0.2 m of the ground, so the trigger leaves it alone there.
+        """
+        if self.scene is None or self.scene.ground is None:
+            return None
+        n = torch.as_tensor(self.scene.ground[:3], dtype=self.body.dtype)
+        d = float(self.scene.ground[3])
+        with torch.no_grad():
+            s = self.state()
+            R, t = self.cameras()
+            rel = s.contact_world - (t / s.scale)[:, None]  # R_t v, metres, world axes
+            low = (rel @ n).min(1).values                    # [T] most negative height offset
+            cam_h = t @ n + d                                # [T] camera heights, SfM units
+            ok = (low < -0.2) & (cam_h > 0)
+            if not ok.any():
+                return None
+            offset = float((cam_h[ok] / S_eye + low[ok]).median())  # lowest vertex height at S_eye, m
+            if abs(offset) <= GROUND_INIT_TRIGGER_M:
+                return None
+            return float((-cam_h[ok] / low[ok]).median())
 
     def branch(self, method: str, cameras: CameraTrack) -> "Fitter":
         """A copy that continues from the current state with another method's later stages.
@@ -187,6 +232,7 @@ class Fitter:
         other.v["log_scale"] = other._initial_log_scale(method, cameras)
         other.history = {k: list(v) for k, v in self.history.items()}
         other.wall = dict(self.wall)
+        other.scale_init = None
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:

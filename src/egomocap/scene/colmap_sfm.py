@@ -84,6 +84,10 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.use_gpu = False
     extraction.num_threads = -1
 
+    from tqdm import tqdm
+
+    bar = tqdm(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps, {postfix} [{elapsed}]")
+    bar.set_postfix_str(f"features on {len(names)} frames")
     t = time.perf_counter()
     log.info("sfm: features on %d frames", len(names))
     pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=(pycolmap.CameraMode.PER_IMAGE if per_image_cameras
@@ -92,6 +96,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                               device=pycolmap.Device.cpu)
     timings["features_s"] = time.perf_counter() - t
 
+    bar.update()
+    bar.set_postfix_str(f"{cfg.matcher} matching")
     t = time.perf_counter()
     log.info("sfm: %s matching", cfg.matcher)
     matching = pycolmap.FeatureMatchingOptions()
@@ -120,6 +126,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
     timings["matching_s"] = time.perf_counter() - t
 
+    bar.update()
+    bar.set_postfix_str(f"{cfg.mapper} mapping")
     t = time.perf_counter()
     log.info("sfm: %s mapping", cfg.mapper)
     models_dir = work / "models"
@@ -139,6 +147,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     else:
         raise InputError(f"--mapper {cfg.mapper}: expected incremental or global")
     timings["mapping_s"] = time.perf_counter() - t
+    bar.update()
+    bar.close()
     if not recs:
         raise EgomocapError(f"{work}: COLMAP could not reconstruct any model from {len(names)} frames "
                             "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")

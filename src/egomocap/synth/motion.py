@@ -44,7 +44,7 @@ def _gait(pose: np.ndarray, idx: dict, phase: np.ndarray, amp: float) -> None:
 
 
 def make_motion(interaction: str, distance: float, T: int, fps: float, pose_names: list[str],
-                rng: np.random.Generator) -> Motion:
+                rng: np.random.Generator, eye_height: float = 1.65) -> Motion:
     if interaction not in INTERACTIONS:
         raise ValueError(f"unknown interaction '{interaction}'; known: {', '.join(INTERACTIONS)}")
     idx = _pose_index(pose_names)
@@ -93,7 +93,7 @@ def make_motion(interaction: str, distance: float, T: int, fps: float, pose_name
         pose[:, idx["spine03"], 2] = 0.2 * swing
         pose[:, idx["upperleg01.L"], 0] = -0.2 * np.clip(swing, 0, None)
     # camera wearer: eye height, head bob at the step rate, small sway
-    eye[:, 2] = 1.65 + 0.02 * np.sin(2 * phase) * (speed > 0) + 0.005 * np.sin(2 * np.pi * 0.3 * t)
+    eye[:, 2] = eye_height + 0.02 * np.sin(2 * phase) * (speed > 0) + 0.005 * np.sin(2 * np.pi * 0.3 * t)
     eye[:, 0] += 0.02 * np.sin(phase)
     # quick head turns: a few sudden yaw offsets (20-40 degrees) that relax over ~0.7 s
     yaw = np.zeros(T)

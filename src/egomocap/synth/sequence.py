@@ -41,6 +41,7 @@ class SynthSpec:
     outliers: float = 0.03
     cam_rot_noise_deg: float = 0.3
     cam_t_noise_m: float = 0.015
+    eye_height: float = 1.65  # m, the camera above the ground (a head-mounted camera's wearer)
 
 
 @dataclass
@@ -87,7 +88,8 @@ def ground_mesh(half: float = 25.0, step: float = 1.0) -> tuple[np.ndarray, np.n
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
-    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng)
+    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng,
+                    spec.eye_height)
     dt = body.dtype
     pose = torch.as_tensor(m.body_pose, dtype=dt)
     shape = torch.as_tensor(rng.normal(0, 0.5, (1, body.shape_dim)), dtype=dt)

@@ -1,0 +1,165 @@
+"""``egomocap render RUN``: overlay video, world videos (chase and top view) and stills.
+
+Writes ``RUN/render/overlay.mp4`` (the fitted mesh from the egocentric camera over each frame,
+semi-transparent and lit, with the detected keypoints), ``RUN/render/world_chase.mp4`` and
+``world_top.mp4`` (scene mesh, camera path with frusta, body, in the metric world), and a few
+PNG stills of each beside them.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..errors import EgomocapError
+from ..types import BodySequence, CameraTrack, Frames, Keypoints2D, SceneMesh
+from .contact_sheet import draw_keypoints
+from .render import Mesh, Renderer, composite
+
+log = logging.getLogger(__name__)
+BODY_COLOUR = (0.55, 0.75, 1.0, 1.0)
+SCENE_COLOUR = (0.62, 0.6, 0.55, 1.0)
+WORLD_SIZE = (640, 480)
+STILLS = 3
+
+
+def body_vertices(bodies: BodySequence, batch: int = 32) -> tuple[np.ndarray, np.ndarray]:
+    """Full-mesh vertices [T, V, 3] in each frame's camera (metres) and the faces."""
+    import torch
+
+    from ..body.base import BodyParams
+    from ..config import FitConfig
+    from ..fitting.stage import make_body
+
+    body = make_body(FitConfig(body=bodies.model))
+    p = {k: torch.as_tensor(np.asarray(v), dtype=torch.float32) for k, v in bodies.params.items()}
+    out = []
+    with torch.no_grad():
+        for s in range(0, len(bodies), batch):
+            sl = slice(s, s + batch)
+            bp = BodyParams(p["global_orient"][sl], p["transl"][sl], p["body_pose"][sl], p["shape"][sl])
+            out.append(body(bp, "coco17", full_mesh=True).vertices.numpy())
+    return np.concatenate(out), body.faces.numpy()
+
+
+def look_at_cam(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """cam_from_world of an OpenCV camera at ``eye`` looking at ``target``."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up, float))
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, -R @ eye
+    return T
+
+
+def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: float) -> np.ndarray:
+    """[8, 2, 3] segments of a camera frustum (apex to corners, and the far rectangle)."""
+    w, h = size
+    corners = np.array([[0, 0], [w, 0], [w, h], [0, h]], float)
+    rays = np.c_[(corners - K[:2, 2]) / np.diag(K)[:2], np.ones(4)] * depth
+    pts = rays @ world_from_cam[:3, :3].T + world_from_cam[:3, 3]
+    apex = world_from_cam[:3, 3]
+    segs = [(apex, p) for p in pts] + [(pts[i], pts[(i + 1) % 4]) for i in range(4)]
+    return np.array(segs)
+
+
+def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def render_run(run: Path, opacity: float = 0.7) -> dict[str, Any]:
+    run = Path(run)
+    bodies_path = run / "fit" / "bodies.npz"
+    if not bodies_path.exists():
+        raise EgomocapError(f"{run}: no fit/bodies.npz; run the fit first (egomocap fit {run})")
+    bodies = BodySequence.load(bodies_path)
+    cams = CameraTrack.load(run / "cameras.npz")
+    kps = Keypoints2D.load(run / "keypoints.npz") if (run / "keypoints.npz").exists() else None
+    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
+    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    out = run / "render"
+    out.mkdir(exist_ok=True)
+    verts_cam, faces = body_vertices(bodies)
+    T = len(bodies)
+    W, H = (int(v) for v in cams.image_size)
+    fps = float(frames.fps) if frames is not None else 10.0
+    still_at = set(np.unique(np.linspace(0, T - 1, min(STILLS, T)).round().astype(int)).tolist())
+
+    # overlay: the body from each frame's own (corrected) camera, over the frame
+    r = Renderer(W, H)
+    vw = _writer(out / "overlay.mp4", fps, (W, H))
+    for t in range(T):
+        img = None
+        if frames is not None:
+            img = cv2.imread(str(run / "frames" / str(frames.paths[t])))
+        if img is None:
+            img = np.full((H, W, 3), 40, np.uint8)
+        rgba = r.draw([Mesh(verts_cam[t], faces, BODY_COLOUR)], cams.K)
+        img = composite(img, rgba, opacity)
+        if kps is not None:
+            draw_keypoints(img, kps.xyc[t], kps.joint_set)
+        vw.write(img)
+        if t in still_at:
+            cv2.imwrite(str(out / f"overlay_{int(bodies.frame_indices[t]):06d}.png"), img)
+    vw.release()
+    r.release()
+
+    # world: metric world = SfM world / S
+    S = bodies.scale
+    w2c = bodies.world_from_cam if bodies.world_from_cam is not None else cams.world_from_cam
+    metric = w2c.copy()
+    metric[:, :3, 3] /= S
+    verts_world = np.einsum("tij,tvj->tvi", metric[:, :3, :3], verts_cam) + metric[:, None, :3, 3]
+    scene_mesh = None
+    if scene is not None and len(scene.faces):
+        scene_mesh = (scene.vertices / S, scene.faces)
+    root = verts_world.mean(1)
+    rw = Renderer(*WORLD_SIZE)
+    Kw = np.array([[500.0, 0, WORLD_SIZE[0] / 2], [0, 500.0, WORLD_SIZE[1] / 2], [0, 0, 1]])
+    views = {"chase": None, "top": None}
+    centre = root.mean(0)
+    extent = max(np.ptp(np.concatenate([root, metric[:, :3, 3]]), axis=0).max(), 2.0)
+    for view in views:
+        vw = _writer(out / f"world_{view}.mp4", fps, WORLD_SIZE)
+        for t in range(T):
+            if view == "chase":  # behind the wearer, above, looking at the partner
+                wearer = metric[t, :3, 3]
+                back = wearer - root[t]
+                back[2] = 0
+                back = back / max(np.linalg.norm(back), 1e-6)
+                eye = wearer + 2.5 * back + np.array([0, 0, 1.5])
+                cam_from_world = look_at_cam(eye, root[t] + [0, 0, 0.8])
+            else:
+                eye = centre + np.array([0, 0, 1.6 * extent + 3.0])
+                cam_from_world = look_at_cam(eye, centre, up=(1.0, 0.0, 0.0))
+            meshes = [Mesh(_transform(verts_world[t], cam_from_world), faces, BODY_COLOUR)]
+            if scene_mesh is not None:
+                meshes.append(Mesh(_transform(scene_mesh[0], cam_from_world), scene_mesh[1], SCENE_COLOUR))
+            path = np.stack([metric[:-1, :3, 3], metric[1:, :3, 3]], 1)
+            fr = frustum_segments(metric[t], cams.K, (W, H), 0.3)
+            lines = [(_transform(path.reshape(-1, 3), cam_from_world).reshape(-1, 2, 3), (1.0, 0.2, 0.2, 1.0)),
+                     (_transform(fr.reshape(-1, 3), cam_from_world).reshape(-1, 2, 3), (1.0, 0.9, 0.1, 1.0))]
+            rgba = rw.draw(meshes, Kw, lines=lines, background=(0.12, 0.12, 0.14, 1.0))
+            img = np.ascontiguousarray(rgba[..., 2::-1])
+            vw.write(img)
+            if t in still_at:
+                cv2.imwrite(str(out / f"world_{view}_{int(bodies.frame_indices[t]):06d}.png"), img)
+        vw.release()
+    rw.release()
+    return {"frames": T, "files": sorted(p.name for p in out.iterdir())}
+
+
+def _writer(path: Path, fps: float, size) -> cv2.VideoWriter:
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, tuple(int(s) for s in size))
+    if not vw.isOpened():
+        raise EgomocapError(f"{path}: cannot write a video here")
+    return vw
