@@ -308,9 +308,12 @@ def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies
 @app.command()
 def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
            verbose: bool = VerboseOpt) -> None:
-    """Render the overlay video and the world view of a fitted run."""
+    """Render the overlay video and the world views (chase, top) of a fitted run into RUN/render/."""
     _setup_logging(verbose)
-    raise NotBuiltError("render is not built yet (issue 8: renders)")
+    from .viz.run_render import render_run
+
+    info = render_run(run_dir)
+    typer.echo(f"wrote {run_dir / 'render'}: {', '.join(info['files'])}")
 
 
 @app.command()

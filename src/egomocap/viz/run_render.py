@@ -139,7 +139,7 @@ def render_run(run: Path, opacity: float = 0.7) -> dict[str, Any]:
                 eye = wearer + 2.5 * back + np.array([0, 0, 1.5])
                 cam_from_world = look_at_cam(eye, root[t] + [0, 0, 0.8])
             else:
-                eye = centre + np.array([0, 0, 1.6 * extent + 3.0])
+                eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
                 cam_from_world = look_at_cam(eye, centre, up=(1.0, 0.0, 0.0))
             meshes = [Mesh(_transform(verts_world[t], cam_from_world), faces, BODY_COLOUR)]
             if scene_mesh is not None:
