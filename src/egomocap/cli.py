@@ -318,10 +318,14 @@ def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodie
 
 @app.command()
 def export(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
+           obj: bool = typer.Option(False, "--obj", help="Also write one OBJ per frame."),
            verbose: bool = VerboseOpt) -> None:
-    """Export the fitted motion as GLB, PLY, BVH and npz."""
+    """Export the fitted motion (metric world): animated GLB over the scene, scene PLY, params npz."""
     _setup_logging(verbose)
-    raise NotBuiltError("export is not built yet (issue 8: exports)")
+    from .export.run_export import export_run
+
+    info = export_run(run_dir, obj=obj)
+    typer.echo(f"wrote {run_dir / 'export'}: {', '.join(info['files'])}")
 
 
 def main(argv: list[str] | None = None) -> int:

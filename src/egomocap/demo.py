@@ -47,10 +47,21 @@ def run_demo(out: Path) -> dict:
             f.cfg.method = "full"
             _write(ws, r, seq.keypoints, f.cfg, f)
             write_json(ws.root / "eval.json", m)
+    from .export.run_export import export_run
+    from .viz.run_render import render_run
+
+    rendered = render_run(ws.root)
+    export_run(ws.root)
+    stills = [f for f in rendered["files"] if f.endswith(".png")]
     table = table_markdown(rows)
     write_text(ws.root / "report.md", "# egomocap demo\n\nSynthetic greeting, keypoint level, true scale "
                f"S = {DEMO_SPEC.scene_scale}.\n\n{table}\nThe paper's numbers are for its real EgoMoCap videos, "
-               "shown for the direction of each effect only.\n")
+               "shown for the direction of each effect only.\n\n## The full method's result\n\n"
+               "Overlay (egocentric camera; the sequence is keypoint-level, so the background is plain) and the "
+               "metric world from behind the wearer and from above:\n\n"
+               + "\n".join(f"![{f}](render/{f})" for f in stills) + "\n\nVideos: `render/overlay.mp4`, "
+               "`render/world_chase.mp4`, `render/world_top.mp4`; exports: `export/motion.glb` (animated), "
+               "`export/scene.ply`, `export/params.npz`.\n")
     typer.echo(table)
-    typer.echo(f"wrote {ws.root}/report.md, fit/bodies.npz, fit/summary.json, fit/loss.png, eval.json")
+    typer.echo(f"wrote {ws.root}/report.md, fit/, render/, export/, eval.json")
     return {"rows": rows}

@@ -1,0 +1,140 @@
+"""``egomocap export RUN``: the fitted motion for other tools, in the metric world.
+
+Writes into ``RUN/export/``:
+
+* ``motion.glb``: an animated glTF 2.0 binary of the body over the scene. glTF has no vertex
+  animation short of morph targets, so each frame is its own mesh node and a STEP scale
+  animation shows exactly one of them at a time (opens in Blender and browser viewers).
+* ``scene.ply``: the scene mesh in metres (SfM world divided by S).
+* ``params.npz``: per-frame body parameters, world joints and keypoints, camera poses (metric),
+  S, fps and frame indices.
+* ``obj/NNNNNN.obj`` per frame with ``--obj``.
+
+A BVH of the skeleton is not written yet (issue 8 remains open for it).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..atomic import atomic_path, write_npz
+from ..errors import EgomocapError
+from ..types import BodySequence, CameraTrack, Frames, SceneMesh
+
+
+def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World vertices [T, V, 3] in metres, faces, and metric world_from_cam [T, 4, 4]."""
+    from ..viz.run_render import body_vertices
+
+    verts_cam, faces = body_vertices(bodies)
+    w2c = bodies.world_from_cam if bodies.world_from_cam is not None else \
+        CameraTrack.load(run / "cameras.npz").world_from_cam
+    metric = w2c.copy()
+    metric[:, :3, 3] /= bodies.scale
+    verts = np.einsum("tij,tvj->tvi", metric[:, :3, :3], verts_cam) + metric[:, None, :3, 3]
+    return verts, faces, metric
+
+
+def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: float,
+              scene: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    """Animated GLB: one mesh node per frame, shown one at a time by STEP scale keys."""
+    T = len(frames_vertices)
+    blob = bytearray()
+    views, accessors, meshes, nodes = [], [], [], []
+
+    def add(data: np.ndarray, target: int | None, comp: int, typ: str, minmax: bool = False) -> int:
+        while len(blob) % 4:
+            blob.append(0)
+        raw = np.ascontiguousarray(data).tobytes()
+        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)}
+        if target is not None:
+            view["target"] = target
+        views.append(view)
+        blob.extend(raw)
+        acc = {"bufferView": len(views) - 1, "componentType": comp, "count": int(len(data)), "type": typ}
+        if minmax:
+            acc["min"] = data.min(0).tolist()
+            acc["max"] = data.max(0).tolist()
+        accessors.append(acc)
+        return len(accessors) - 1
+
+    FLOAT, UINT = 5126, 5125
+    ARRAY, ELEMENT = 34962, 34963
+    body_idx = add(faces.astype(np.uint32).reshape(-1), ELEMENT, UINT, "SCALAR")
+    material = [{"pbrMetallicRoughness": {"baseColorFactor": [0.55, 0.75, 1.0, 1.0], "metallicFactor": 0.0,
+                                          "roughnessFactor": 0.8}},
+                {"pbrMetallicRoughness": {"baseColorFactor": [0.62, 0.6, 0.55, 1.0], "metallicFactor": 0.0,
+                                          "roughnessFactor": 1.0}}]
+    for t in range(T):
+        pos = add(frames_vertices[t].astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
+        meshes.append({"name": f"body_{t:06d}", "primitives": [{"attributes": {"POSITION": pos},
+                                                                 "indices": body_idx, "material": 0}]})
+        nodes.append({"name": f"frame_{t:06d}", "mesh": t, "scale": [1.0, 1.0, 1.0] if t == 0 else [0.0, 0.0, 0.0]})
+    if scene is not None:
+        sv, sf = scene
+        pos = add(sv.astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
+        idx = add(sf.astype(np.uint32).reshape(-1), ELEMENT, UINT, "SCALAR")
+        meshes.append({"name": "scene", "primitives": [{"attributes": {"POSITION": pos}, "indices": idx, "material": 1}]})
+        nodes.append({"name": "scene", "mesh": len(meshes) - 1})
+    times = add((np.arange(T, dtype=np.float32) / fps).reshape(-1), None, FLOAT, "SCALAR")
+    accessors[times]["min"], accessors[times]["max"] = [0.0], [float((T - 1) / fps)]
+    samplers, channels = [], []
+    for t in range(T):
+        keys = np.zeros((T, 3), np.float32)
+        keys[t] = 1.0
+        out = add(keys, None, FLOAT, "VEC3")
+        samplers.append({"input": times, "output": out, "interpolation": "STEP"})
+        channels.append({"sampler": t, "target": {"node": t, "path": "scale"}})
+    # the world is +Z up; glTF is +Y up: one root node turns it
+    root = {"name": "world_z_up", "rotation": [-0.7071067811865476, 0.0, 0.0, 0.7071067811865476],
+            "children": list(range(len(nodes)))}
+    nodes.append(root)
+    gltf = {"asset": {"version": "2.0", "generator": "egomocap"}, "scene": 0,
+            "scenes": [{"nodes": [len(nodes) - 1]}], "nodes": nodes, "meshes": meshes,
+            "materials": material, "accessors": accessors, "bufferViews": views,
+            "buffers": [{"byteLength": len(blob)}],
+            "animations": [{"name": "motion", "samplers": samplers, "channels": channels}] if T > 1 else []}
+    js = json.dumps(gltf, separators=(",", ":")).encode()
+    js += b" " * ((4 - len(js) % 4) % 4)
+    while len(blob) % 4:
+        blob.append(0)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        f.write(struct.pack("<III", 0x46546C67, 2, 12 + 8 + len(js) + 8 + len(blob)))
+        f.write(struct.pack("<II", len(js), 0x4E4F534A) + js)
+        f.write(struct.pack("<II", len(blob), 0x004E4942) + bytes(blob))
+
+
+def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
+    import trimesh
+
+    run = Path(run)
+    path = run / "fit" / "bodies.npz"
+    if not path.exists():
+        raise EgomocapError(f"{run}: no fit/bodies.npz; run the fit first (egomocap fit {run})")
+    bodies = BodySequence.load(path)
+    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    fps = float(frames.fps) if frames is not None else 10.0
+    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
+    out = run / "export"
+    out.mkdir(exist_ok=True)
+    verts, faces, metric = metric_body_vertices(run, bodies)
+    scene_m = (scene.vertices / bodies.scale, scene.faces) if scene is not None and len(scene.faces) else None
+    write_glb(out / "motion.glb", verts, faces, fps, scene_m)
+    if scene_m is not None:
+        with atomic_path(out / "scene.ply") as tmp:
+            trimesh.Trimesh(*scene_m, process=False).export(tmp)
+    write_npz(out / "params.npz", **{f"param_{k}": np.asarray(v) for k, v in bodies.params.items()},
+              joints_world=bodies.joints_world, keypoints_world=bodies.keypoints_world,
+              joint_set=np.array(bodies.joint_set), world_from_cam=metric, scale=np.array(bodies.scale),
+              fps=np.array(fps), frame_indices=bodies.frame_indices, model=np.array(bodies.model))
+    if obj:
+        (out / "obj").mkdir(exist_ok=True)
+        for t in range(len(bodies)):
+            with atomic_path(out / "obj" / f"{int(bodies.frame_indices[t]):06d}.obj") as tmp:
+                trimesh.Trimesh(verts[t], faces, process=False).export(tmp)
+    return {"frames": len(bodies), "files": sorted(p.name for p in out.iterdir())}

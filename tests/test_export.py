@@ -1,0 +1,70 @@
+"""Exports load back with the same counts; the render command writes its videos."""
+
+import numpy as np
+import pytest
+import torch
+
+from egomocap.types import BodySequence, CameraTrack, SceneMesh
+
+
+@pytest.fixture(scope="module")
+def fitted_run(tmp_path_factory):
+    """A run folder with bodies (rest pose walking forward), cameras and a ground mesh."""
+    from egomocap.body.anny_body import AnnyBody
+
+    run = tmp_path_factory.mktemp("run")
+    (run / "fit").mkdir()
+    T = 5
+    body = AnnyBody(torch.float32)
+    p = body.zero_params(T)
+    p.global_orient[:] = torch.tensor([np.pi / 2, 0, 0])
+    p.transl[:, 2] = torch.linspace(3, 4, T)
+    params = {k: getattr(p, k).numpy() for k in ("global_orient", "transl", "body_pose", "shape")}
+    w2c = np.tile(np.eye(4), (T, 1, 1))
+    w2c[:, :3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # camera looking along +y, image up = +z
+    w2c[:, 2, 3] = 1.6 * 0.5
+    z = np.zeros((T, 3, 3))
+    BodySequence(model="anny", params=params, joints_world=z, joints_cam=z, keypoints_world=z, joint_set="coco17",
+                 scale=0.5, frame_indices=np.arange(T), world_from_cam=w2c).save(run / "fit" / "bodies.npz")
+    K = np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]])
+    CameraTrack(world_from_cam=w2c, K=K, registered=np.ones(T, bool), frame_indices=np.arange(T),
+                image_size=(320, 240)).save(run / "cameras.npz")
+    g = np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0.0]])
+    SceneMesh(vertices=g, faces=[[0, 1, 2], [0, 2, 3]], ground=[0, 0, 1, 0]).save(run / "scene.npz")
+    return run, T, body.faces.shape[0], body.rest_vertices.shape[-2]
+
+
+def test_glb_ply_npz_and_obj_load_back(fitted_run):
+    import trimesh
+
+    from egomocap.export.run_export import export_run
+
+    run, T, F, V = fitted_run
+    export_run(run, obj=True)
+    glb = trimesh.load(run / "export" / "motion.glb")
+    bodies = [g for k, g in glb.geometry.items() if k.startswith("body_")]
+    assert len(bodies) == T and all(len(b.vertices) == V and len(b.faces) == F for b in bodies)
+    assert len(glb.geometry["scene"].vertices) == 4
+    ply = trimesh.load(run / "export" / "scene.ply")
+    np.testing.assert_allclose(np.sort(ply.vertices[:, 0]), np.sort([-10, 10, 10, -10.0]))  # metres: SfM / S
+    with np.load(run / "export" / "params.npz") as z:
+        assert z["param_transl"].shape == (T, 3) and float(z["scale"]) == 0.5
+    assert len(list((run / "export" / "obj").glob("*.obj"))) == T
+
+
+def test_render_writes_overlay_and_world_videos(fitted_run):
+    import cv2
+
+    from egomocap.viz.run_render import render_run
+
+    run, T, _, _ = fitted_run
+    info = render_run(run)
+    for name in ("overlay.mp4", "world_chase.mp4", "world_top.mp4"):
+        cap = cv2.VideoCapture(str(run / "render" / name))
+        n = 0
+        while cap.read()[0]:
+            n += 1
+        assert n == T, name
+    still = cv2.imread(str(run / "render" / "overlay_000000.png"))
+    assert still.shape == (240, 320, 3) and (still != 40).any()  # the body is drawn over the grey
+    assert "world_top_000000.png" in info["files"]
