@@ -69,3 +69,32 @@ def contact_regions(body, ids: torch.Tensor | np.ndarray) -> dict[str, np.ndarra
         "soles": ids[np.char.startswith(names, "foot") | np.char.startswith(names, "toe")],
         "back": ids[np.char.startswith(names, "spine")],
     }
+
+
+def smplx_contact_vertices(body, per_region: int = 60) -> np.ndarray:
+    """Contact vertex ids of a :class:`~egomocap.body.smplx_body.SmplxBody` (+Y up, +Z forward).
+
+    The same rules as for anny, on SMPL-X's skinning weights and its joint names.
+    """
+    v = body.rest_vertices.detach().cpu().double().numpy()
+    f = body.faces.cpu().numpy()
+    n = vertex_normals(v, f)
+    names = np.array(body.joint_names)[body.lbs_weights.argmax(1).cpu().numpy()]
+    is_ = lambda *prefixes: np.array([any(s.startswith(p) for p in prefixes) for s in names])  # noqa: E731
+    ymin = v[:, 1].min()
+    joints = {n_: i for i, n_ in enumerate(body.joint_names)}
+    J = (body.model.J_regressor @ body.model.v_template).detach().cpu().double().numpy()
+    hip_y = float(J[joints["left_hip"], 1])
+    regions = {
+        "soles": is_("left_foot", "right_foot", "left_ankle", "right_ankle") & (n[:, 1] < -0.7) & (v[:, 1] < ymin + 0.04),
+        "buttocks_thighs": is_("pelvis", "left_hip", "right_hip") & (n[:, 2] < -0.6) & (v[:, 1] < hip_y + 0.05)
+        & (v[:, 1] > hip_y - 0.35),
+        "back": is_("spine") & (n[:, 2] < -0.7),
+        "palms": is_("left_wrist", "right_wrist", "left_index", "right_index", "left_middle", "right_middle",
+                     "left_ring", "right_ring", "left_pinky", "right_pinky", "left_thumb", "right_thumb") & (n[:, 1] < -0.5),
+    }
+    ids = []
+    for mask in regions.values():
+        idx = np.nonzero(mask)[0]
+        ids.append(idx[farthest_points(v[idx], per_region)])
+    return np.concatenate(ids)

@@ -105,6 +105,8 @@ def initial_params(body, xyc: np.ndarray, joint_set: str, K: np.ndarray, cam_fro
         x_b /= np.linalg.norm(x_b)
         y_b = np.cross(z_b, x_b)
         R[t] = np.stack([x_b, y_b, z_b], axis=1)
+    # R is written for anny's body axes (+Z up, -Y forward); other models say how theirs map
+    R = R @ getattr(body, "axes_to_anny", np.eye(3))
 
     # translation: the visible joints' 2D centroid back-projected at the depth, minus the rest
     # centroid of the same joints rotated into the camera

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import os
 from typing import Any
 
 import numpy as np
@@ -24,10 +23,9 @@ def make_body(cfg: FitConfig):
 
         return AnnyBody(torch.float32)
     if cfg.body == "smplx":
-        path = cfg.body_model_path or os.environ.get("EGOMOCAP_SMPLX_PATH")
-        if not path:
-            raise InputError("--body smplx needs --body-model-path P or $EGOMOCAP_SMPLX_PATH")
-        raise EgomocapError(f"{path}: the SMPL-X adapter is not built yet (issue 3); use --body anny")
+        from ..body.smplx_body import SmplxBody
+
+        return SmplxBody(cfg.body_model_path, torch.float32)
     raise InputError(f"--body {cfg.body}: unknown body model; expected anny or smplx")
 
 

@@ -1,0 +1,112 @@
+"""The SMPL-X adapter on a generated model file in SMPL-X's format; a real file when given."""
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+from egomocap.body import joint_sets
+from egomocap.errors import InputError
+from smplx_model import write_test_smplx
+
+
+@pytest.fixture(scope="module")
+def body(tmp_path_factory):
+    from egomocap.body.smplx_body import SmplxBody
+
+    path = write_test_smplx(tmp_path_factory.mktemp("smplx") / "SMPLX_NEUTRAL.npz")
+    return SmplxBody(path.parent)  # a folder holding SMPLX_NEUTRAL.npz
+
+
+def test_keypoints_come_from_smplx_joints(body):
+    p = body.zero_params(2)
+    p.body_pose[0, 15] = torch.tensor([0, 0, 0.8])  # bend the left elbow of the first body
+    p.transl[1] = torch.tensor([0.1, 0.2, 3.0])
+    out = body(p, "body25+hands", full_mesh=True)
+    names = joint_sets.names("body25+hands")
+    assert out.keypoints.shape == (2, len(names), 3) and out.vertices.shape == (2, 10475, 3)
+    J = dict(zip(body.joint_names, out.joints.unbind(1)))
+    torch.testing.assert_close(out.keypoints[:, names.index("LShoulder")], J["left_shoulder"])
+    torch.testing.assert_close(out.keypoints[:, names.index("Neck")], (J["left_shoulder"] + J["right_shoulder"]) / 2)
+    torch.testing.assert_close(out.keypoints[:, names.index("left_hand_f2_1")], J["left_index1"])
+    assert not torch.allclose(out.keypoints[0, names.index("LWrist")], out.keypoints[1, names.index("LWrist")] - p.transl[1])
+    # translation moves everything rigidly
+    torch.testing.assert_close(out.vertices[1] - out.vertices[1].mean(0),
+                               body(body.zero_params(1), "coco17", full_mesh=True).vertices[0]
+                               - body(body.zero_params(1), "coco17", full_mesh=True).vertices[0].mean(0))
+
+
+def test_contact_soles_are_the_lowest_vertices(body):
+    from egomocap.body.contact import vertex_normals
+
+    v = body.rest_vertices.numpy()
+    ids = body.contact_vertex_ids.numpy()
+    assert len(ids) >= 100
+    y = v[ids, 1]
+    soles = ids[y < v[:, 1].min() + 0.02]
+    assert len(soles) >= 20  # a region of soles within 2 cm of the ground (lowest point)
+    n = vertex_normals(v, body.faces.numpy())
+    assert (n[soles, 1] < -0.7).all()
+
+
+def test_gradients_reach_pose_shape_and_translation(body):
+    p = body.zero_params(1)
+    for k in ("global_orient", "transl", "body_pose", "shape"):
+        getattr(p, k).requires_grad_(True)
+    body(p, "mediapipe33").keypoints.square().sum().backward()
+    for k in ("global_orient", "transl", "body_pose", "shape"):
+        g = getattr(p, k).grad
+        assert g is not None and torch.isfinite(g).all() and g.abs().sum() > 0, k
+
+
+def test_fit_recovers_a_pose_from_its_own_keypoints(body):
+    from egomocap.config import FitConfig
+    from egomocap.fitting.optimise import Fitter
+    from egomocap.types import CameraTrack, Keypoints2D
+
+    T = 3
+    p = body.zero_params(T)
+    p.global_orient[:] = torch.tensor([np.pi, 0, 0])  # SMPL-X +Y up -> camera -y (up), facing us
+    p.transl[:] = torch.tensor([0.0, 0.3, 4.0])
+    p.body_pose[:, 15] = torch.tensor([0, 0, 0.6])
+    K = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    kp = body(p, "body25").keypoints.detach().numpy()
+    uv = kp @ K.T
+    xyc = np.concatenate([uv[..., :2] / uv[..., 2:], np.ones(kp.shape[:2] + (1,))], -1)
+    kps = Keypoints2D(xyc=xyc, joint_set="body25", frame_indices=np.arange(T), image_size=(640, 480))
+    w2c = np.tile(np.diag([1.0, -1.0, -1.0, 1.0]), (T, 1, 1))  # world +Z up = camera -y
+    cams = CameraTrack(world_from_cam=w2c, K=K, registered=np.ones(T, bool), frame_indices=np.arange(T),
+                       image_size=(640, 480))
+    cfg = FitConfig(body="smplx", method="em")
+    cfg.stages[0].iterations = 150
+    r = Fitter(body, kps, cams, None, cfg).run()
+    proj = r.keypoints_cam @ K.T
+    err = np.linalg.norm(proj[..., :2] / proj[..., 2:] - xyc[..., :2], axis=-1)
+    assert np.median(err) < 3.0, np.median(err)
+
+
+def test_missing_or_broken_model_file_is_named(tmp_path, monkeypatch):
+    from egomocap.body.smplx_body import SmplxBody
+
+    monkeypatch.delenv("EGOMOCAP_SMPLX_PATH", raising=False)
+    with pytest.raises(InputError, match="--body-model-path"):
+        SmplxBody(None)
+    with pytest.raises(InputError, match="no SMPLX_NEUTRAL.npz"):
+        SmplxBody(tmp_path)
+    bad = tmp_path / "SMPLX_NEUTRAL.npz"
+    np.savez(bad, v_template=np.zeros((3, 3)))
+    with pytest.raises(InputError, match="not a readable SMPL-X model file"):
+        SmplxBody(bad)
+
+
+@pytest.mark.skipif(not os.environ.get("EGOMOCAP_SMPLX_PATH"), reason="set EGOMOCAP_SMPLX_PATH to test a real SMPL-X file")
+def test_real_smplx_file():
+    from egomocap.body.smplx_body import SmplxBody
+
+    body = SmplxBody(None)
+    out = body(body.zero_params(1), "body25", full_mesh=True)
+    assert out.vertices.shape[1] == 10475
+    v = body.rest_vertices.numpy()
+    soles = body.contact_vertex_ids.numpy()
+    assert (v[soles, 1] < v[:, 1].min() + 0.02).sum() >= 20
