@@ -20,11 +20,13 @@ def fitted_run(tmp_path_factory):
     p.global_orient[:] = torch.tensor([np.pi / 2, 0, 0])
     p.transl[:, 2] = torch.linspace(3, 4, T)
     params = {k: getattr(p, k).numpy() for k in ("global_orient", "transl", "body_pose", "shape")}
+    with torch.no_grad():
+        out = body(p, "coco17")
+    jc, kc = out.joints.double().numpy(), out.keypoints.double().numpy()
     w2c = np.tile(np.eye(4), (T, 1, 1))
     w2c[:, :3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # camera looking along +y, image up = +z
     w2c[:, 2, 3] = 1.6 * 0.5
-    z = np.zeros((T, 3, 3))
-    BodySequence(model="anny", params=params, joints_world=z, joints_cam=z, keypoints_world=z, joint_set="coco17",
+    BodySequence(model="anny", params=params, joints_world=jc, joints_cam=jc, keypoints_world=kc, joint_set="coco17",
                  scale=0.5, frame_indices=np.arange(T), world_from_cam=w2c).save(run / "fit" / "bodies.npz")
     K = np.array([[200.0, 0, 160], [0, 200.0, 120], [0, 0, 1]])
     CameraTrack(world_from_cam=w2c, K=K, registered=np.ones(T, bool), frame_indices=np.arange(T),
@@ -68,3 +70,39 @@ def test_render_writes_overlay_and_world_videos(fitted_run):
     still = cv2.imread(str(run / "render" / "overlay_000000.png"))
     assert still.shape == (240, 320, 3) and (still != 40).any()  # the body is drawn over the grey
     assert "world_top_000000.png" in info["files"]
+
+
+def test_bvh_parses_back_with_the_joints_and_frames_and_reproduces_the_motion(fitted_run, tmp_path):
+    from scipy.spatial.transform import Rotation
+
+    from egomocap.export.bvh import CM, Z_UP_TO_Y_UP, read_bvh, write_bvh
+
+    run, T, _, _ = fitted_run
+    b = read_bvh(run / "export" / "motion.bvh")
+    assert len(b.names) == 20 and len(b.motion) == T  # anny's 20 skeleton joints
+    # a chain moved rigidly and bent: FK of the written file gives the joints back
+    rest = np.array([[0, 0, 1.0], [0, 0, 1.5], [0, 0, 2.0], [0.3, 0, 1.0], [0.3, 0, 0.5]])
+    parents = [-1, 0, 1, 0, 3]
+    posed = []
+    for t in range(4):
+        R = Rotation.from_euler("z", 20 * t, degrees=True).as_matrix()
+        p = rest @ R.T + [0.1 * t, 0, 0]
+        p[4] = p[3] + Rotation.from_euler("x", 30 * t, degrees=True).apply(p[4] - p[3])  # bend the knee
+        posed.append(p)
+    posed = np.array(posed)
+    write_bvh(tmp_path / "chain.bvh", ["root", "spine", "head", "hip", "knee"], parents, rest, posed, 30.0)
+    back = read_bvh(tmp_path / "chain.bvh")
+    assert back.parents == parents and back.frame_time == pytest.approx(1 / 30, rel=1e-6)
+    np.testing.assert_allclose(back.positions(), posed @ Z_UP_TO_Y_UP.T * CM, atol=1e-3)
+
+
+def test_bvh_reader_on_mocap_clips():
+    from conftest import shared
+    from egomocap.export.bvh import read_bvh
+
+    folder = shared("mocap/bandai1")
+    clip = sorted(folder.glob("*.bvh"))[0]
+    b = read_bvh(clip)
+    assert len(b.names) > 10 and len(b.motion) > 10 and b.frame_time == pytest.approx(1 / 30, rel=1e-3)
+    p = b.positions()
+    assert np.isfinite(p).all() and np.ptp(p, axis=0).max() > 1.0  # the body moves

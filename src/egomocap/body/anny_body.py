@@ -179,6 +179,18 @@ class AnnyBody(BodyModel):
         return self._rest_vertices
 
     @property
+    def skeleton_parents(self) -> list[int]:
+        """Parent of each ``joint_names`` entry among ``joint_names`` (its nearest listed ancestor)."""
+        par = list(self._model.bone_parents)
+        out = []
+        for name in self.joint_names:
+            b = par[self._labels.index(name)]
+            while b >= 0 and self._labels[b] not in self.joint_names:
+                b = par[b]
+            out.append(self.joint_names.index(self._labels[b]) if b >= 0 else -1)
+        return out
+
+    @property
     def contact_vertex_ids(self) -> torch.Tensor:
         return self.contact_ids
 

@@ -96,6 +96,10 @@ class SmplxBody(BodyModel):
         return self.model.v_template
 
     @property
+    def skeleton_parents(self) -> list[int]:
+        return [int(p) for p in self.model.parents[:55]]
+
+    @property
     def lbs_weights(self) -> torch.Tensor:
         return self.model.lbs_weights
 

@@ -8,9 +8,8 @@ Writes into ``RUN/export/``:
 * ``scene.ply``: the scene mesh in metres (SfM world divided by S).
 * ``params.npz``: per-frame body parameters, world joints and keypoints, camera poses (metric),
   S, fps and frame indices.
+* ``motion.bvh``: the skeleton's motion at the video's frame rate (:mod:`.bvh`).
 * ``obj/NNNNNN.obj`` per frame with ``--obj``.
-
-A BVH of the skeleton is not written yet (issue 8 remains open for it).
 """
 
 from __future__ import annotations
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_path, write_npz
 from ..errors import EgomocapError
@@ -109,6 +109,29 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
         f.write(struct.pack("<II", len(blob), 0x004E4942) + bytes(blob))
 
 
+def write_skeleton_bvh(path: Path, bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: float) -> None:
+    """BVH of the fitted skeleton: rest bones from the fitted shape, motion in the metric world."""
+    import torch
+
+    from ..body.base import BodyParams
+    from ..config import FitConfig
+    from ..fitting.stage import make_body
+    from .bvh import write_bvh
+
+    body = make_body(FitConfig(body=bodies.model))
+    shape = torch.as_tensor(np.asarray(bodies.params["shape"])[:1], dtype=torch.float32)
+    rest_params = body.zero_params(1)
+    # standing in our world (+Z up): anny's body axes already are; others map through axes_to_anny
+    A = np.asarray(getattr(body, "axes_to_anny", np.eye(3)))
+    rest_params.global_orient[0] = torch.as_tensor(Rotation.from_matrix(A).as_rotvec(), dtype=torch.float32)
+    with torch.no_grad():
+        rest = body(BodyParams(rest_params.global_orient, rest_params.transl, rest_params.body_pose, shape),
+                    "coco17").joints[0].double().numpy()
+    R, t = metric_world_from_cam[:, :3, :3], metric_world_from_cam[:, :3, 3]
+    posed = np.einsum("tij,tnj->tni", R, bodies.joints_cam) + t[:, None]
+    write_bvh(path, list(body.joint_names), body.skeleton_parents, rest, posed, fps)
+
+
 def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     import trimesh
 
@@ -132,6 +155,7 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
               joints_world=bodies.joints_world, keypoints_world=bodies.keypoints_world,
               joint_set=np.array(bodies.joint_set), world_from_cam=metric, scale=np.array(bodies.scale),
               fps=np.array(fps), frame_indices=bodies.frame_indices, model=np.array(bodies.model))
+    write_skeleton_bvh(out / "motion.bvh", bodies, metric, fps)
     if obj:
         (out / "obj").mkdir(exist_ok=True)
         for t in range(len(bodies)):
