@@ -17,7 +17,7 @@ from typing import Optional
 import typer
 
 from .config import RunConfig
-from .errors import EgomocapError, InputError, NotBuiltError
+from .errors import EgomocapError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Capture the 3D motion of the person an egocentric camera is looking at, "
@@ -247,21 +247,19 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           frames: int = typer.Option(60, help="Number of frames."),
           scene_scale: float = typer.Option(0.5, help="Unknown SfM scale applied to the scene and cameras."),
           seed: int = typer.Option(0, help="Random seed (same seed, same truth)."),
-          render: bool = typer.Option(False, help="Also render RGB frames."),
+          render: bool = typer.Option(False, help="Also render RGB frames into OUT/rgb/ (textured scene, lit body)."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
-    if render:
-        raise NotBuiltError("--render is not built yet (issue 7: rendered RGB frames); omit it for keypoint-level sequences")
     from .synth.run_folder import write_synthetic_run
     from .synth.sequence import SynthSpec
 
     try:
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed)
-        ws, seq = write_synthetic_run(out, spec)
+        ws, seq = write_synthetic_run(out, spec, render=render)
     except ValueError as e:
         raise InputError(str(e)) from None
-    typer.echo(f"wrote {ws.root}: keypoints.npz, cameras.npz, scene.npz, gt.npz "
+    typer.echo(f"wrote {ws.root}: keypoints.npz, cameras.npz, scene.npz, gt.npz{', rgb/' if render else ''} "
                f"({frames} frames, {seq.keypoints.partial.mean():.0%} partial)")
 
 

@@ -9,7 +9,10 @@ from ..workspace import Workspace
 from .sequence import Sequence, SynthSpec, make_sequence
 
 
-def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None) -> tuple[Workspace, Sequence]:
+def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: bool = False
+                        ) -> tuple[Workspace, Sequence]:
+    """A run folder with the keypoint-level sequence and its truth; with ``render``, also the
+    RGB frames in ``rgb/`` (for the whole pipeline: ``egomocap run DIR/rgb --source-fps FPS``)."""
     import torch
 
     from ..body.anny_body import AnnyBody
@@ -22,4 +25,8 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None) -> tuple[Wo
     seq.scene.save(ws.scene_npz)
     seq.save_gt(ws.root / "gt.npz")
     ws.set_config({}, {"synthetic": asdict(spec)})
+    if render:
+        from .render_frames import render_sequence
+
+        render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed)
     return ws, seq

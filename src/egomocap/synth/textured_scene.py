@@ -86,8 +86,10 @@ def default_scene(seed: int = 0) -> list[Plane]:
     return planes
 
 
-def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
-    """BGR image [H, W, 3] of the planes seen by one camera (pixel centres at +0.5)."""
+def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int],
+           return_depth: bool = False):
+    """BGR image [H, W, 3] of the planes seen by one camera (pixel centres at +0.5), and with
+    ``return_depth`` the camera-frame z of each pixel (inf for the sky)."""
     w, h = size
     xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     rays_cam = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)], -1)
@@ -120,11 +122,16 @@ def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size:
             if not sel.any():
                 continue
             lh, lw = tex.shape[:2]
-            mx = (a[sel] * lw - 0.5).astype(np.float32)[None]
-            my = (b[sel] * lh - 0.5).astype(np.float32)[None]
-            out[sel] = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)[0]
+            mx = (a[sel] * lw - 0.5).astype(np.float32)
+            my = (b[sel] * lh - 0.5).astype(np.float32)
+            vals = np.empty((len(mx), 3), np.uint8)
+            for s0 in range(0, len(mx), 30000):  # remap's maps must stay under 32767 columns
+                sl = slice(s0, s0 + 30000)
+                vals[sl] = cv2.remap(tex, mx[None, sl], my[None, sl], cv2.INTER_LINEAR,
+                                     borderMode=cv2.BORDER_REFLECT)[0]
+            out[sel] = vals
         depth[ok] = t[ok]
-    return out
+    return (out, depth) if return_depth else out  # rays have z = 1: t is the camera-frame z
 
 
 def look_at(centre: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:

@@ -98,10 +98,11 @@ class Renderer:
         self.ctx.release()
 
     def draw(self, meshes: list[Mesh], K: np.ndarray, lines: list[tuple[np.ndarray, tuple]] = (),
-             near: float = 0.05, far: float = 500.0, background=(0, 0, 0, 0)) -> np.ndarray:
+             near: float = 0.05, far: float = 500.0, background=(0, 0, 0, 0), depth: bool = False):
         """RGBA uint8 [H, W, 4]; alpha 0 where nothing was drawn.
 
         ``lines``: (segments [M, 2, 3] in the camera frame, RGBA colour) drawn unlit.
+        ``depth``: also return the camera-frame z [H, W] of what was drawn (inf elsewhere).
         """
         import moderngl
 
@@ -123,8 +124,15 @@ class Renderer:
             col = np.tile(np.asarray(colour, np.float32), (len(seg), 1))
             self._draw(np.hstack([seg, np.zeros_like(seg), col]), None, moderngl.LINES, lit=0)
         data = self.fbo.read(components=4, alignment=1)
-        img = np.frombuffer(data, np.uint8).reshape(self.height, self.width, 4)
-        return img[::-1].copy()  # GL's row 0 is the bottom
+        img = np.frombuffer(data, np.uint8).reshape(self.height, self.width, 4)[::-1].copy()  # GL row 0: bottom
+        if not depth:
+            return img
+        d = np.frombuffer(self.fbo.read(components=1, attachment=-1, dtype="f4", alignment=1), np.float32)
+        d = d.reshape(self.height, self.width)[::-1].astype(np.float64)
+        z_ndc = 2 * d - 1
+        z = 2 * far * near / (far + near - z_ndc * (far - near))
+        z[d >= 1.0] = np.inf
+        return img, z
 
     def _draw(self, interleaved: np.ndarray, index: np.ndarray | None, mode, lit: int) -> None:
         vbo = self.ctx.buffer(interleaved.astype("f4").tobytes())
