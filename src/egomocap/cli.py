@@ -282,23 +282,9 @@ def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies
           verbose: bool = VerboseOpt) -> None:
     """Evaluate a fit against ground truth: PJE-P/U, smoothness, MPJPE, PA-MPJPE, W-MPJPE, scale."""
     _setup_logging(verbose)
-    import numpy as np
+    from .eval.evaluate import evaluate_run
 
-    from .atomic import write_json
-    from .eval.evaluate import evaluate
-    from .types import BodySequence, Keypoints2D
-
-    bodies = BodySequence.load(run_dir / "fit" / "bodies.npz")
-    if not gt.is_file():
-        raise InputError(f"{gt}: ground truth file not found")
-    with np.load(gt) as z:
-        truth = {k: z[k] for k in z.files}
-    kcam = np.einsum("tji,tnj->tni", bodies.world_from_cam[:, :3, :3],
-                     bodies.keypoints_world - bodies.world_from_cam[:, None, :3, 3] / bodies.scale)
-    kp = Keypoints2D.load(run_dir / "keypoints.npz")
-    m = evaluate({"keypoints_cam": kcam, "keypoints_world": bodies.keypoints_world,
-                  "world_from_cam": bodies.world_from_cam, "scale": bodies.scale}, truth, kp.image_size)
-    write_json(run_dir / "eval.json", m)
+    m = evaluate_run(run_dir, gt)
     for k, v in m.items():
         typer.echo(f"{k:20s} {v:10.3f}")
 

@@ -53,3 +53,66 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "partial_frames": float(partial.mean()),
     }
     return out
+
+
+def truth_joint_set(truth: dict) -> str:
+    """The joint set of a gt.npz (from the SynthSpec it stores)."""
+    import ast
+
+    spec = ast.literal_eval(str(truth["spec"])) if "spec" in truth else {}
+    return spec.get("joint_set", "body25")
+
+
+def evaluate_run(run_dir, gt_path) -> dict[str, float]:
+    """``egomocap eval``: a run folder's fit against a gt.npz, written to RUN/eval.json.
+
+    When the run's keypoints are in another joint set than the truth's (a run of the whole
+    pipeline on rendered frames has MediaPipe's), the fitted bodies are evaluated again in the
+    truth's joint set.
+    """
+    from pathlib import Path
+
+    from ..atomic import write_json
+    from ..errors import InputError
+    from ..types import BodySequence, Keypoints2D
+
+    run_dir, gt_path = Path(run_dir), Path(gt_path)
+    bodies = BodySequence.load(run_dir / "fit" / "bodies.npz")
+    if not gt_path.is_file():
+        raise InputError(f"{gt_path}: ground truth file not found")
+    with np.load(gt_path) as z:
+        truth = {k: z[k] for k in z.files}
+    if len(truth["keypoints_world"]) != len(bodies):
+        raise InputError(f"{gt_path}: {len(truth['keypoints_world'])} frames, but the run has {len(bodies)}")
+    R, t = bodies.world_from_cam[:, :3, :3], bodies.world_from_cam[:, :3, 3]
+    if (run_dir / "sfm" / "report.json").exists():
+        # the run made its own SfM world, whose scale is not the sequence's: the true S is the
+        # similarity between the run's cameras and the true ones (SfM units per metre)
+        from ..types import CameraTrack
+
+        cams = CameraTrack.load(run_dir / "cameras.npz")
+        s, _, _ = metrics.similarity_through_cameras(cams.world_from_cam[cams.registered],
+                                                     truth["world_from_cam"][cams.registered])
+        truth["scene_scale"] = np.array(1.0 / s)
+    js = truth_joint_set(truth)
+    if js != bodies.joint_set:
+        import torch
+
+        from ..body.base import BodyParams
+        from ..config import FitConfig
+        from ..fitting.stage import make_body
+
+        body = make_body(FitConfig(body=bodies.model))
+        p = {k: torch.as_tensor(np.asarray(v), dtype=torch.float32) for k, v in bodies.params.items()}
+        with torch.no_grad():
+            kcam = body(BodyParams(p["global_orient"], p["transl"], p["body_pose"], p["shape"]), js
+                        ).keypoints.double().numpy()
+        kworld = np.einsum("tij,tnj->tni", R, kcam) + (t / bodies.scale)[:, None]
+    else:
+        kworld = bodies.keypoints_world
+        kcam = np.einsum("tji,tnj->tni", R, kworld - t[:, None] / bodies.scale)
+    kp = Keypoints2D.load(run_dir / "keypoints.npz")
+    m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
+                  "scale": bodies.scale}, truth, kp.image_size)
+    write_json(run_dir / "eval.json", m)
+    return m

@@ -35,7 +35,16 @@ SHEET_FRAMES = 6
 
 
 def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
-    """Zero the confidence of joints outside the image or below ``min_confidence``; label frames."""
+    """Zero the confidence of joints outside the image or below ``min_confidence``; label frames.
+
+    The partial label is computed *before* the confidence threshold: a frame is partial when the
+    body is cut by the frame edge (joints reported outside the image, or not reported at all),
+    not when a joint is merely self-occluded (low visibility in a side view). Measured on the
+    rendered touring sequence: thresholding first labelled 40 of 40 frames partial, where the
+    truth has 30%.
+    """
+    body_n = len(joint_sets.names(joint_sets.body_set(kps.joint_set)))
+    partial = partial_frames(kps.xyc[:, :body_n], joint_sets.body_set(kps.joint_set), kps.image_size)
     xyc = kps.xyc.copy()
     bad = (xyc[..., 2] < min_confidence) | ~inside_image(xyc[..., :2], kps.image_size)
     xyc[bad] = 0.0
@@ -43,8 +52,6 @@ def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
     if kps.face is not None:
         face = kps.face.copy()
         face[(face[..., 2] < min_confidence) | ~inside_image(face[..., :2], kps.image_size)] = 0.0
-    partial = partial_frames(xyc[:, : len(joint_sets.names(joint_sets.body_set(kps.joint_set)))],
-                             joint_sets.body_set(kps.joint_set), kps.image_size)
     return Keypoints2D(xyc=xyc, joint_set=kps.joint_set, frame_indices=kps.frame_indices,
                        image_size=kps.image_size, partial=partial, face=face)
 

@@ -2,8 +2,9 @@
 
 Rule: a frame is **partial** when fewer than ``UNTRUNCATED_FRACTION`` of the body's core joints
 (shoulders, elbows, wrists, hips, knees, ankles) are observed inside the image. A joint outside
-the image, or reported with confidence 0, is not observed. On synthetic data the rule is applied
-to the true projections, on detections to the detector's output.
+the image, or not reported (confidence 0), is not observed. On synthetic data the rule is applied
+to the true projections, on detections to the detector's raw output, before low-visibility
+joints are zeroed (self-occlusion does not make a frame partial; the frame edge does).
 """
 
 from __future__ import annotations

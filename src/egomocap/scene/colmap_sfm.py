@@ -86,7 +86,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
 
     from tqdm import tqdm
 
-    bar = tqdm(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps, {postfix} [{elapsed}]")
+    bar = tqdm(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
     bar.set_postfix_str(f"features on {len(names)} frames")
     t = time.perf_counter()
     log.info("sfm: features on %d frames", len(names))
