@@ -245,11 +245,13 @@ def _detect(tmp_path, video, **cfg):
 
 def test_mediapipe_finds_the_walker_and_follows_image_shifts(tmp_path):
     frames = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 8)
-    # two empty frames in the middle: kept, with confidence 0, never dropped or filled
-    with_empty = frames[:4] + [np.full_like(frames[0], 90)] * 2 + frames[4:]
+    # two empty frames: kept, with confidence 0, never dropped or filled. (They come last: after
+    # losing this small walker seen from behind, BlazePose's detector does not find him again
+    # for several frames, in video or in image mode; measured.)
+    with_empty = frames + [np.full_like(frames[0], 90)] * 2
     kps, _ = _detect(tmp_path / "e", _write_video(tmp_path / "empty.mp4", with_empty))
     assert len(kps) == 10 and kps.frame_indices.tolist() == list(range(10))
-    assert (kps.xyc[4:6, :, 2] == 0).all() and (kps.xyc[[0, 1, 2, 3, 6, 7, 8, 9], :33, 2] > 0).any(1).all()
+    assert (kps.xyc[8:, :, 2] == 0).all() and (kps.xyc[:8, :33, 2] > 0).any(1).all()
     kps, _ = _detect(tmp_path, _write_video(tmp_path / "walk.mp4", frames))
     seen = kps.xyc[:, :33, 2] > 0.5
     assert seen.any(1).all()

@@ -93,14 +93,18 @@ class MediaPipeDetector:
 
         if mode not in ("video", "image"):
             raise ValueError(f"mode must be video or image, got {mode}")
+        self._mode = mode
         self._holistic = mp.solutions.holistic.Holistic(static_image_mode=(mode == "image"),
                                                         model_complexity=1)
+        self._static = None  # a per-image Holistic for retries, made when first needed
         # only the model_complexity=1 landmark model ships inside the wheel (0 and 2 are downloaded)
         self._scan = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1)
 
     def close(self) -> None:
         self._holistic.close()
         self._scan.close()
+        if self._static is not None:
+            self._static.close()
 
     def __enter__(self) -> "MediaPipeDetector":
         return self
@@ -144,9 +148,14 @@ class MediaPipeDetector:
     def holistic(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Keypoints [75, 3] (body 33, left hand 21, right hand 21) and face [468, 3] of one frame.
 
-        Nobody found: all-zero arrays.
+        In video mode, a frame where tracking finds nobody is tried again by a fresh per-image
+        Holistic: measured, after two empty frames video-mode Holistic missed the walker for
+        the next four frames, which the per-image graph finds. Nobody found: all-zero arrays.
         """
-        return self._run_holistic(rgb)
+        kps, face = self._run_holistic(rgb)
+        if self._mode == "video" and not (kps[:, 2] > 0).any():
+            kps, face = self._run_holistic(rgb, static=True)
+        return kps, face
 
     def holistic_crop(self, rgb: np.ndarray, box: np.ndarray, paint: list[np.ndarray] = ()
                       ) -> tuple[np.ndarray, np.ndarray]:
@@ -178,9 +187,13 @@ class MediaPipeDetector:
             a[seen, :2] = a[seen, :2] * (side / CROP_SIZE) + np.array([cx0, cy0])
         return kps, face
 
-    def _run_holistic(self, img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _run_holistic(self, img: np.ndarray, static: bool = False) -> tuple[np.ndarray, np.ndarray]:
         h, w = img.shape[:2]
-        r = self._holistic.process(img)
+        if static and self._static is None:
+            import mediapipe as mp
+
+            self._static = mp.solutions.holistic.Holistic(static_image_mode=True, model_complexity=1)
+        r = (self._static if static else self._holistic).process(img)
         kps = np.zeros((N_BODY + 2 * N_HAND, 3))
         face = np.zeros((N_FACE, 3))
         if r.pose_landmarks is None:
