@@ -21,7 +21,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/egomocap demo --out demo_out
 
+# Debian's Chromium, for the test that opens report.html headless (skipped if apt is unavailable
+# to a non-root user; CI runs as root and installs it).
+CHROMIUM := $(shell command -v chromium 2>/dev/null)
+
 test: $(STAMP)
+ifeq ($(CHROMIUM),)
+	-(apt-get install -y -q chromium > /dev/null 2>&1 || (apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1)) || echo "chromium not installed: the report screenshot test will fail"
+endif
 	$(PY) -m pytest -q
 
 clean:

@@ -106,3 +106,33 @@ def test_bvh_reader_on_mocap_clips():
     assert len(b.names) > 10 and len(b.motion) > 10 and b.frame_time == pytest.approx(1 / 30, rel=1e-3)
     p = b.positions()
     assert np.isfinite(p).all() and np.ptp(p, axis=0).max() > 1.0  # the body moves
+
+
+def test_report_html_opens_in_headless_chromium(fitted_run, tmp_path):
+    import shutil
+    import subprocess
+
+    import cv2
+
+    from egomocap.viz.report import write_report
+
+    import json
+
+    run, T, _, _ = fitted_run
+    (run / "fit" / "summary.json").write_text(json.dumps(
+        {"method": "full", "scale": 0.5, "wall_s": {"data": 1.0},
+         "stages": {"data": {"iterations": 3, "final": {"iteration": 2, "total": 1.5, "reprojection": 1.2}}}}))
+    info = write_report(run)
+    html = (run / "report.html").read_text()
+    assert "<h2>Fit</h2>" in html and "<td>0.5</td>" in html and (run / "report.md").exists()
+    assert any(p.startswith("render/") for p in info["images"]) or not (run / "render").exists()
+    chromium = shutil.which("chromium")
+    assert chromium, "Debian's chromium is needed (make test installs it: apt-get install chromium)"
+    shot = tmp_path / "report.png"
+    r = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
+                        "--window-size=1000,1400", (run / "report.html").as_uri()],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    img = cv2.imread(str(shot))
+    assert img is not None and img.shape[:2] == (1400, 1000)
+    assert img.std() > 10  # a page with tables and pictures, not a blank one

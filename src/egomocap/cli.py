@@ -296,8 +296,21 @@ def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodie
     _setup_logging(verbose)
     from .viz.run_render import render_run
 
+    from .viz.report import write_report
+
     info = render_run(run_dir)
-    typer.echo(f"wrote {run_dir / 'render'}: {', '.join(info['files'])}")
+    write_report(run_dir)
+    typer.echo(f"wrote {run_dir / 'render'}: {', '.join(info['files'])}; and {run_dir / 'report.html'}")
+
+
+@app.command()
+def report(run_dir: Path = typer.Argument(..., help="A run folder."), verbose: bool = VerboseOpt) -> None:
+    """Write RUN/report.html and RUN/report.md: timings, detection, registration, S, losses, metrics, pictures."""
+    _setup_logging(verbose)
+    from .viz.report import write_report
+
+    write_report(run_dir)
+    typer.echo(f"wrote {run_dir / 'report.html'} and {run_dir / 'report.md'}")
 
 
 @app.command()

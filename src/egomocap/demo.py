@@ -11,7 +11,7 @@ from pathlib import Path
 
 import typer
 
-from .atomic import write_json, write_text
+from .atomic import write_json
 from .config import FitConfig
 from .eval.evaluate import evaluate
 from .synth.bench import METHOD_ROWS, table_markdown
@@ -48,20 +48,17 @@ def run_demo(out: Path) -> dict:
             _write(ws, r, seq.keypoints, f.cfg, f)
             write_json(ws.root / "eval.json", m)
     from .export.run_export import export_run
+    from .viz.report import write_report
     from .viz.run_render import render_run
 
-    rendered = render_run(ws.root)
+    render_run(ws.root)
     export_run(ws.root)
-    stills = [f for f in rendered["files"] if f.endswith(".png")]
     table = table_markdown(rows)
-    write_text(ws.root / "report.md", "# egomocap demo\n\nSynthetic greeting, keypoint level, true scale "
-               f"S = {DEMO_SPEC.scene_scale}.\n\n{table}\nThe paper's numbers are for its real EgoMoCap videos, "
-               "shown for the direction of each effect only.\n\n## The full method's result\n\n"
-               "Overlay (egocentric camera; the sequence is keypoint-level, so the background is plain) and the "
-               "metric world from behind the wearer and from above:\n\n"
-               + "\n".join(f"![{f}](render/{f})" for f in stills) + "\n\nVideos: `render/overlay.mp4`, "
-               "`render/world_chase.mp4`, `render/world_top.mp4`; exports: `export/motion.glb` (animated), "
-               "`export/scene.ply`, `export/params.npz`.\n")
+    write_report(ws.root, "Synthetic greeting, keypoint level, true scale "
+                 f"S = {DEMO_SPEC.scene_scale}. The four methods against the truth:\n\n{table}\n"
+                 "The paper's numbers are for its real EgoMoCap videos, shown for the direction of each "
+                 "effect only. Below: the full method's fit (videos in `render/`, exports in `export/`: "
+                 "`motion.glb`, `motion.bvh`, `scene.ply`, `params.npz`).\n")
     typer.echo(table)
-    typer.echo(f"wrote {ws.root}/report.md, fit/, render/, export/, eval.json")
+    typer.echo(f"wrote {ws.root}/report.html, report.md, fit/, render/, export/, eval.json")
     return {"rows": rows}

@@ -1,0 +1,118 @@
+"""The run report: ``RUN/report.html`` and ``RUN/report.md`` from what the run folder holds.
+
+Sections, each present when its files are: stage timings (``run.json``), detection
+(``keypoints.npz``, ``keypoints.png``), registration (``sfm/report.json``, ``sfm/scene.png``), the
+fit (``fit/summary.json``: S and each term's final value per stage, ``fit/loss.png``), metrics
+against the truth (``eval.json``), and thumbnails of the renders (``render/*.png``). Images are
+linked by relative path, so the folder can be moved or served as it is.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..atomic import write_text
+
+
+def _load(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def collect(run: Path) -> dict[str, Any]:
+    run = Path(run)
+    out: dict[str, Any] = {"run": str(run)}
+    state = _load(run / "run.json") or {}
+    out["stages"] = {k: {"status": v.get("status"), "wall_s": v.get("wall_s")}
+                     for k, v in state.get("stages", {}).items()}
+    if (run / "keypoints.npz").exists():
+        from ..types import Keypoints2D
+
+        k = Keypoints2D.load(run / "keypoints.npz")
+        found = (k.xyc[..., 2] > 0).any(1)
+        out["detection"] = {"frames": len(k), "detected": int(found.sum()), "rate": float(found.mean()),
+                            "partial": int(np.sum(k.partial)) if k.partial is not None else None,
+                            "joint_set": k.joint_set}
+    sfm = _load(run / "sfm" / "report.json")
+    if sfm:
+        out["sfm"] = {k: sfm.get(k) for k in ("frames", "registered", "registration_rate", "models",
+                                               "mean_reprojection_error_px", "points3D", "features_s",
+                                               "matching_s", "mapping_s")}
+    fit = _load(run / "fit" / "summary.json")
+    if fit:
+        out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "wall_s": fit.get("wall_s"),
+                      "final": {s: v.get("final", {}) for s, v in fit.get("stages", {}).items()}}
+    metrics = _load(run / "eval.json")
+    if metrics:
+        out["metrics"] = metrics
+    images = [p for p in ("keypoints.png", "sfm/scene.png", "fit/loss.png") if (run / p).exists()]
+    images += sorted(str(p.relative_to(run)) for p in (run / "render").glob("*.png")) if (run / "render").exists() else []
+    out["images"] = images
+    return out
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} {_fmt(x)}" for k, x in v.items() if k != "iteration")
+    return str(v)
+
+
+def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
+    t: list[tuple[str, list[tuple[str, str]]]] = []
+    if info["stages"]:
+        t.append(("Stages", [(k, f"{v['status']}, {_fmt(v['wall_s'])} s") for k, v in info["stages"].items()]))
+    if "detection" in info:
+        d = info["detection"]
+        t.append(("Detection", [("frames with the partner", f"{d['detected']} / {d['frames']} ({d['rate']:.0%})"),
+                                ("partial frames", _fmt(d["partial"])), ("joint set", d["joint_set"])]))
+    if "sfm" in info:
+        s = info["sfm"]
+        t.append(("Registration", [(k.replace("_", " "), _fmt(v)) for k, v in s.items()]))
+    if "fit" in info:
+        f = info["fit"]
+        rows = [("method", _fmt(f["method"])), ("scale S", _fmt(f["scale"]))]
+        rows += [(f"stage {k}", _fmt(v)) for k, v in f["final"].items()]
+        t.append(("Fit", rows))
+    if "metrics" in info:
+        t.append(("Metrics against the truth", [(k, _fmt(v)) for k, v in info["metrics"].items()]))
+    return t
+
+
+def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
+    run = Path(run)
+    info = collect(run)
+    tables = _tables(info)
+    md = [f"# egomocap run report\n\n`{info['run']}`\n"]
+    if extra_markdown:
+        md.append(extra_markdown)
+    for title, rows in tables:
+        md.append(f"## {title}\n\n| | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows) + "\n")
+    if info["images"]:
+        md.append("## Pictures\n\n" + "\n".join(f"![{p}]({p})" for p in info["images"]) + "\n")
+    write_text(run / "report.md", "\n".join(md))
+    body = [f"<h1>egomocap run report</h1><p><code>{html.escape(info['run'])}</code></p>"]
+    if extra_markdown:
+        body.append(f"<pre>{html.escape(extra_markdown)}</pre>")
+    for title, rows in tables:
+        body.append(f"<h2>{html.escape(title)}</h2><table>" + "".join(
+            f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows) + "</table>")
+    if info["images"]:
+        body.append("<h2>Pictures</h2><div class='grid'>" + "".join(
+            f"<figure><img src='{html.escape(p)}' alt='{html.escape(p)}'><figcaption>{html.escape(p)}</figcaption></figure>"
+            for p in info["images"]) + "</div>")
+    page = ("<!doctype html><html lang='en'><head><meta charset='utf-8'><title>egomocap report</title><style>"
+            "body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse}"
+            "th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}th{background:#f4f4f4}"
+            ".grid{display:flex;flex-wrap:wrap;gap:12px}figure{margin:0}img{max-width:380px;display:block}"
+            "figcaption{font-size:12px;color:#555}</style></head><body>" + "".join(body) + "</body></html>")
+    write_text(run / "report.html", page)
+    return info
