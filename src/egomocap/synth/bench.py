@@ -99,7 +99,8 @@ def table_markdown(rows: list[dict]) -> str:
     lines = [head, "|" + "---|" * 11]
     for r in rows:
         p = PAPER[r["method"]]
-        lines.append(f"| {r['label']} | {r['PJE-P']:.1f} | {r['PJE-U']:.1f} | {r['smoothness']:.1f} | "
+        pje = lambda k: "–" if np.isnan(r[k]) else f"{r[k]:.1f}"  # noqa: E731  (no frames of that kind)
+        lines.append(f"| {r['label']} | {pje('PJE-P')} | {pje('PJE-U')} | {r['smoothness']:.1f} | "
                      f"{r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['W-MPJPE']:.0f} | {r['scale_error']:.3f} | "
                      f"{r['foot_skating']:.1f} | {r['ground_penetration']:.1f} | {p[0]} / {p[1]} / {p[2]} |")
     return "\n".join(lines) + "\n"
