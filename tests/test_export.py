@@ -70,6 +70,14 @@ def test_render_writes_overlay_and_world_videos(fitted_run):
     still = cv2.imread(str(run / "render" / "overlay_000000.png"))
     assert still.shape == (240, 320, 3) and (still != 40).any()  # the body is drawn over the grey
     assert "world_top_000000.png" in info["files"]
+    # the rerun recording holds the body and the camera on a frame timeline of T steps
+    import rerun.dataframe as rd
+
+    rec = rd.load_recording(str(run / "render" / "motion.rrd"))
+    table = rec.view(index="frame", contents="/**").select().read_all()
+    assert table.num_rows == T
+    cols = " ".join(table.column_names)
+    assert "/world/body" in cols and "/world/camera" in cols
 
 
 def test_bvh_parses_back_with_the_joints_and_frames_and_reproduces_the_motion(fitted_run, tmp_path):

@@ -2,8 +2,9 @@
 
 Writes ``RUN/render/overlay.mp4`` (the fitted mesh from the egocentric camera over each frame,
 semi-transparent and lit, with the detected keypoints), ``RUN/render/world_chase.mp4`` and
-``world_top.mp4`` (scene mesh, camera path with frusta, body, in the metric world), and a few
-PNG stills of each beside them.
+``world_top.mp4`` (scene mesh, camera path with frusta, body, in the metric world), a few
+PNG stills of each beside them, and ``motion.rrd``, a rerun recording to scrub through
+(:mod:`.rrd`).
 """
 
 from __future__ import annotations
@@ -155,6 +156,9 @@ def render_run(run: Path, opacity: float = 0.7) -> dict[str, Any]:
                 cv2.imwrite(str(out / f"world_{view}_{int(bodies.frame_indices[t]):06d}.png"), img)
         vw.release()
     rw.release()
+    from .rrd import write_recording
+
+    write_recording(run, verts_world, faces, metric, out / "motion.rrd")
     return {"frames": T, "files": sorted(p.name for p in out.iterdir())}
 
 

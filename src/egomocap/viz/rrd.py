@@ -1,0 +1,52 @@
+"""An interactive 4D viewer file: a rerun recording (``RUN/render/motion.rrd``).
+
+Open it with ``rerun RUN/render/motion.rrd`` (the ``rerun`` viewer comes with the
+``rerun-sdk`` package) and scrub the ``frame`` timeline. It holds, in the metric world (+Z up):
+the scene mesh; per frame the egocentric camera (pose and pinhole, with the input frame and the
+detected keypoints in its image) and the fitted body mesh.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..types import BodySequence, CameraTrack, Frames, Keypoints2D, SceneMesh
+
+
+def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metric_world_from_cam: np.ndarray,
+                    path: Path | None = None) -> Path:
+    import rerun as rr
+
+    run = Path(run)
+    path = path or run / "render" / "motion.rrd"
+    bodies = BodySequence.load(run / "fit" / "bodies.npz")
+    cams = CameraTrack.load(run / "cameras.npz")
+    kps = Keypoints2D.load(run / "keypoints.npz") if (run / "keypoints.npz").exists() else None
+    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
+    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    rec = rr.RecordingStream("egomocap")
+    rec.save(str(path))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    if scene is not None and len(scene.faces):
+        rec.log("world/scene", rr.Mesh3D(vertex_positions=scene.vertices / bodies.scale,
+                                         triangle_indices=scene.faces,
+                                         vertex_colors=np.tile([160, 155, 140], (len(scene.vertices), 1))),
+                static=True)
+    W, H = (int(v) for v in cams.image_size)
+    rec.log("world/camera", rr.Pinhole(image_from_camera=cams.K, resolution=[W, H],
+                                       camera_xyz=rr.ViewCoordinates.RDF), static=True)
+    for t in range(len(bodies)):
+        rec.set_time("frame", sequence=int(bodies.frame_indices[t]))
+        T = metric_world_from_cam[t]
+        rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+        if frames is not None and (run / "frames" / str(frames.paths[t])).exists():
+            rec.log("world/camera/image", rr.EncodedImage(path=run / "frames" / str(frames.paths[t])))
+        if kps is not None:
+            seen = kps.xyc[t, :, 2] > 0
+            rec.log("world/camera/image/keypoints", rr.Points2D(kps.xyc[t, seen, :2], radii=2.0))
+        rec.log("world/body", rr.Mesh3D(vertex_positions=verts_world[t], triangle_indices=faces,
+                                        vertex_colors=np.tile([140, 190, 255], (len(verts_world[t]), 1))))
+    rec.flush()
+    return path
