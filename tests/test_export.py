@@ -144,3 +144,23 @@ def test_report_html_opens_in_headless_chromium(fitted_run, tmp_path):
     img = cv2.imread(str(shot))
     assert img is not None and img.shape[:2] == (1400, 1000)
     assert img.std() > 10  # a page with tables and pictures, not a blank one
+
+
+def test_side_by_side_render_has_one_panel_per_fit(fitted_run):
+    import shutil
+
+    import cv2
+
+    from egomocap.viz.run_render import WORLD_SIZE, render_side_by_side
+    from egomocap.types import CameraTrack
+
+    run, T, _, _ = fitted_run
+    shutil.copytree(run / "fit", run / "fit_b", dirs_exist_ok=True)
+    cams = CameraTrack.load(run / "cameras.npz")
+    out = run / "render" / "compare.mp4"
+    render_side_by_side(run, ["fit", "fit_b"], out, 10.0, cams.K, (320, 240))
+    cap = cv2.VideoCapture(str(out))
+    ok, frame = cap.read()
+    assert ok and frame.shape[1] == 2 * WORLD_SIZE[0]
+    left, right = frame[:, :WORLD_SIZE[0]].astype(int), frame[:, WORLD_SIZE[0]:].astype(int)
+    assert np.abs(left - right).mean() < 3  # the same fit twice: the same picture (codec noise aside)

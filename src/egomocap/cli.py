@@ -202,7 +202,9 @@ def sfm(source: Path = typer.Argument(..., help="Video, image folder, or an exis
 def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoints and cameras."),
         config: Optional[Path] = ConfigOpt, force: list[str] = ForceOpt,
         body: Optional[str] = BodyOpt, body_model_path: Optional[Path] = BodyPathOpt,
-        method: Optional[str] = MethodOpt, verbose: bool = VerboseOpt) -> None:
+        method: Optional[str] = MethodOpt,
+        fit_dir: Optional[str] = typer.Option(None, "--fit-dir", help="Write this fit into RUN/NAME (e.g. fit_em) instead of fit/, leaving the pipeline's fit alone; for 'render --compare'."),
+        verbose: bool = VerboseOpt) -> None:
     """Fit bodies to the keypoints in the scene (writes fit/bodies.npz, fit/summary.json)."""
     _setup_logging(verbose)
     if not (run_dir / "run.json").exists():
@@ -210,6 +212,16 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     from .workspace import Workspace
 
     ws = Workspace(run_dir)
+    if fit_dir is not None:
+        if "/" in fit_dir or fit_dir in ("fit", "", ".", ".."):
+            raise InputError(f"--fit-dir {fit_dir}: give a new folder name inside the run, such as fit_em")
+        from .fitting.stage import run_fit
+
+        saved = ws.saved_config if (ws.saved_config or {}).get("fit") else None
+        cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method, base=saved)
+        info = run_fit(ws, cfg.fit, out_dir=ws.root / fit_dir)
+        typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
+        return
     if (ws.saved_inputs or {}).get("video"):
         _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
                       method=method)
@@ -291,6 +303,7 @@ def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies
 
 @app.command()
 def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
+           compare: list[str] = typer.Option([], "--compare", help="Another fit folder of this run (e.g. fit_em, from 'egomocap fit RUN --method em --fit-dir fit_em') to render side by side with fit/; repeatable."),
            verbose: bool = VerboseOpt) -> None:
     """Render the overlay video and the world views (chase, top) of a fitted run into RUN/render/."""
     _setup_logging(verbose)
@@ -298,7 +311,7 @@ def render(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodie
 
     from .viz.report import write_report
 
-    info = render_run(run_dir)
+    info = render_run(run_dir, compare=compare)
     write_report(run_dir)
     typer.echo(f"wrote {run_dir / 'render'}: {', '.join(info['files'])}; and {run_dir / 'report.html'}")
 

@@ -43,6 +43,8 @@ def run_demo(out: Path) -> dict:
                       "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, DEMO_SPEC.image_size)
         rows.append({"method": method, "label": label, **m})
         typer.echo(f"{label:28s} S = {r.scale:.3f}  W-MPJPE {m['W-MPJPE']:.0f} mm  PJE-U {m['PJE-U']:.1f} px")
+        if method == "em":  # kept beside the full fit for the side-by-side render
+            _write(ws, r, seq.keypoints, f.cfg, f, out_dir=ws.root / "fit_em")
         if method == "full":
             f.cfg.method = "full"
             _write(ws, r, seq.keypoints, f.cfg, f)
@@ -51,7 +53,7 @@ def run_demo(out: Path) -> dict:
     from .viz.report import write_report
     from .viz.run_render import render_run
 
-    render_run(ws.root)
+    render_run(ws.root, compare=["fit_em"])
     export_run(ws.root)
     table = table_markdown(rows)
     write_report(ws.root, "Synthetic greeting, keypoint level, true scale "

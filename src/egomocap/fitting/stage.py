@@ -29,7 +29,8 @@ def make_body(cfg: FitConfig):
     raise InputError(f"--body {cfg.body}: unknown body model; expected anny or smplx")
 
 
-def run_fit(ws, cfg: FitConfig, *args) -> dict[str, Any]:
+def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
+    """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it)."""
     from tqdm import tqdm
 
     from .optimise import FitDivergedError, Fitter
@@ -54,26 +55,29 @@ def run_fit(ws, cfg: FitConfig, *args) -> dict[str, Any]:
     try:
         result = fitter.run(progress)
     except FitDivergedError:
-        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True)
+        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True, out_dir=out_dir)
         raise
     finally:
         for b in bars.values():
             b.close()
-    return _write(ws, result, kps, cfg, fitter)
+    return _write(ws, result, kps, cfg, fitter, out_dir=out_dir)
 
 
-def _write(ws, r, kps, cfg, fitter, diverged: bool = False) -> dict[str, Any]:
-    ws.fit_dir.mkdir(parents=True, exist_ok=True)
+def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
+    from pathlib import Path
+
+    out = Path(out_dir) if out_dir is not None else ws.fit_dir
+    out.mkdir(parents=True, exist_ok=True)
     seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
                        keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,
                        frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam)
-    seq.save(ws.bodies_npz)
+    seq.save(out / "bodies.npz")
     summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
                "stages": {name: {"iterations": len(h) and h[-1]["iteration"] + 1, "final": h[-1] if h else {}}
                           for name, h in r.history.items()},
                "history": r.history}
-    write_json(ws.fit_summary, summary)
-    plot_losses(r.history, ws.fit_dir / "loss.png")
+    write_json(out / "summary.json", summary)
+    plot_losses(r.history, out / "loss.png")
     return {"scale": r.scale, "method": cfg.method, "frames": len(kps)}
 
 

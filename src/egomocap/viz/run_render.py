@@ -77,7 +77,8 @@ def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
     return points @ T[:3, :3].T + T[:3, 3]
 
 
-def render_run(run: Path, opacity: float = 0.7) -> dict[str, Any]:
+def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
+    """All renders of a run; ``compare``: other fit folders (``fit_em`` ...) for a side-by-side."""
     run = Path(run)
     bodies_path = run / "fit" / "bodies.npz"
     if not bodies_path.exists():
@@ -156,10 +157,60 @@ def render_run(run: Path, opacity: float = 0.7) -> dict[str, Any]:
                 cv2.imwrite(str(out / f"world_{view}_{int(bodies.frame_indices[t]):06d}.png"), img)
         vw.release()
     rw.release()
+    if compare:
+        render_side_by_side(run, ["fit", *compare], out / "compare_chase.mp4", fps, cams.K, (W, H))
     from .rrd import write_recording
 
     write_recording(run, verts_world, faces, metric, out / "motion.rrd")
     return {"frames": T, "files": sorted(p.name for p in out.iterdir())}
+
+
+def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, K: np.ndarray, size) -> None:
+    """The chase view of several fits of one run, side by side, each labelled with its method."""
+    import json
+
+    seqs = []
+    for d in fit_dirs:
+        p = run / d / "bodies.npz"
+        if not p.exists():
+            raise EgomocapError(f"{p}: not found; fit that method into {run / d} first "
+                                f"(egomocap fit {run} --method M --fit-dir {d})")
+        b = BodySequence.load(p)
+        v, faces = body_vertices(b)
+        m = b.world_from_cam.copy()
+        m[:, :3, 3] /= b.scale
+        vw_ = np.einsum("tij,tvj->tvi", m[:, :3, :3], v) + m[:, None, :3, 3]
+        summary = run / d / "summary.json"
+        label = json.loads(summary.read_text()).get("method", d) if summary.exists() else d
+        scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
+        seqs.append((label, vw_, faces, m, scene, b.scale))
+    T = min(len(s[1]) for s in seqs)
+    rw = Renderer(*WORLD_SIZE)
+    Kw = np.array([[500.0, 0, WORLD_SIZE[0] / 2], [0, 500.0, WORLD_SIZE[1] / 2], [0, 0, 1]])
+    vw = _writer(path, fps, (WORLD_SIZE[0] * len(seqs), WORLD_SIZE[1]))
+    ref = seqs[0]
+    for t in range(T):
+        # one chase camera for all panels (the first fit's), so differences are the bodies'
+        wearer = ref[3][t, :3, 3]
+        root = ref[1][t].mean(0)
+        back = wearer - root
+        back[2] = 0
+        back = back / max(np.linalg.norm(back), 1e-6)
+        cam_from_world = look_at_cam(wearer + 2.5 * back + np.array([0, 0, 1.5]), root + [0, 0, 0.8])
+        panels = []
+        for label, verts, faces, m, scene, S in seqs:
+            meshes = [Mesh(_transform(verts[t], cam_from_world), faces, BODY_COLOUR)]
+            if scene is not None and len(scene.faces):
+                meshes.append(Mesh(_transform(scene.vertices / S, cam_from_world), scene.faces, SCENE_COLOUR))
+            img = np.ascontiguousarray(rw.draw(meshes, Kw, background=(0.12, 0.12, 0.14, 1.0))[..., 2::-1])
+            cv2.putText(img, label, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA)
+            panels.append(img)
+        frame = np.hstack(panels)
+        vw.write(frame)
+        if t == T // 2:
+            cv2.imwrite(str(path.with_suffix(".png")), frame)
+    vw.release()
+    rw.release()
 
 
 def _writer(path: Path, fps: float, size) -> cv2.VideoWriter:
