@@ -110,3 +110,36 @@ def test_real_smplx_file():
     v = body.rest_vertices.numpy()
     soles = body.contact_vertex_ids.numpy()
     assert (v[soles, 1] < v[:, 1].min() + 0.02).sum() >= 20
+
+
+def test_amass_export_reproduces_the_world_vertices(body, monkeypatch):
+    from scipy.spatial.transform import Rotation
+
+    from egomocap.export.run_export import amass_params
+    from egomocap.body.base import BodyParams
+    from egomocap.types import BodySequence
+
+    monkeypatch.setenv("EGOMOCAP_SMPLX_PATH", str(body.model_path_used))
+    T = 2
+    p = body.zero_params(T)
+    p.global_orient[:] = torch.tensor([np.pi, 0.2, 0])
+    p.transl[:] = torch.tensor([[0.1, 0.3, 4.0], [0.2, 0.3, 4.2]])
+    p.body_pose[:, 3] = torch.tensor([0.5, 0, 0])
+    p.shape[:] = torch.linspace(-1, 1, 10)
+    w2c = np.tile(np.eye(4), (T, 1, 1))
+    w2c[:, :3, :3] = Rotation.from_euler("x", -90, degrees=True).as_matrix()
+    w2c[:, :3, 3] = [1.0, 2.0, 1.6]
+    z = np.zeros((T, 3, 3))
+    seq = BodySequence(model="smplx", params={k: getattr(p, k).numpy() for k in ("global_orient", "transl", "body_pose", "shape")},
+                       joints_world=z, joints_cam=z, keypoints_world=z, joint_set="coco17", scale=1.0,
+                       frame_indices=np.arange(T), world_from_cam=w2c)
+    a = amass_params(seq, w2c, 30.0)
+    assert a["poses"].shape == (T, 165) and a["trans"].shape == (T, 3) and float(a["mocap_framerate"]) == 30.0
+    with torch.no_grad():
+        cam = body(p, "coco17", full_mesh=True).vertices.double().numpy()
+        world = np.einsum("tij,tvj->tvi", w2c[:, :3, :3], cam) + w2c[:, None, :3, 3]
+        q = BodyParams(torch.as_tensor(a["root_orient"], dtype=torch.float32), torch.as_tensor(a["trans"], dtype=torch.float32),
+                       torch.as_tensor(a["pose_body"].reshape(T, 21, 3), dtype=torch.float32),
+                       torch.as_tensor(a["betas"][None], dtype=torch.float32))
+        again = body(q, "coco17", full_mesh=True).vertices.double().numpy()
+    np.testing.assert_allclose(again, world, atol=1e-4)

@@ -70,6 +70,7 @@ class SmplxBody(BodyModel):
         from smplx.joint_names import JOINT_NAMES
 
         path = resolve_model_path(None if model_path is None else str(model_path))
+        self.model_path_used = path
         try:
             self.model = smplx.SMPLX(str(path), num_betas=NUM_BETAS, use_pca=False, flat_hand_mean=True,
                                      dtype=dtype, batch_size=1)

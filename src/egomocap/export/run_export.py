@@ -7,7 +7,8 @@ Writes into ``RUN/export/``:
   animation shows exactly one of them at a time (opens in Blender and browser viewers).
 * ``scene.ply``: the scene mesh in metres (SfM world divided by S).
 * ``params.npz``: per-frame body parameters, world joints and keypoints, camera poses (metric),
-  S, fps and frame indices.
+  S, fps and frame indices; for SMPL-X also ``amass.npz`` with AMASS-style keys
+  (:func:`amass_params`).
 * ``motion.bvh``: the skeleton's motion at the video's frame rate (:mod:`.bvh`).
 * ``obj/NNNNNN.obj`` per frame with ``--obj``.
 """
@@ -109,6 +110,37 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
         f.write(struct.pack("<II", len(blob), 0x004E4942) + bytes(blob))
 
 
+def amass_params(bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: float) -> dict[str, np.ndarray]:
+    """SMPL-X parameters in the metric world with the keys AMASS-style tools read.
+
+    ``poses`` [T, 165] (root, 21 body joints, jaw, eyes, 2 x 15 hand joints; face and hands at
+    zero as fitted), ``root_orient``, ``pose_body``, ``trans``, ``betas``, ``mocap_framerate``,
+    ``gender``. The fit's parameters are camera-frame; SMPL-X rotates about the rest pelvis J0,
+    so the world translation is ``R_wc (transl + J0) + t_wc - J0`` for the orientation
+    ``R_wc R_body``.
+    """
+    import torch
+
+    from ..body.smplx_body import SmplxBody
+
+    body = SmplxBody(None)
+    p = bodies.params
+    betas = np.asarray(p["shape"])[0]
+    with torch.no_grad():
+        b = torch.as_tensor(betas[None], dtype=torch.float32)
+        v = body.model.v_template + torch.einsum("bl,mkl->bmk", b, body.model.shapedirs[..., :b.shape[1]])
+        J0 = (body.model.J_regressor[0] @ v[0]).double().numpy()
+    R_wc, t_wc = metric_world_from_cam[:, :3, :3], metric_world_from_cam[:, :3, 3]
+    R_b = Rotation.from_rotvec(np.asarray(p["global_orient"], float)).as_matrix()
+    root = Rotation.from_matrix(R_wc @ R_b).as_rotvec()
+    trans = np.einsum("tij,tj->ti", R_wc, np.asarray(p["transl"], float) + J0) + t_wc - J0
+    T = len(root)
+    body_pose = np.asarray(p["body_pose"], float).reshape(T, -1)
+    poses = np.concatenate([root, body_pose, np.zeros((T, 165 - 3 - body_pose.shape[1]))], 1)
+    return {"poses": poses, "root_orient": root, "pose_body": body_pose, "trans": trans, "betas": betas,
+            "mocap_framerate": np.array(fps), "gender": np.array("neutral"), "surface_model_type": np.array("smplx")}
+
+
 def write_skeleton_bvh(path: Path, bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: float) -> None:
     """BVH of the fitted skeleton: rest bones from the fitted shape, motion in the metric world."""
     import torch
@@ -156,6 +188,8 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
               joint_set=np.array(bodies.joint_set), world_from_cam=metric, scale=np.array(bodies.scale),
               fps=np.array(fps), frame_indices=bodies.frame_indices, model=np.array(bodies.model))
     write_skeleton_bvh(out / "motion.bvh", bodies, metric, fps)
+    if bodies.model == "smplx":
+        write_npz(out / "amass.npz", **amass_params(bodies, metric, fps))
     if obj:
         (out / "obj").mkdir(exist_ok=True)
         for t in range(len(bodies)):
