@@ -288,6 +288,23 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
     typer.echo(f"wrote {out / 'bench.json'} and {out / 'bench.md'} ({result['wall_s']:.0f} s)")
 
 
+@app.command("train-prior")
+def train_prior_cmd(mocap_dir: Path = typer.Argument(..., help="A folder of BVH clips."),
+                    out: Path = typer.Option(Path("pose_prior.npz"), "--out", "-o", help="Prior file to write."),
+                    components: int = typer.Option(8, help="Gaussians in the mixture."),
+                    fps: float = typer.Option(10.0, help="Retarget the clips at this frame rate."),
+                    verbose: bool = VerboseOpt) -> None:
+    """Retarget BVH mocap onto the body and fit a Gaussian-mixture pose prior (use: fit.pose_prior_file)."""
+    _setup_logging(verbose)
+    import torch
+
+    from .body.anny_body import AnnyBody
+    from .body.gmm_prior import train_prior
+
+    info = train_prior(AnnyBody(torch.float32), mocap_dir, out, components, fps, log=typer.echo)
+    typer.echo(f"wrote {out}: {info['components']} components from {info['poses']} poses of {len(info['clips'])} clips")
+
+
 @app.command("eval")
 def eval_(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodies.npz."),
           gt: Path = typer.Option(..., "--gt", help="Ground-truth gt.npz of a synthetic sequence."),

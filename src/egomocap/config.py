@@ -102,6 +102,8 @@ class FitConfig:
     """Geman-McClure sigma of the contact term, metres (body units)."""
     sigma_temporal: float = 0.05
     """Geman-McClure sigma of the acceleration term, metres per frame^2."""
+    pose_prior_file: str | None = None
+    """A learned pose prior from ``egomocap train-prior`` (added to the joint limits); None: limits only."""
     w_shape: float = 1.0
     w_pose: float = 1.0
     stages: list[FitStage] = field(default_factory=_default_stages)

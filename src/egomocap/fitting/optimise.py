@@ -109,7 +109,15 @@ class Fitter:
             "cam_t": torch.zeros(T, 3, dtype=dt),
         }
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone())
-        self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body)
+        gmm = None
+        if cfg.pose_prior_file:
+            from ..body.gmm_prior import GmmPrior
+
+            gmm = GmmPrior.load(cfg.pose_prior_file)
+            if gmm.model != body.name or gmm.means.shape[1] != 3 * body.num_pose_joints:
+                raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
+                                    f"({gmm.means.shape[1]} values), not for '{body.name}'")
+        self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
         self.contact = Contact(scene, cfg.sigma_contact) if scene is not None and len(scene.faces) else None
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
         self.history: dict[str, list[dict[str, float]]] = {}

@@ -73,13 +73,25 @@ class ShapePrior:
 
 
 class PosePrior:
+    """The body's own pose prior (anny: joint limits), plus a learned mixture when given.
+
+    The mixture's negative log-likelihood is shifted by its value at the mixture's best mean,
+    so a likely pose costs about 0, and weighted by ``gmm_weight`` against the limits.
+    """
+
     name = "pose"
 
-    def __init__(self, body):
+    def __init__(self, body, gmm=None, gmm_weight: float = 0.01):
         self.body = body
+        self.gmm = gmm
+        self.gmm_weight = gmm_weight
+        if gmm is not None:
+            self.offset = float(gmm.nll(gmm.means).min())
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
         e = self.body.pose_prior(s.body_pose)
+        if self.gmm is not None:
+            e = e + self.gmm_weight * (self.gmm.torch_nll(s.body_pose) - self.offset)
         return e.sum(), e
 
 
