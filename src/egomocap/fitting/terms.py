@@ -117,12 +117,23 @@ class Contact:
         self.normals = torch.as_tensor(np.concatenate([mesh.face_normals[face], mesh.vertex_normals]))
         self.tree = cKDTree(self.points.numpy())
         self.sigma = sigma_m
+        self._idx: torch.Tensor | None = None
+        self._calls = 0
+
+    # The nearest scene sample of each contact vertex is looked up again every REFRESH calls and
+    # reused in between: the vertices move little per Adam step, the residual stays an exact
+    # point-to-plane distance to a nearby sample, and the KD-tree query was 40% of an iteration
+    # (155 of ~400 ms at 60 frames x 240 vertices, measured on the pexels clip).
+    REFRESH = 5
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
         T, C, _ = s.contact_world.shape
         pts_sfm = (s.contact_world * s.scale).reshape(-1, 3)  # the scene lives in SfM units
-        _, idx = self.tree.query(pts_sfm.detach().double().cpu().numpy())
-        idx = torch.as_tensor(idx)
+        if self._idx is None or len(self._idx) != len(pts_sfm) or self._calls % self.REFRESH == 0:
+            _, idx = self.tree.query(pts_sfm.detach().double().cpu().numpy(), workers=-1)
+            self._idx = torch.as_tensor(idx)
+        self._calls += 1
+        idx = self._idx
         c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
         d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
         per_frame = geman_mcclure(d.square(), self.sigma).reshape(T, C).sum(-1)
