@@ -1,37 +1,44 @@
-"""Rendered RGB synthetic frames: the real detector finds the partner where the truth says."""
-
-import json
+"""Rendered RGB synthetic frames of the demo's sequence: the real detector and the real SfM on them."""
 
 import numpy as np
 
 from egomocap.body import joint_sets
 
 
-def test_detector_on_rendered_frames_finds_the_partner_at_the_true_keypoints(tmp_path):
+def test_demo_sequence_detection_and_registration(tmp_path):
     from egomocap.config import RunConfig
+    from egomocap.demo import DEMO_SPEC
+    from egomocap.eval.metrics import similarity_through_cameras
     from egomocap.keypoints.convert import to_body25
     from egomocap.stages import Inputs, run_stages
     from egomocap.synth.run_folder import write_synthetic_run
-    from egomocap.synth.sequence import SynthSpec
-    from egomocap.types import Keypoints2D
+    from egomocap.types import CameraTrack, Keypoints2D
     from egomocap.workspace import Workspace
 
-    spec = SynthSpec(interaction="greeting", distance=2.0, frames=10, seed=1)
-    ws, seq = write_synthetic_run(tmp_path / "syn", spec, render=True)
-    frames = sorted((ws.root / "rgb").glob("*.png"))
-    assert len(frames) == 10
+    ws, seq = write_synthetic_run(tmp_path / "syn", DEMO_SPEC, render=True)
+    assert len(sorted((ws.root / "rgb").glob("*.png"))) == DEMO_SPEC.frames
     cfg = RunConfig()
     cfg.video.fps = None
-    det = Workspace(tmp_path / "run")
-    info = run_stages(det, cfg, Inputs(video=ws.root / "rgb"), until="detect")["detect"]["info"]
-    assert info["detection_rate"] >= 0.9, info
-    # where both the truth and the detector see a joint, they agree to a few pixels
-    kps = Keypoints2D.load(det.keypoints_npz)
+    run = Workspace(tmp_path / "run")
+    report = run_stages(run, cfg, Inputs(video=ws.root / "rgb", source_fps=DEMO_SPEC.fps), until="sfm")
+    det, sfm = report["detect"]["info"], report["sfm"]["info"]
+    print(f"detected {det['detection_rate']:.0%}, registered {sfm['registration_rate']:.0%}")
+    assert det["detection_rate"] >= 0.9 and sfm["registration_rate"] >= 0.9, (det, sfm)
+    # where both the truth and the detector see a core joint, they agree to a few pixels
+    kps = Keypoints2D.load(run.keypoints_npz)
     body = to_body25(kps.xyc[:, :33], "mediapipe33")
-    truth = seq.gt["keypoints_2d"]  # body25, true projections with visibility
+    truth = seq.gt["keypoints_2d"]  # body25 true projections, confidence 0 where not visible
     names = joint_sets.names("body25")
     core = [names.index(n) for n in ("LShoulder", "RShoulder", "LElbow", "RElbow", "LHip", "RHip", "LKnee", "RKnee")]
     both = (body[:, core, 2] > 0.5) & (truth[:, core, 2] > 0)
     err = np.linalg.norm(body[:, core, :2] - truth[:, core, :2], axis=-1)[both]
-    print(f"detection rate {info['detection_rate']:.0%}, median core-joint error {np.median(err):.1f} px")
-    assert both.sum() > 40 and np.median(err) < 12.0, np.median(err)
+    print(f"core-joint error median {np.median(err):.1f} px, 90th percentile {np.percentile(err, 90):.1f} px")
+    assert both.sum() > 60 and np.median(err) < 8.0 and np.percentile(err, 90) < 20.0
+    # and the cameras match the truth after a similarity (1% of the path, 1 degree)
+    cams = CameraTrack.load(run.cameras_npz)
+    gt = seq.gt["world_from_cam"]
+    s, R, t = similarity_through_cameras(cams.world_from_cam, gt)
+    c = s * cams.world_from_cam[:, :3, 3] @ R.T + t
+    extent = np.linalg.norm(gt[:, :3, 3] - gt[:, :3, 3].mean(0), axis=1).max()
+    assert np.linalg.norm(c - gt[:, :3, 3], axis=1).max() / extent < 0.02
+    assert np.degrees(np.arccos(np.clip((R @ [0, 0, 1.0])[2], -1, 1))) < 2.0  # ground up is true up

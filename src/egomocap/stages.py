@@ -69,10 +69,11 @@ def extract_frames(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, A
     from .io.video import probe
 
     info = probe(inputs.video)
-    kept_fps = (cfg.video.fps if cfg.video.fps is not None and np.isfinite(info.fps)
-                and cfg.video.fps < info.fps else info.fps)
+    src_fps = inputs.source_fps if inputs.source_fps is not None else info.fps  # NaN: image folder
+    kept_fps = (cfg.video.fps if cfg.video.fps is not None and np.isfinite(src_fps)
+                and cfg.video.fps < src_fps else src_fps)
     frames = Frames(frame_indices=indices, times=times, paths=paths, image_size=size,
-                    fps=float(kept_fps), source_fps=float(info.fps), scale=float(scale),
+                    fps=float(kept_fps), source_fps=float(src_fps), scale=float(scale),
                     source=str(inputs.video))
     frames.save(ws.frames_npz)
     return {"frames": len(frames), "image_size": list(size), "fps": frames.fps}

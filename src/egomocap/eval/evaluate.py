@@ -63,7 +63,7 @@ def truth_joint_set(truth: dict) -> str:
     return spec.get("joint_set", "body25")
 
 
-def evaluate_run(run_dir, gt_path) -> dict[str, float]:
+def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> dict[str, float]:
     """``egomocap eval``: a run folder's fit against a gt.npz, written to RUN/eval.json.
 
     When the run's keypoints are in another joint set than the truth's (a run of the whole
@@ -77,7 +77,7 @@ def evaluate_run(run_dir, gt_path) -> dict[str, float]:
     from ..types import BodySequence, Keypoints2D
 
     run_dir, gt_path = Path(run_dir), Path(gt_path)
-    bodies = BodySequence.load(run_dir / "fit" / "bodies.npz")
+    bodies = BodySequence.load(run_dir / fit_dir / "bodies.npz")
     if not gt_path.is_file():
         raise InputError(f"{gt_path}: ground truth file not found")
     with np.load(gt_path) as z:
@@ -114,5 +114,6 @@ def evaluate_run(run_dir, gt_path) -> dict[str, float]:
     kp = Keypoints2D.load(run_dir / "keypoints.npz")
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
                   "scale": bodies.scale}, truth, kp.image_size)
-    write_json(run_dir / "eval.json", m)
+    if write:
+        write_json(run_dir / "eval.json", m)
     return m

@@ -173,7 +173,7 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
         raise EgomocapError(f"{run}: no fit/bodies.npz; run the fit first (egomocap fit {run})")
     bodies = BodySequence.load(path)
     frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
-    fps = float(frames.fps) if frames is not None else 10.0
+    fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
     scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
     out = run / "export"
     out.mkdir(exist_ok=True)

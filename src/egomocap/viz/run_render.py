@@ -93,7 +93,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     verts_cam, faces = body_vertices(bodies)
     T = len(bodies)
     W, H = (int(v) for v in cams.image_size)
-    fps = float(frames.fps) if frames is not None else 10.0
+    fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
     still_at = set(np.unique(np.linspace(0, T - 1, min(STILLS, T)).round().astype(int)).tolist())
 
     # overlay: the body from each frame's own (corrected) camera, over the frame
