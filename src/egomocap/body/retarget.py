@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..export.bvh import read_bvh
+from ..export.bvh import kabsch, read_bvh
 
 # (regex on the lower-cased BVH name without its side, anny skeleton joint without side suffix)
 MATCH = [(r"^(hips|pelvis)$", "root"), (r"^(upperleg|upleg|thigh|hip)$", "upperleg01"),
@@ -71,12 +71,6 @@ class Retargeted:
     matched: int
 
 
-def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    U, _, Vt = np.linalg.svd(b.T @ a)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
-
-
 def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150) -> Retargeted:
     from scipy.spatial.transform import Rotation
 
@@ -104,7 +98,7 @@ def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150) -> 
             lengths_m.append(np.linalg.norm(P[0, bi[k]] - P[0, bi[kp]]))
     target = P[:, bi] * (sum(lengths_b) / max(sum(lengths_m), 1e-9))
     T = len(target)
-    R0 = np.stack([_kabsch(rest - rest.mean(0), target[t] - target[t].mean(0)) for t in range(T)])
+    R0 = np.stack([kabsch(rest - rest.mean(0), target[t] - target[t].mean(0)) for t in range(T)])
     orient = torch.tensor(Rotation.from_matrix(R0).as_rotvec(), dtype=body.dtype, requires_grad=True)
     transl = torch.tensor(target.mean(1) - np.einsum("tij,j->ti", R0, rest.mean(0)), dtype=body.dtype,
                           requires_grad=True)

@@ -25,8 +25,8 @@ CM = 100.0
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # (x, y, z) -> (x, z, -y)
 
 
-def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation R minimising |R a_i - b_i| over rows."""
+def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation R minimising |R a_i - b_i| over rows (no centring: pass centred rows if needed)."""
     U, _, Vt = np.linalg.svd(b.T @ a)
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
     return U @ D @ Vt
@@ -57,7 +57,7 @@ def solve_rotations(rest: np.ndarray, posed: np.ndarray, parents: list[int]) -> 
             Rp = R[t, parents[j]] if parents[j] >= 0 else np.eye(3)
             ch = children[j]
             if len(ch) >= 2:
-                R[t, j] = _kabsch(rest[ch] - rest[j], posed[t, ch] - posed[t, j])
+                R[t, j] = kabsch(rest[ch] - rest[j], posed[t, ch] - posed[t, j])
             elif len(ch) == 1:
                 c = ch[0]
                 R[t, j] = _swing(Rp @ (rest[c] - rest[j]), posed[t, c] - posed[t, j]) @ Rp

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..body.contact import vertex_normals
+
 VERTEX_SHADER = """
 #version 330
 uniform mat4 proj;
@@ -62,14 +64,6 @@ class Mesh:
     vertices: np.ndarray  # [N, 3] in the camera frame
     faces: np.ndarray     # [F, 3]
     color: tuple[float, float, float, float] = (0.75, 0.8, 0.95, 1.0)
-
-
-def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
 
 
 def projection(K: np.ndarray, width: int, height: int, near: float, far: float) -> np.ndarray:

@@ -62,6 +62,14 @@ def look_at_cam(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.n
     return T
 
 
+def chase_camera(wearer: np.ndarray, partner: np.ndarray) -> np.ndarray:
+    """cam_from_world 2.5 m behind the wearer and 1.5 m above, looking at the partner's middle."""
+    back = wearer - partner
+    back[2] = 0
+    back = back / max(np.linalg.norm(back), 1e-6)
+    return look_at_cam(wearer + 2.5 * back + np.array([0, 0, 1.5]), partner + [0, 0, 0.8])
+
+
 def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: float) -> np.ndarray:
     """[8, 2, 3] segments of a camera frustum (apex to corners, and the far rectangle)."""
     w, h = size
@@ -133,13 +141,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     for view in views:
         vw = _writer(out / f"world_{view}.mp4", fps, WORLD_SIZE)
         for t in range(T):
-            if view == "chase":  # behind the wearer, above, looking at the partner
-                wearer = metric[t, :3, 3]
-                back = wearer - root[t]
-                back[2] = 0
-                back = back / max(np.linalg.norm(back), 1e-6)
-                eye = wearer + 2.5 * back + np.array([0, 0, 1.5])
-                cam_from_world = look_at_cam(eye, root[t] + [0, 0, 0.8])
+            if view == "chase":
+                cam_from_world = chase_camera(metric[t, :3, 3], root[t])
             else:
                 eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
                 cam_from_world = look_at_cam(eye, centre, up=(1.0, 0.0, 0.0))
@@ -191,12 +194,7 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
     ref = seqs[0]
     for t in range(T):
         # one chase camera for all panels (the first fit's), so differences are the bodies'
-        wearer = ref[3][t, :3, 3]
-        root = ref[1][t].mean(0)
-        back = wearer - root
-        back[2] = 0
-        back = back / max(np.linalg.norm(back), 1e-6)
-        cam_from_world = look_at_cam(wearer + 2.5 * back + np.array([0, 0, 1.5]), root + [0, 0, 0.8])
+        cam_from_world = chase_camera(ref[3][t, :3, 3], ref[1][t].mean(0))
         panels = []
         for label, verts, faces, m, scene, S in seqs:
             meshes = [Mesh(_transform(verts[t], cam_from_world), faces, BODY_COLOUR)]
