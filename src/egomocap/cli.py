@@ -278,12 +278,15 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
 @app.command()
 def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.json and bench.md."),
           quick: bool = typer.Option(False, help="The small suite used in CI."),
+          config: Path | None = typer.Option(None, "--config", "-c",
+                                             help="A run config whose fit section is measured (default settings otherwise)."),
           verbose: bool = VerboseOpt) -> None:
     """Run the four methods on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
     from .synth.bench import run_bench, table_markdown
 
-    result = run_bench(out, quick=quick, log=typer.echo)
+    fit_cfg = RunConfig.load(config).fit if config is not None else None
+    result = run_bench(out, quick=quick, log=typer.echo, fit_cfg=fit_cfg)
     typer.echo(table_markdown(result["rows"]))
     typer.echo(f"wrote {out / 'bench.json'} and {out / 'bench.md'} ({result['wall_s']:.0f} s)")
 

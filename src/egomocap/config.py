@@ -106,6 +106,13 @@ class FitConfig:
     """A learned pose prior from ``egomocap train-prior`` (added to the joint limits); None: limits only."""
     w_shape: float = 1.0
     w_pose: float = 1.0
+    shape_per_frame: bool = False
+    """Data stage: True, one shape per frame, then their median (the paper); False (default), one
+    shape shared by all frames from the start. Measured (``egomocap bench``, full suite, with
+    ``shape_per_frame: true`` in a config and without): every column equal within 3% (full
+    W-MPJPE 267 vs 267 mm, scale error 0.135 vs 0.134, PJE-U 6.6 vs 6.6 px), while a data-stage
+    iteration at 300 frames costs 370 ms per-frame against ~60 ms shared (the shape-dependent
+    kinematics run once instead of once per frame): the speed target decides."""
     stages: list[FitStage] = field(default_factory=_default_stages)
     seed: int = 0
 

@@ -13,7 +13,9 @@ Two evaluation paths give the same points:
   ``sum_b T_b (sum_v W_kv w_vb [v_rest_v; 1])``, and ``v_rest`` is linear in the blendshape
   coefficients, so each keypoint reduces to a few per-bone homogeneous points precomputed once
   (``_PointBasis``). Contact vertices and finger tips are skinned on their own. Nothing touches
-  the other vertices. ``tests/test_body_anny.py`` checks both paths agree to 1e-5.
+  the other vertices, and the kinematics run through the 19 posed bones and the root only
+  (``anny_kinematics.ReducedKinematics``: an unposed bone moves with its nearest posed
+  ancestor). ``tests/test_body_anny.py`` checks both paths agree to 1e-5.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import roma
 import torch
 
 from . import joint_sets
+from .anny_kinematics import ReducedKinematics
 from .base import BodyModel, BodyOutput, BodyParams
 from .pose_limits import JointLimit, limit_energy
 
@@ -68,28 +71,6 @@ def _load_anny(dtype: torch.dtype):
     return model, coco
 
 
-class _BonesOnly:
-    """Runs anny's rest-model code with the rest vertices skipped.
-
-    anny's ``get_rest_model`` computes all 13,718 rest vertices and, from blendshapes of the bone
-    heads and orientations, the rest bone poses. Only the latter are needed on the fast path:
-    this proxy forwards every attribute to the model but answers ``get_rest_vertices`` with
-    nothing, so methods run unchanged, bound to the proxy.
-    """
-
-    def __init__(self, model):
-        object.__setattr__(self, "_m", model)
-
-    def __getattr__(self, name):
-        attr = getattr(type(self._m), name, None)
-        if callable(attr) and not isinstance(attr, (type, property)):
-            return attr.__get__(self)
-        return getattr(self._m, name)
-
-    def get_rest_vertices(self, blendshape_coeffs):
-        return None
-
-
 class _PointBasis(torch.nn.Module):
     """Points that are fixed linear combinations of vertices, reduced to per-bone bases.
 
@@ -119,13 +100,9 @@ class _PointBasis(torch.nn.Module):
         self.register_buffer("qa", qa[:, :, used].contiguous())
         self.register_buffer("s", s[:, used].contiguous())
 
-    def forward(self, coeffs: torch.Tensor, bone_transforms: torch.Tensor) -> torch.Tensor:
-        """coeffs [Bs, A] (Bs = 1 or B), bone_transforms [B, nb, 4, 4] -> points [B, K, 3]."""
-        q = self.q0 + torch.einsum("ca,akbd->ckbd", coeffs, self.qa)  # [Bs, K, nb', 3]
-        T = bone_transforms[:, self.bones]  # [B, nb', 4, 4]
-        q = q.expand(T.shape[0], -1, -1, -1)
-        rot = torch.einsum("tbij,tkbj->tkbi", T[..., :3, :3], q)
-        return rot.sum(2) + torch.einsum("tbi,kb->tki", T[..., :3, 3], self.s)
+    def rest_points(self, coeffs: torch.Tensor) -> torch.Tensor:
+        """q [Bs, K, nb', 3] for coefficients [Bs, A]: the point k is ``sum_b T_b [q_kb; s_kb]``."""
+        return self.q0 + torch.einsum("ca,akbd->ckbd", coeffs, self.qa)
 
 
 class AnnyBody(BodyModel):
@@ -153,6 +130,7 @@ class AnnyBody(BodyModel):
         dense.scatter_add_(1, model.vertex_bone_indices.long(), model.vertex_bone_weights.to(dtype))
         self.register_buffer("dense_vbw", dense)
         self.coco_basis = _PointBasis(self.coco_weights, model, dense)
+        self.kinematics = ReducedKinematics(model, [labels.index(b) for b in POSE_BONES])
 
         rest = model()
         self._rest_vertices = rest["vertices"][0].detach()
@@ -234,17 +212,21 @@ class AnnyBody(BodyModel):
             bone_poses = out["bone_poses"]
             coco = torch.einsum("kv,bvd->bkd", self.coco_weights, verts)
             skin = verts[:, self.skin_ids]
+            heads = bone_poses[..., :3, 3]
         else:
-            rest = type(self._model).get_rest_model(_BonesOnly(self._model), coeffs)
-            transforms, bone_poses = self._model.get_bone_transforms(delta, rest["rest_bone_poses"])
-            coco = self.coco_basis(coeffs, transforms)
-            skin = self._skin_subset(coeffs, transforms, self.skin_ids)
+            kin = self.kinematics
+            st = kin.shape_terms(coeffs)
+            WR, Wt = kin.posed_frames(st, roma.rotvec_to_rotmat(params.body_pose))
+            cb = self.coco_basis
+            Q, S = kin.reduce_points(st, cb.rest_points(coeffs), cb.s, cb.bones.expand(cb.s.shape[0], -1))
+            coco = kin.apply(WR, Wt, Q, S)
+            skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids)
+            heads = kin.heads(st, WR, Wt, torch.arange(len(self._labels)))
             verts = None
         nc = len(self.contact_ids)
         base = {n: coco[:, i] for i, n in enumerate(self._coco_labels)}
         for i, name in enumerate(self._tips):
             base[name] = skin[:, nc + i]
-        heads = bone_poses[..., :3, 3]
         kp = self._apply_recipes(joint_set, base, heads)
         R = roma.rotvec_to_rotmat(params.global_orient)  # [B, 3, 3]
         t = params.transl[:, None]
@@ -252,16 +234,14 @@ class AnnyBody(BodyModel):
         return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
                           contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts))
 
-    def _skin_subset(self, coeffs, transforms, ids) -> torch.Tensor:
+    def _skin_subset(self, coeffs, st, WR, Wt, ids) -> torch.Tensor:
         """Linear blend skinning of the vertices ``ids`` only: [B, n, 3]."""
         m = self._model
         rest = m.template_vertices[ids] + torch.einsum("ca,and->cnd", coeffs, m.blendshapes[:, ids])
         bi = m.vertex_bone_indices[ids].long()  # [n, 9]
         bw = m.vertex_bone_weights[ids].to(rest.dtype)  # [n, 9]
-        T = transforms[:, bi]  # [B, n, 9, 4, 4]
-        rest = rest.expand(T.shape[0], -1, -1)
-        posed = torch.einsum("bnkij,bnj->bnki", T[..., :3, :3], rest) + T[..., :3, 3]
-        return (posed * bw[None, :, :, None]).sum(2)
+        Q, S = self.kinematics.reduce_points(st, rest[:, :, None] * bw[..., None], bw, bi)
+        return self.kinematics.apply(WR, Wt, Q, S)
 
     def _apply_recipes(self, joint_set: str, base: dict[str, torch.Tensor],
                        heads: torch.Tensor) -> torch.Tensor:

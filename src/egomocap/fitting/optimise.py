@@ -103,7 +103,7 @@ class Fitter:
             "global_orient": torch.tensor(init["global_orient"], dtype=dt),
             "transl": torch.tensor(init["transl"], dtype=dt),
             "body_pose": torch.zeros(T, P, 3, dtype=dt),
-            "shape": torch.zeros(T, body.shape_dim, dtype=dt),
+            "shape": torch.zeros(T if cfg.shape_per_frame else 1, body.shape_dim, dtype=dt),
             "log_scale": self._initial_log_scale(cfg.method, cameras),
             "cam_rot": torch.zeros(T, 3, dtype=dt),
             "cam_t": torch.zeros(T, 3, dtype=dt),

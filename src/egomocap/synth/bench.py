@@ -48,7 +48,10 @@ def quick_config(cfg: FitConfig) -> FitConfig:
     return cfg
 
 
-def run_bench(out_dir: Path, quick: bool = False, log=print) -> dict:
+def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig | None = None) -> dict:
+    """``fit_cfg``: the fit settings to measure (its method is replaced row by row); default settings if None."""
+    import copy
+
     import torch
 
     from ..body.anny_body import AnnyBody
@@ -60,7 +63,8 @@ def run_bench(out_dir: Path, quick: bool = False, log=print) -> dict:
     t0 = time.perf_counter()
     for spec in suite(quick):
         seq = make_sequence(spec, body)
-        cfg = FitConfig(method="em")
+        cfg = copy.deepcopy(fit_cfg) if fit_cfg is not None else FitConfig()
+        cfg.method = "em"
         if quick:
             quick_config(cfg)
         base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
@@ -85,7 +89,8 @@ def run_bench(out_dir: Path, quick: bool = False, log=print) -> dict:
             row[c] = float(np.mean(vals)) if vals else float("nan")
         rows.append(row)
     result = {"suite": [asdict(s) for s in suite(quick)], "rows": rows, "per_sequence": per_method,
-              "wall_s": time.perf_counter() - t0, "quick": quick}
+              "wall_s": time.perf_counter() - t0, "quick": quick,
+              "fit": asdict(fit_cfg if fit_cfg is not None else FitConfig())}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "bench.json", result)
     md = table_markdown(rows)
