@@ -50,9 +50,10 @@ def test_keypoints_sit_where_named(body64):
         assert k[f"{side}_hip"][2] > k[f"{side}_knee"][2] + 0.3
     for part in ("shoulder", "elbow", "wrist", "hip", "knee", "ankle", "eye", "ear"):
         assert k[f"left_{part}"][0] > 0 > k[f"right_{part}"][0], part
-    # every keypoint is within 8 cm of the mesh surface (joint centres such as the hips sit ~7 cm deep)
+    # every keypoint is within 9 cm of the mesh surface (the hip centres of the 1.69 m prior adult
+    # sit ~8 cm deep; a misplaced keypoint is tens of cm off)
     for name, p in k.items():
-        assert (v - p).norm(dim=1).min() < 0.08, name
+        assert (v - p).norm(dim=1).min() < 0.09, name
 
 
 def test_gradcheck_keypoints(body64):
@@ -80,6 +81,17 @@ def test_soles_are_lowest_vertices_standing(body64):
     assert (soles[:, 2] - ground).max() < 0.02
     back = v[torch.as_tensor(regions["back"])]
     assert len(back) >= 30 and (back[:, 1] > 0.02).all()  # the back faces +Y (backwards)
+
+
+def test_contact_groups_split_the_soles_by_side(body64):
+    v = body64.rest_vertices.double()[body64.contact_vertex_ids]
+    g = body64.contact_groups
+    assert g.shape == body64.contact_vertex_ids.shape and int(g.max()) + 1 == 6
+    ground = body64.rest_vertices[:, 2].min()
+    soles = [k for k in range(6) if (v[g == k, 2] - ground).max() < 0.02]
+    assert len(soles) == 2  # a left and a right sole, nothing else at the ground
+    left, right = (v[g == k] for k in soles)
+    assert (left[:, 0] > 0).all() != (right[:, 0] > 0).all()  # one on each side of x = 0
 
 
 def test_priors(body64):
@@ -112,3 +124,17 @@ def test_wrong_shapes_name_the_parameter(body64):
         body64(p)
     with pytest.raises(InputError, match="unknown joint set 'body99'"):
         body64(body64.zero_params(1, torch.float64), "body99")
+
+
+def test_stature_fast_equals_mesh_extent_and_prior_is_an_adult(body64):
+    from egomocap.body.base import BodyModel
+
+    g = torch.Generator().manual_seed(3)
+    shapes = torch.cat([torch.zeros(1, 6, dtype=torch.float64),
+                        0.7 * torch.randn(4, 6, generator=g, dtype=torch.float64)])
+    fast, mesh = body64.stature(shapes), BodyModel.stature(body64, shapes)
+    torch.testing.assert_close(fast, mesh, atol=2e-3, rtol=0)
+    assert abs(float(fast[0]) - 1.69) < 0.01  # the prior's centre: a 1.69 m adult
+    assert float(body64.phenotypes(shapes[:1])[0, 1]) > 2 / 3  # older than anny's 'young' anchor
+    # the code round-trips through the phenotypes
+    torch.testing.assert_close(body64.shape_code(body64.phenotypes(shapes)), shapes, atol=1e-6, rtol=0)

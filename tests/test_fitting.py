@@ -3,6 +3,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import roma
 import torch
 
 from egomocap.body.anny_body import AnnyBody
@@ -61,6 +62,67 @@ def test_contact_zero_on_scene_and_temporal_zero_at_constant_velocity():
     assert float(Temporal(torch.ones(5, 2), 0.05)(_state(keypoints_world=jerk))[0]) == 0.0
 
 
+def test_contact_pulls_only_the_group_nearest_the_scene():
+    v = np.array([[-5, -5, 0], [5, -5, 0], [5, 5, 0], [-5, 5, 0.0]])
+    scene = SceneMesh(vertices=v, faces=np.array([[0, 1, 2], [0, 2, 3]]))
+    # frame 0: group 0 (a stance sole) on the ground, group 1 (the swing sole) 5 cm up;
+    # frame 1: the other way round
+    pts = torch.tensor([[[0.0, 0, 0], [0.2, 0, 0], [1.0, 0, 0.05], [1.2, 0, 0.05]],
+                        [[0.0, 0, 0.05], [0.2, 0, 0.05], [1.0, 0, 0.0], [1.2, 0, 0.0]]])
+    groups = torch.tensor([0, 0, 1, 1])
+    st = _state(contact_world=pts, body_pose=torch.zeros(2, 19, 3))
+    nearest = Contact(scene, 0.05, samples=1000, groups=groups)
+    assert float(nearest(st)[0]) == pytest.approx(0.0, abs=1e-9)
+    paper = Contact(scene, 0.05, samples=1000)  # every vertex: two at rho 0.5 per frame
+    assert float(paper(st)[0]) == pytest.approx(2.0, rel=1e-4)
+    lifted = _state(contact_world=pts + torch.tensor([0, 0, 0.05]), body_pose=torch.zeros(2, 19, 3))
+    assert float(nearest(lifted)[0]) == pytest.approx(2.0, rel=1e-4)  # the nearer pair, now 5 cm up
+
+
+def test_gross_detector_errors_are_dropped_half_way_through_the_data_stage(body):
+    spec = SynthSpec(interaction="touring", distance=1.5, frames=16, seed=1, hallucinated=0.0, lost_run_chance=0.0)
+    seq = make_sequence(spec, body)
+    det, gt = seq.keypoints.xyc, seq.gt["keypoints_2d"]
+    gross = (det[..., 2] > 0) & (np.linalg.norm(det[..., :2] - gt[..., :2], axis=-1) > 25)
+    cfg = FitConfig(method="em")
+    cfg.stages[0].iterations = 150
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    f.run()
+    dropped = f.rejected.numpy()
+    assert (dropped & gross).sum() >= 0.4 * gross.sum()  # most gross errors found
+    assert (dropped & gross).sum() >= 0.5 * dropped.sum()  # most of what is dropped is gross
+    assert float(f.reproj.conf[torch.as_tensor(dropped)].abs().sum()) == 0.0
+    clean = make_sequence(dataclasses.replace(spec, gross_errors=0.0), body)
+    f = Fitter(body, clean.keypoints, clean.cameras, clean.scene, cfg)
+    f.run()
+    assert f.rejected.sum() <= 0.01 * (clean.keypoints.xyc[..., 2] > 0).sum()
+
+
+def test_undetected_frames_are_placed_between_their_neighbours_in_the_world(body):
+    spec = SynthSpec(interaction="touring", distance=2.0, frames=12, seed=2, gross_errors=0.0, hallucinated=0.0,
+                     lost_run_chance=0.0, dropout=0.0)
+    seq = make_sequence(spec, body)
+    seq.keypoints.xyc[4:7] = 0.0  # the detector loses the partner for three frames
+    seq.keypoints.xyc[10:] = 0.0  # and for the last two
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(method="em"))
+    with torch.no_grad():  # detected frames at known world places: walking along x at 0.1 m/frame
+        R, t = f.cameras()
+        S = f.v["log_scale"].exp()
+        tau = torch.zeros(f.T, 3)
+        tau[:, 0] = 0.1 * torch.arange(f.T)
+        f.v["transl"] = torch.einsum("tji,tj->ti", R, tau - t / S)
+    before = f.v["transl"][[0, 3, 7, 9]].clone()
+    f.fill_undetected()
+    R, t = f.cameras()
+    world = torch.einsum("tij,tj->ti", R, f.v["transl"]) + t / S
+    torch.testing.assert_close(world[:, 0], 0.1 * torch.arange(f.T).to(world), atol=1e-4, rtol=0)
+    torch.testing.assert_close(f.v["transl"][[0, 3, 7, 9]], before)  # detected frames untouched
+    # world orientation of a filled frame lies between its neighbours'
+    W = R @ roma.rotvec_to_rotmat(f.v["global_orient"])
+    ang = lambda a, b: float(roma.rotmat_geodesic_distance(W[a], W[b]))  # noqa: E731
+    assert ang(3, 5) <= ang(3, 7) + 1e-5 and ang(5, 7) <= ang(3, 7) + 1e-5
+
+
 def test_stage_schedule_freezes_and_frees_what_the_paper_says(body):
     seq = make_sequence(SynthSpec(frames=6, seed=3), body)
     f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(method="full"))
@@ -90,15 +152,25 @@ def test_gradients_reach_every_parameter_including_scale(body):
 
 @pytest.mark.parametrize("scale", [0.3, 4.0])
 def test_full_method_recovers_scale(body, scale):
-    spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=scale, seed=11)
+    """S within 3% when the partner's size is known and the keypoints carry pixel noise and
+    dropouts; within 10% under the whole detector model (gross errors, hallucinated joints, a
+    lost run) with the size from the adult prior. The size sets S (a body twice as large twice
+    as far looks the same), so without a known height S is only as good as the size prior
+    (adult statures vary by ~4%)."""
+    spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=scale, seed=11,
+                     gross_errors=0.0, hallucinated=0.0, lost_run_chance=0.0)
     seq = make_sequence(spec, body)
-    cfg = FitConfig(method="full")
+    cfg = FitConfig(method="full", partner_height=float(seq.gt["stature"]))
     for s in cfg.stages:
         s.iterations = {"data": 150, "contact": 100, "temporal": 60}[s.name]
     r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg).run()
     em = Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, method="em"))
     assert em.v["log_scale"].item() == 0.0  # em cannot recover S: it stays 1
     assert abs(r.scale / scale - 1) < 0.03, r.scale
+
+    seq = make_sequence(dataclasses.replace(spec, gross_errors=0.10, hallucinated=0.28, lost_run_chance=0.4), body)
+    r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, partner_height=None)).run()
+    assert abs(r.scale / scale - 1) < 0.10, r.scale
 
 
 def test_high_camera_scale_is_found_from_ground_contact(body):
@@ -124,3 +196,48 @@ def test_synthetic_sequence_is_deterministic(body):
     np.testing.assert_array_equal(a.cameras.world_from_cam, b.cameras.world_from_cam)
     c = make_sequence(SynthSpec(frames=8, seed=6), body)
     assert not np.array_equal(a.keypoints.xyc, c.keypoints.xyc)
+
+
+def test_stature_term_zero_at_the_given_height_with_a_gradient(body):
+    from egomocap.fitting.terms import Stature
+
+    h0 = float(body.stature(torch.zeros(1, 6))[0])
+    shape = torch.zeros(1, 6, requires_grad=True)
+    e, per = Stature(body, h0)(_state(shape=shape))
+    assert float(e) == pytest.approx(0.0, abs=1e-6) and per.shape == (3,)
+    e, _ = Stature(body, h0 + 0.05)(_state(shape=shape))
+    assert float(e) == pytest.approx(3 * 25.0, rel=1e-3)  # (5 cm / 1 cm)^2 per frame, 3 frames
+    e.backward()
+    assert shape.grad.abs().sum() > 0
+
+
+def test_adult_partners_have_survey_statures(body):
+    from egomocap.synth.population import sample_adult_shape
+
+    rng = np.random.default_rng(0)
+    draws = [sample_adult_shape(body, rng) for _ in range(24)]
+    h = np.array([d[1] for d in draws])
+    assert 1.62 < h.mean() < 1.75 and 0.04 < h.std() < 0.12 and h.min() > 1.40, h
+    for code, stature in draws[:3]:
+        assert float(body.stature(code)[0]) == pytest.approx(stature, abs=1e-6)
+        assert float(body.phenotypes(code)[0, 1]) >= 0.69  # adult age phenotype
+
+
+def test_synthetic_detections_have_the_measured_detector_errors(body):
+    """The keypoint-level detector model reproduces what benchmarks/detector_errors.py measured
+    for MediaPipe on renders: ~11% of visible joints off by > 30 px, ~28% of the out-of-view
+    joints reported inside the image."""
+    big, hall_frac, lost = [], [], 0
+    for seed in range(6):
+        seq = make_sequence(SynthSpec(interaction="touring", distance=1.0, frames=30, seed=seed), body)
+        gt, det = seq.gt["keypoints_2d"], seq.keypoints.xyc
+        found = det[..., 2] > 0
+        vis = gt[..., 2] > 0
+        e = np.linalg.norm(det[..., :2] - gt[..., :2], axis=-1)
+        big.append((e[vis & found] > 30).mean())
+        out = ~vis & (seq.gt["keypoints_cam"][..., 2] > 0.05)
+        hall_frac.append(found[out].mean())
+        lost += int((~found.any(1)).sum())
+    assert 0.07 < np.mean(big) < 0.15, big
+    assert 0.18 < np.mean(hall_frac) < 0.38, hall_frac
+    assert lost > 0  # some sequence loses the person for a run of frames

@@ -43,6 +43,8 @@ MatcherOpt = typer.Option(None, "--matcher", help="COLMAP matcher: sequential, e
 BodyOpt = typer.Option(None, "--body", help="Body model: anny (default) or smplx.")
 BodyPathOpt = typer.Option(None, "--body-model-path", help="SMPL-X model file or folder (else $EGOMOCAP_SMPLX_PATH).")
 MethodOpt = typer.Option(None, "--method", help="Fitting method: em, em+ec, em+et or full.")
+HeightOpt = typer.Option(None, "--partner-height",
+                         help="The partner's standing height in metres, when known: fixes the body size and so the scene scale.")
 VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
 
 
@@ -53,7 +55,8 @@ def _setup_logging(verbose: bool) -> None:
 
 def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_size=None,
                   max_frames=None, person=None, detect_mode=None, intrinsics=None, matcher=None,
-                  body=None, body_model_path=None, method=None, base: dict | None = None) -> RunConfig:
+                  body=None, body_model_path=None, method=None, partner_height=None,
+                  base: dict | None = None) -> RunConfig:
     if config is not None:
         cfg = RunConfig.load(config)
     elif base is not None:
@@ -88,6 +91,10 @@ def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_siz
         if method not in ("em", "em+ec", "em+et", "full"):
             raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
         cfg.fit.method = method
+    if partner_height is not None:
+        if not 0.5 < partner_height < 2.6:
+            raise InputError(f"--partner-height {partner_height}: expected a standing height in metres (e.g. 1.72)")
+        cfg.fit.partner_height = partner_height
     return cfg
 
 
@@ -158,13 +165,13 @@ def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or fold
         scene_mesh: Optional[Path] = SceneMeshOpt, intrinsics: Optional[str] = IntrinsicsOpt,
         matcher: Optional[str] = MatcherOpt, body: Optional[str] = BodyOpt,
         body_model_path: Optional[Path] = BodyPathOpt, method: Optional[str] = MethodOpt,
-        verbose: bool = VerboseOpt) -> None:
+        partner_height: Optional[float] = HeightOpt, verbose: bool = VerboseOpt) -> None:
     """Run every stage (frames, detect, sfm, fit) on VIDEO into the run folder; resumes."""
     _setup_logging(verbose)
     _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps,
                   fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
                   person=person, detect_mode=detect_mode, intrinsics=intrinsics, matcher=matcher,
-                  body=body, body_model_path=body_model_path, method=method)
+                  body=body, body_model_path=body_model_path, method=method, partner_height=partner_height)
 
 
 @app.command()
@@ -202,7 +209,7 @@ def sfm(source: Path = typer.Argument(..., help="Video, image folder, or an exis
 def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoints and cameras."),
         config: Optional[Path] = ConfigOpt, force: list[str] = ForceOpt,
         body: Optional[str] = BodyOpt, body_model_path: Optional[Path] = BodyPathOpt,
-        method: Optional[str] = MethodOpt,
+        method: Optional[str] = MethodOpt, partner_height: Optional[float] = HeightOpt,
         fit_dir: Optional[str] = typer.Option(None, "--fit-dir", help="Write this fit into RUN/NAME (e.g. fit_em) instead of fit/, leaving the pipeline's fit alone; for 'render --compare'."),
         verbose: bool = VerboseOpt) -> None:
     """Fit bodies to the keypoints in the scene (writes fit/bodies.npz, fit/summary.json)."""
@@ -218,13 +225,14 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
         from .fitting.stage import run_fit
 
         saved = ws.saved_config if (ws.saved_config or {}).get("fit") else None
-        cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method, base=saved)
+        cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
+                            partner_height=partner_height, base=saved)
         info = run_fit(ws, cfg.fit, out_dir=ws.root / fit_dir)
         typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
         return
     if (ws.saved_inputs or {}).get("video"):
         _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
-                      method=method)
+                      method=method, partner_height=partner_height)
         return
     # no video behind this folder (a synthetic sequence, or keypoints and cameras brought by the
     # user): run the fit stage alone on the files that are there
@@ -233,7 +241,8 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     from .fitting.stage import run_fit
     from .workspace import fingerprint
 
-    cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method)
+    cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
+                        partner_height=partner_height)
     fp = fingerprint("fit-only", cfg.to_dict()["fit"])
     ws.mark_running("fit", fp)
     t0 = time.perf_counter()

@@ -97,15 +97,33 @@ class FitConfig:
     method: str = "full"
     """``em`` | ``em+ec`` | ``em+et`` | ``full``: the paper's four ablation rows."""
     sigma_joint_px: float = 100.0
-    """Geman-McClure sigma of the reprojection term, pixels."""
+    """Geman-McClure sigma of the reprojection term, pixels (SMPLify-X's)."""
+    outlier_px: float | None = 15.0
+    """At 30, 50 and 70% of the data stage, detections farther than this from the fit (and than
+    ``outlier_ratio`` times the frame's median residual) are dropped; None keeps them all."""
+    outlier_ratio: float = 3.0
+    border_px: float = 0.0
+    """A detection within this many pixels of the image edge only says the joint is there or
+    beyond the edge: the reprojection residual toward the outside is not penalised. Off by
+    default: on the full bench 25 px lowered full's MPJPE (159 -> 143 mm) but raised PJE-P
+    (12.1 -> 15.0 px) and W-MPJPE (337 -> 365 mm) and left S as it was."""
+    fill_undetected: bool = True
+    """Frames where the partner was not detected are placed between their detected neighbours
+    in the world before each stage (and after the last); False leaves them where they fall."""
     sigma_contact: float = 0.05
     """Geman-McClure sigma of the contact term, metres (body units)."""
+    contact: str = "nearest"
+    """``nearest``: per frame, only the contact group (a sole, the buttocks, the back, a palm)
+    nearest the scene is pulled onto it; ``all``: every contact vertex, as the paper sums."""
     sigma_temporal: float = 0.05
     """Geman-McClure sigma of the acceleration term, metres per frame^2."""
     pose_prior_file: str | None = None
     """A learned pose prior from ``egomocap train-prior`` (added to the joint limits); None: limits only."""
     w_shape: float = 1.0
     w_pose: float = 1.0
+    partner_height: float | None = None
+    """The partner's standing height in metres, when known: it fixes the body's size, and so the
+    scale S, which otherwise rests on the shape prior's adult mean (1.69 m for anny)."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start. Measured (``egomocap bench``, full suite, with

@@ -47,6 +47,16 @@ SKELETON = ["root"] + POSE_BONES
 
 PHENOTYPES = ["gender", "age", "muscle", "weight", "height", "proportions"]
 
+# The shape code is the logit of the phenotypes minus the logit of this adult mean, so a zero code
+# (the start and the prior's centre) is an adult of either gender (0 male, 1 female), about 40
+# years old (anny's age anchors: newborn -1/3, baby 0, child 1/3, young 2/3, old 1), standing
+# 1.69 m: the mean of adult men (~1.75 m) and women (~1.62 m) in national surveys. (anny's own
+# mean phenotype, all 0.5, is a 1.62 m teenager.) The partner's size sets the scale S that the
+# method can recover (a body twice as large twice as far gives the same image), so this mean is
+# the scale's prior too; ``fit.partner_height`` replaces it with a measured height.
+PRIOR_PHENOTYPES = {"gender": 0.5, "age": 0.75, "muscle": 0.5, "weight": 0.5, "height": 0.3704,
+                    "proportions": 0.5}
+
 
 def default_cache_dir() -> Path:
     return Path(os.environ.get("ANNY_CACHE_DIR", Path.home() / ".cache" / "anny"))
@@ -124,6 +134,8 @@ class AnnyBody(BodyModel):
         self._labels = labels
         self._coco_labels = list(coco.labels)
         self.register_buffer("coco_weights", coco.regression_weights.clone())
+        mean = torch.tensor([PRIOR_PHENOTYPES[n] for n in PHENOTYPES], dtype=dtype)
+        self.register_buffer("shape_mean", torch.log(mean / (1 - mean)))
 
         V, nb = model.template_vertices.shape[0], len(labels)
         dense = torch.zeros(V, nb, dtype=dtype)
@@ -140,11 +152,15 @@ class AnnyBody(BodyModel):
         if contact_ids is None:
             from .contact import anny_contact_vertices
 
-            contact_ids = anny_contact_vertices(self)
+            contact_ids, groups = anny_contact_vertices(self)
+        else:
+            groups = np.zeros(len(contact_ids), dtype=np.int64)  # user-given: one group
         self.register_buffer("contact_ids", torch.as_tensor(contact_ids, dtype=torch.long))
+        self.register_buffer("contact_groups", torch.as_tensor(groups, dtype=torch.long))
         tip_ids = torch.tensor(list(self._tips.values()), dtype=torch.long)
         self.register_buffer("skin_ids", torch.cat([self.contact_ids, tip_ids]))
         self._recipes: dict[str, torch.Tensor] = {}
+        self._crown = self._rest_vertices[:, 2].argmax().reshape(1)  # the top of the head, for stature
         self.limits = _anny_limits(self._rest_bone_heads, labels)
 
     # -- topology ---------------------------------------------------------------------------
@@ -188,7 +204,7 @@ class AnnyBody(BodyModel):
     # -- evaluation -------------------------------------------------------------------------
     def _coeffs(self, shape: torch.Tensor) -> torch.Tensor:
         """Unconstrained shape code [Bs, 6] -> phenotypes in (0, 1) -> blendshape coeffs [Bs, A]."""
-        phen = torch.sigmoid(shape)
+        phen = self.phenotypes(shape)
         _, ph, lc, fa = self._model.get_tensor_inputs(None, phen, None, None)
         return self._model._get_phenotype_blendshape_coefficients(ph, lc, fa)
 
@@ -199,7 +215,24 @@ class AnnyBody(BodyModel):
         return delta
 
     def phenotypes(self, shape: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(shape)
+        """Shape code [Bs, 6] -> anny's phenotypes in (0, 1) (``PHENOTYPES`` order)."""
+        return torch.sigmoid(shape + self.shape_mean)
+
+    def shape_code(self, phenotypes) -> torch.Tensor:
+        """The inverse of :meth:`phenotypes`."""
+        p = torch.as_tensor(phenotypes, dtype=self.dtype).clamp(1e-4, 1 - 1e-4)
+        return torch.log(p / (1 - p)) - self.shape_mean
+
+    def stature(self, shape: torch.Tensor) -> torch.Tensor:
+        """Standing height [Bs] in metres: the top of the head above the lowest sole vertex, at rest."""
+        coeffs = self._coeffs(shape)
+        kin = self.kinematics
+        st = kin.shape_terms(coeffs)
+        eye = torch.eye(3, dtype=shape.dtype).expand(shape.shape[0], self.num_pose_joints, 3, 3)
+        WR, Wt = kin.posed_frames(st, eye)
+        ids = torch.cat([self._crown, self.contact_ids])
+        z = self._skin_subset(coeffs, st, WR, Wt, ids)[..., 2]
+        return z[:, 0] - z[:, 1:].min(1).values
 
     def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False) -> BodyOutput:
         self.check_params(params)
@@ -259,7 +292,7 @@ class AnnyBody(BodyModel):
 
     # -- priors -----------------------------------------------------------------------------
     def shape_prior(self, shape: torch.Tensor) -> torch.Tensor:
-        """L2 on the logit of the phenotypes: 0 at anny's mean phenotype (all 0.5)."""
+        """L2 on the shape code (logits of the phenotypes about ``PRIOR_PHENOTYPES``)."""
         return (shape ** 2).sum(-1)
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:

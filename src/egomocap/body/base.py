@@ -58,6 +58,18 @@ class BodyModel(torch.nn.Module):
         return BodyParams(z(batch_size, 3), z(batch_size, 3), z(batch_size, self.num_pose_joints, 3),
                           z(batch_size, self.shape_dim))
 
+    def stature(self, shape: torch.Tensor) -> torch.Tensor:
+        """Standing height [Bs] in metres: the extent of the rest-pose mesh along the body's up
+        axis (``axes_to_anny`` maps the body's axes to anny's, whose +Z is up)."""
+        import numpy as np
+
+        up = torch.as_tensor(np.asarray(getattr(self, "axes_to_anny", np.eye(3))).T @ [0.0, 0.0, 1.0],
+                             dtype=shape.dtype)
+        p = self.zero_params(shape.shape[0], shape.dtype)
+        p.shape = shape
+        h = self(p, "coco17", full_mesh=True).vertices @ up
+        return h.max(1).values - h.min(1).values
+
     def check_params(self, p: BodyParams) -> None:
         """Raise a readable error naming the parameter whose shape is wrong."""
         B = p.global_orient.shape[0] if p.global_orient.ndim == 2 else -1

@@ -35,8 +35,32 @@ def farthest_points(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
     return np.array(chosen)
 
 
-def anny_contact_vertices(body, per_region: int = 60) -> np.ndarray:
-    """Contact vertex ids of an :class:`~egomocap.body.anny_body.AnnyBody` (anny axes: +Z up, -Y forward)."""
+# Regions split by side: a walking partner has one sole on the ground and the other in the air,
+# and the contact term pulls only the nearest group in each frame (see fitting.terms.Contact).
+SIDED = ("soles", "palms")
+
+
+def _thin_and_group(v: np.ndarray, regions: dict[str, np.ndarray], per_region: int,
+                    lateral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Thin each region to ``per_region`` spread vertices; label groups (sided regions split by
+    the sign of ``lateral``, the body's left-right rest coordinate)."""
+    ids, groups = [], []
+    for name, mask in regions.items():
+        idx = np.nonzero(mask)[0]
+        idx = idx[farthest_points(v[idx], per_region)]
+        base = int(groups[-1].max()) + 1 if groups else 0
+        g = np.full(len(idx), base)
+        if name in SIDED:
+            g[lateral[idx] > 0] = base + 1
+        ids.append(idx)
+        groups.append(g)
+    return np.concatenate(ids), np.concatenate(groups)
+
+
+def anny_contact_vertices(body, per_region: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Contact vertex ids of an :class:`~egomocap.body.anny_body.AnnyBody` (anny axes: +Z up,
+    -Y forward, +X the body's left) and their contact group ids (left sole, right sole,
+    buttocks and thighs, back, left palm, right palm)."""
     v = body.rest_vertices.detach().cpu().double().numpy()
     f = body.faces.cpu().numpy()
     n = vertex_normals(v, f)
@@ -53,11 +77,7 @@ def anny_contact_vertices(body, per_region: int = 60) -> np.ndarray:
         "back": is_("spine") & (n[:, 1] > 0.7),
         "palms": is_("wrist", "finger", "metacarpal") & (n[:, 2] < -0.5),
     }
-    ids = []
-    for mask in regions.values():
-        idx = np.nonzero(mask)[0]
-        ids.append(idx[farthest_points(v[idx], per_region)])
-    return np.concatenate(ids)
+    return _thin_and_group(v, regions, per_region, lateral=v[:, 0])
 
 
 def contact_regions(body, ids: torch.Tensor | np.ndarray) -> dict[str, np.ndarray]:
@@ -71,8 +91,9 @@ def contact_regions(body, ids: torch.Tensor | np.ndarray) -> dict[str, np.ndarra
     }
 
 
-def smplx_contact_vertices(body, per_region: int = 60) -> np.ndarray:
-    """Contact vertex ids of a :class:`~egomocap.body.smplx_body.SmplxBody` (+Y up, +Z forward).
+def smplx_contact_vertices(body, per_region: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """Contact vertex ids and group ids of a :class:`~egomocap.body.smplx_body.SmplxBody` (+Y up,
+    +Z forward, +X the body's left).
 
     The same rules as for anny, on SMPL-X's skinning weights and its joint names.
     """
@@ -93,8 +114,4 @@ def smplx_contact_vertices(body, per_region: int = 60) -> np.ndarray:
         "palms": is_("left_wrist", "right_wrist", "left_index", "right_index", "left_middle", "right_middle",
                      "left_ring", "right_ring", "left_pinky", "right_pinky", "left_thumb", "right_thumb") & (n[:, 1] < -0.5),
     }
-    ids = []
-    for mask in regions.values():
-        idx = np.nonzero(mask)[0]
-        ids.append(idx[farthest_points(v[idx], per_region)])
-    return np.concatenate(ids)
+    return _thin_and_group(v, regions, per_region, lateral=v[:, 0])

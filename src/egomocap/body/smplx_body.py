@@ -86,7 +86,9 @@ class SmplxBody(BodyModel):
         self.axes_to_anny = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
         from .contact import smplx_contact_vertices
 
-        self.register_buffer("contact_ids", torch.as_tensor(smplx_contact_vertices(self), dtype=torch.long))
+        ids, groups = smplx_contact_vertices(self)
+        self.register_buffer("contact_ids", torch.as_tensor(ids, dtype=torch.long))
+        self.register_buffer("contact_groups", torch.as_tensor(groups, dtype=torch.long))
 
     @property
     def faces(self) -> torch.Tensor:

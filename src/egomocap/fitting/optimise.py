@@ -27,7 +27,7 @@ from ..config import FitConfig, FitStage
 from ..errors import EgomocapError
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .init import initial_params
-from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Temporal
+from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Stature, Temporal
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,12 @@ CAM_SIGMA_T = 0.02
 # limbs start at this weight and reach 1 after ANNEAL_FRACTION of the iterations.
 LIMB_WEIGHT_START = 0.1
 ANNEAL_FRACTION = 0.3
+# Detections the part-fitted body cannot reach are dropped at these fractions of the data stage
+# (see Fitter.reject_outliers).
+REJECT_AT = (0.3, 0.5, 0.7)
+# A frame with fewer detected joints than this is placed between its neighbours (fill_undetected).
+MIN_FOUND = 3
+EDGE_FRAMES = 5
 TORSO = {"left_shoulder", "right_shoulder", "left_hip", "right_hip", "LShoulder", "RShoulder", "LHip",
          "RHip", "Neck", "MidHip"}
 
@@ -108,7 +114,8 @@ class Fitter:
             "cam_rot": torch.zeros(T, 3, dtype=dt),
             "cam_t": torch.zeros(T, 3, dtype=dt),
         }
-        self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone())
+        self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
+                                   keypoints.image_size, cfg.border_px)
         gmm = None
         if cfg.pose_prior_file:
             from ..body.gmm_prior import GmmPrior
@@ -118,11 +125,19 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
-        self.contact = Contact(scene, cfg.sigma_contact) if scene is not None and len(scene.faces) else None
+        if cfg.partner_height is not None and not 0.5 < cfg.partner_height < 2.6:
+            raise EgomocapError(f"fit.partner_height {cfg.partner_height}: expected a standing height in metres")
+        self.stature = Stature(body, cfg.partner_height) if cfg.partner_height is not None else None
+        groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
+        if cfg.contact not in ("nearest", "all"):
+            raise EgomocapError(f"fit.contact '{cfg.contact}': expected 'nearest' or 'all'")
+        self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
+            if scene is not None and len(scene.faces) else None
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
+        self.rejected: torch.Tensor | None = None  # detections dropped as gross errors (reject_outliers)
 
     # -- forward ----------------------------------------------------------------------------
     def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -146,6 +161,8 @@ class Fitter:
         s = self.state()
         terms = {"reprojection": (1.0, self.reproj), "shape": (self.cfg.w_shape, self.shape_prior),
                  "pose": (self.cfg.w_pose, self.pose_prior)}
+        if self.stature is not None:
+            terms["stature"] = (1.0, self.stature)
         if stage.w_contact > 0 and self.contact is not None:
             terms["contact"] = (stage.w_contact, self.contact)
         if stage.w_temporal > 0:
@@ -187,8 +204,66 @@ class Fitter:
                 if S0 is not None:
                     self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
                 self.scale_init = float(self.v["log_scale"].exp())
+            if self.cfg.fill_undetected:
+                self.fill_undetected()
             self.run_stage(stage, progress)
+        last = self.stages()[-1]
+        if self.cfg.fill_undetected and last.w_temporal == 0:
+            self.fill_undetected()  # nothing but the fill places them; with E_T they stay as it smoothed them
         return self.result()
+
+    def fill_undetected(self) -> None:
+        """Place the bodies of frames with fewer than ``MIN_FOUND`` detected joints between their
+        detected neighbours, in the metric world at the current S.
+
+        Such frames (the detector lost the person, or only a hallucinated joint or two) have no
+        data term; their camera-frame start is a guess in front of the camera, which a head
+        turn swings metres away in the world, and the temporal term's robust kernel saturates
+        (sigma 5 cm/frame^2) and cannot pull them back. Called before every stage, as S changes
+        where a camera-frame body lands. Position: linear in the world, and at constant velocity
+        before the first and after the last detected frame; orientation: slerp in the world;
+        pose: linear in axis-angle (the nearest detected frame's at the ends).
+        """
+        found = (self.reproj.conf > 0).sum(1) >= MIN_FOUND
+        if bool(found.all()) or not bool(found.any()):
+            return
+        with torch.no_grad():
+            S = self.v["log_scale"].exp()
+            R, t = self.cameras()
+            O = roma.rotvec_to_rotmat(self.v["global_orient"])
+            W = R @ O  # world_from_body rotations
+            tau = torch.einsum("tij,tj->ti", R, self.v["transl"]) + t / S
+            idx = torch.nonzero(found)[:, 0]
+            miss = torch.nonzero(~found)[:, 0]
+            nxt = torch.searchsorted(idx, miss).clamp(max=len(idx) - 1)
+            prv = (torch.searchsorted(idx, miss) - 1).clamp(min=0)
+            a, b = idx[prv], idx[nxt]
+            w = torch.where(b > a, (miss - a).to(S) / (b - a).clamp(min=1).to(S), torch.zeros_like(S))
+            w = torch.where(miss < idx[0], torch.zeros_like(w), w)  # before the first: hold it
+            w = torch.where(miss > idx[-1], torch.zeros_like(w), w)
+            tau_m = tau[a] + w[:, None] * (tau[b] - tau[a])
+            # before the first and after the last detected frame: constant velocity (that of the
+            # nearest EDGE_FRAMES detected frames), so a partner walking in or out keeps walking
+            for edge, sign, other in ((idx[0], -1, idx[min(EDGE_FRAMES, len(idx) - 1)]),
+                                      (idx[-1], 1, idx[max(-EDGE_FRAMES - 1, -len(idx))])):
+                m = (miss - edge) * sign > 0
+                if m.any() and other != edge:
+                    vel = (tau[edge] - tau[other]) / float(edge - other)
+                    tau_m[m] = tau[edge] + (miss[m] - edge).to(S)[:, None] * vel
+            qa, qb = roma.rotmat_to_unitquat(W[a]), roma.rotmat_to_unitquat(W[b])
+            qb = torch.where((qa * qb).sum(-1, keepdim=True) < 0, -qb, qb)
+            q = qa + w[:, None] * (qb - qa)  # normalised lerp: slerp to within a degree here
+            W_m = roma.unitquat_to_rotmat(q / q.norm(dim=-1, keepdim=True))
+            pose = self.v["body_pose"]
+            pose_m = pose[a] + w[:, None, None] * (pose[b] - pose[a])
+            R_m = R[miss]
+            orient = self.v["global_orient"].detach().clone()
+            transl = self.v["transl"].detach().clone()
+            body_pose = pose.detach().clone()
+            orient[miss] = roma.rotmat_to_rotvec(R_m.transpose(1, 2) @ W_m)
+            transl[miss] = torch.einsum("tji,tj->ti", R_m, tau_m - t[miss] / S)
+            body_pose[miss] = pose_m
+            self.v["global_orient"], self.v["transl"], self.v["body_pose"] = orient, transl, body_pose
 
     def ground_contact_scale(self, S_eye: float) -> float | None:
         """A better starting S when the eye-height guess leaves the body far from the ground.
@@ -251,6 +326,36 @@ class Fitter:
             names += ["cam_rot", "cam_t"]
         return names
 
+    def reject_outliers(self) -> torch.Tensor:
+        """Drop detections far from the current fit: residual above ``outlier_px`` and above
+        ``outlier_ratio`` times the frame's median residual. Returns this call's dropped mask
+        [T, K]; ``self.rejected`` accumulates over the calls.
+
+        Why: a detector's gross errors (MediaPipe on our renders: 11% of visible joints off by
+        more than 30 px, as confident as the rest) sit in the Geman-McClure kernel's rising part
+        at sigma 100 px and pull the body towards them; scattered in every direction they
+        inflate its apparent size, so it is fitted too close (depth 7-12% short on the tests'
+        touring sequence), and the contact term turns that into S 6-8% too large. Evidence (that
+        sequence, 3 seeds, gross errors only; data-stage MPJPE, depth bias): none 205/193/293 mm,
+        -9/-7/-12%; dropping at 15 px and 3x the median 132/144/245 mm, -2/-1/-9% (50-60% of
+        the gross errors found, 60-70% of the dropped ones gross); on clean detections it drops
+        nothing (46/62/114 against 45/68/116 mm). An oracle that drops every gross error
+        reaches 49/69/120 mm and no depth bias. A smaller sigma (graduated from 100 down to
+        10-30 px) did less: 122-146 mm and worse on clean detections. Once half-way (at 0.5 of
+        the data stage): 121/137/200 mm after the stage; at 0.4 and 0.7: 107/123/188; at 0.3,
+        0.5 and 0.7 (``REJECT_AT``): 98/102/173 mm, 67-85% of the gross errors found, S error
+        (height given) +4.3/+3.9/+5.3% against +5.2/+5.9/+5.4%; clean: 45/70/110 mm.
+        """
+        with torch.no_grad():
+            e = self.reproj.residuals(self.state()).norm(dim=-1)
+            c = self.reproj.conf
+            obs = c > 0
+            med = torch.where(obs, e, torch.nan).nanmedian(dim=1, keepdim=True).values.nan_to_num(0.0)
+            bad = obs & (e > self.cfg.outlier_px) & (e > self.cfg.outlier_ratio * med)
+            self.reproj.conf = torch.where(bad, torch.zeros_like(c), c)
+        self.rejected = bad if self.rejected is None else self.rejected | bad
+        return bad
+
     def run_stage(self, stage: FitStage, progress=None) -> None:
         t0 = time.perf_counter()
         names = self.trainable(stage)
@@ -265,6 +370,8 @@ class Fitter:
                 a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
                 limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
                 self.reproj.k = self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k)
+                if it in [int(a * stage.iterations) for a in REJECT_AT] and self.cfg.outlier_px is not None:
+                    self.reject_outliers()
             else:
                 self.reproj.k = self.base_k
             opt.zero_grad()

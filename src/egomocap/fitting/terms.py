@@ -47,15 +47,33 @@ class Reprojection:
 
     name = "reprojection"
 
-    def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma_px: float, joint_weights: torch.Tensor):
+    def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma_px: float, joint_weights: torch.Tensor,
+                 image_size=None, border_px: float = 0.0):
         self.xy = observed[..., :2]
         self.conf = observed[..., 2]
         self.K = K
         self.sigma = sigma_px
         self.k = joint_weights  # [K], annealed by the optimiser
+        # a detection within border_px of the image edge says "here or beyond the edge"
+        self.border = None
+        if image_size is not None and border_px > 0:
+            W, H = float(image_size[0]), float(image_size[1])
+            x, y = self.xy[..., 0], self.xy[..., 1]
+            self.border = (x < border_px, x > W - border_px, y < border_px, y > H - border_px)
+
+    def residuals(self, s: FitState) -> torch.Tensor:
+        """Model minus detection [T, K, 2] in pixels (zero toward the outside at the border)."""
+        r = project(s.keypoints_cam, self.K) - self.xy
+        if self.border is not None:
+            left, right, top, bottom = self.border
+            rx, ry = r[..., 0], r[..., 1]
+            rx = torch.where(left, rx.clamp(min=0), torch.where(right, rx.clamp(max=0), rx))
+            ry = torch.where(top, ry.clamp(min=0), torch.where(bottom, ry.clamp(max=0), ry))
+            r = torch.stack([rx, ry], -1)
+        return r
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
-        e2 = (project(s.keypoints_cam, self.K) - self.xy).square().sum(-1)
+        e2 = self.residuals(s).square().sum(-1)
         per_frame = (self.k * self.conf * geman_mcclure(e2, self.sigma)).sum(-1)
         return per_frame.sum(), per_frame
 
@@ -68,6 +86,24 @@ class ShapePrior:
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
         e = self.body.shape_prior(s.shape)
+        per_frame = e.expand(s.body_pose.shape[0]) if e.shape[0] == 1 else e
+        return per_frame.sum(), per_frame
+
+
+class Stature:
+    """((stature(shape) - H) / sigma)^2 per frame: a partner height the user measured (metres).
+
+    The size of the body is what fixes the scale S (a body k times larger k times farther gives
+    the same image), so a known height turns the size prior into a measurement.
+    """
+
+    name = "stature"
+
+    def __init__(self, body, height_m: float, sigma_m: float = 0.01):
+        self.body, self.height, self.sigma = body, height_m, sigma_m
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        e = ((self.body.stature(s.shape) - self.height) / self.sigma).square()
         per_frame = e.expand(s.body_pose.shape[0]) if e.shape[0] == 1 else e
         return per_frame.sum(), per_frame
 
@@ -98,6 +134,16 @@ class PosePrior:
 class Contact:
     """E_C = sum_t sum_v rho_C(dist(v, scene)) over contact vertices, in metres.
 
+    ``groups`` (one id per contact vertex: left sole, right sole, buttocks, back, palms; see
+    :mod:`egomocap.body.contact`) restricts the sum in each frame to the group nearest the scene
+    (lowest mean rho). The paper sums over every contact vertex in every frame; for a walking
+    partner that pulls the swing foot, 5-20 cm up, onto the ground as hard as the stance foot,
+    and the cheapest way to lower both is a larger S. Measured (the tests' 16-frame touring
+    sequence at 1.5 m, clean keypoints, partner height given, seeds 11/1/2, S error): every
+    vertex +3.8/+4.7/+4.6%, nearest group +1.7/+3.2/+2.0%. (Of the nearest group only its 5 or
+    10 lowest vertices: no better, +1.9/+2.6/+1.8% and +2.1/+2.9/+2.4%.) ``groups=None`` is the
+    paper's sum; ``fit.contact: all`` selects it.
+
     ``min over the scene`` is a KD-tree query (scipy) over points sampled densely on the mesh
     surface, with their face normals; the residual is the point-to-plane distance to the
     nearest sample, exact on planar patches and differentiable in the body point. (The paper's
@@ -107,7 +153,8 @@ class Contact:
 
     name = "contact"
 
-    def __init__(self, scene, sigma_m: float, samples: int = 200_000, seed: int = 0):
+    def __init__(self, scene, sigma_m: float, samples: int = 200_000, seed: int = 0,
+                 groups: torch.Tensor | None = None):
         import trimesh
         from scipy.spatial import cKDTree
 
@@ -117,6 +164,7 @@ class Contact:
         self.normals = torch.as_tensor(np.concatenate([mesh.face_normals[face], mesh.vertex_normals]))
         self.tree = cKDTree(self.points.numpy())
         self.sigma = sigma_m
+        self.groups = None if groups is None or int(groups.max()) == 0 else groups.long()
         self._idx: torch.Tensor | None = None
         self._calls = 0
 
@@ -136,7 +184,13 @@ class Contact:
         idx = self._idx
         c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
         d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
-        per_frame = geman_mcclure(d.square(), self.sigma).reshape(T, C).sum(-1)
+        rho = geman_mcclure(d.square(), self.sigma).reshape(T, C)
+        if self.groups is not None:
+            G = int(self.groups.max()) + 1
+            onehot = torch.nn.functional.one_hot(self.groups, G).to(rho)  # [C, G]
+            mean = (rho.detach() @ onehot) / onehot.sum(0)  # [T, G]
+            rho = rho * onehot[:, mean.argmin(1)].T  # keep the nearest group's vertices
+        per_frame = rho.sum(-1)
         return per_frame.sum(), per_frame
 
 

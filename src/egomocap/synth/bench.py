@@ -21,6 +21,10 @@ from .sequence import SynthSpec, make_sequence
 
 METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
                ("full", "E_M + E_C + E_T (full)")]
+# The full method again, told the partner's true height (``fit.partner_height``): the body's size
+# is what sets S, so this row shows the scale error the method makes once size is known, and the
+# full row's extra error is the size prior's (adult statures spread by ~4%).
+HEIGHT_ROW = ("full+height", "full, partner height given")
 PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
          "full": (66.03, 24.03, 1.82)}
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
@@ -59,7 +63,8 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
 
     out_dir = Path(out_dir)
     body = AnnyBody(torch.float32)
-    per_method: dict[str, list[dict]] = {m: [] for m, _ in METHOD_ROWS}
+    rows_used = METHOD_ROWS + [HEIGHT_ROW]
+    per_method: dict[str, list[dict]] = {m: [] for m, _ in rows_used}
     t0 = time.perf_counter()
     for spec in suite(quick):
         seq = make_sequence(spec, body)
@@ -69,9 +74,13 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
             quick_config(cfg)
         base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
         base.run_stage(base.stages()[0])
-        for method, _ in METHOD_ROWS:
-            f = base.branch(method, seq.cameras)
-            r = f.run()
+        for method, _ in rows_used:
+            if method == HEIGHT_ROW[0]:
+                hcfg = copy.deepcopy(cfg)
+                hcfg.method, hcfg.partner_height = "full", float(seq.gt["stature"])
+                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, hcfg).run()
+            else:
+                r = base.branch(method, seq.cameras).run()
             m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
                           "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
             m["sequence"] = f"{spec.interaction}@{spec.distance}m"
@@ -79,9 +88,9 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
             per_method[method].append(m)
         log(f"{spec.interaction:12s} d={spec.distance:.1f} m  S_true={spec.scene_scale:.3f}  "
             + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
-                        for meth, _ in METHOD_ROWS))
+                        for meth, _ in rows_used))
     rows = []
-    for method, label in METHOD_ROWS:
+    for method, label in rows_used:
         ms = per_method[method]
         row = {"method": method, "label": label}
         for c in COLUMNS:
@@ -103,7 +112,7 @@ def table_markdown(rows: list[dict]) -> str:
             "scale err | skate mm/f | penetr. mm | paper PJE-P / PJE-U / smooth |")
     lines = [head, "|" + "---|" * 11]
     for r in rows:
-        p = PAPER[r["method"]]
+        p = PAPER.get(r["method"], ("–", "–", "–"))
         pje = lambda k: "–" if np.isnan(r[k]) else f"{r[k]:.1f}"  # noqa: E731  (no frames of that kind)
         lines.append(f"| {r['label']} | {pje('PJE-P')} | {pje('PJE-U')} | {r['smoothness']:.1f} | "
                      f"{r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['W-MPJPE']:.0f} | {r['scale_error']:.3f} | "

@@ -5,8 +5,9 @@ method as SfM would: cameras with SfM-like noise, in a frame that is rotated abo
 shifted, and **scaled by an unknown factor** ``scene_scale`` (SfM units per metre), with the
 scene mesh in that same frame. The truth (``gt.npz``) stays metric.
 
-Keypoints are the true projections with pixel noise, dropouts, outliers and truncation: a joint
-outside the image has confidence 0, like a detector's missing joint.
+Keypoints are the true projections with the errors of a real detector (noise, gross errors,
+hallucinated out-of-view joints, runs of lost frames; see ``SynthSpec``) and truncation: a joint
+outside the image has confidence 0 unless the detector model reports it inside the border.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from ..body.base import BodyParams
 from ..keypoints.truncation import inside_image, partial_frames
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
+from .population import sample_adult_shape
 
 
 @dataclass
@@ -36,9 +38,17 @@ class SynthSpec:
     image_size: tuple[int, int] = (640, 360)
     focal: float = 420.0  # px: about 75 degrees of horizontal field of view, a head-mounted camera
     joint_set: str = "body25"
-    pixel_noise: float = 2.0  # px, at confidence 1
-    dropout: float = 0.05
-    outliers: float = 0.03
+    # The detector's errors, as measured for MediaPipe on our rendered sequences (benchmarks/
+    # detector_errors.py over five 30-frame renders: median joint error 4.5 px; 11% of the
+    # visible core joints off by more than 30 px and 2-3% by more than 80 px, with confidences
+    # as high as the good ones (median 0.95 against 1.0); 28% of the out-of-view joints reported
+    # inside the image near the border at confidence ~0.86; the person lost for whole runs of
+    # 9-14 frames in 2 of 5 sequences, 15% of the frames in all).
+    pixel_noise: float = 2.0  # px, at confidence 1 (grows to 4x as confidence falls to 0)
+    dropout: float = 0.05  # a joint missing at random
+    gross_errors: float = 0.10  # a visible joint off by 30-130 px (log-uniform), confident
+    hallucinated: float = 0.28  # an out-of-view joint reported just inside the border
+    lost_run_chance: float = 0.4  # the person lost for 5-15 consecutive frames, once
     cam_rot_noise_deg: float = 0.3
     cam_t_noise_m: float = 0.015
     eye_height: float = 1.65  # m, the camera above the ground (a head-mounted camera's wearer)
@@ -92,7 +102,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
                     spec.eye_height)
     dt = body.dtype
     pose = torch.as_tensor(m.body_pose, dtype=dt)
-    shape = torch.as_tensor(rng.normal(0, 0.5, (1, body.shape_dim)), dtype=dt)
+    shape, stature = sample_adult_shape(body, rng)
     R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
                      for h in m.heading])
     zero = torch.zeros(T, 3, dtype=dt)
@@ -117,16 +127,29 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     uv = kp_c[..., :2] / np.clip(kp_c[..., 2:3], 1e-3, None) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
     in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
 
-    # detections: confidence, noise growing as confidence falls, dropouts, outliers
+    # detections, modelled on MediaPipe's errors on our rendered sequences (see SynthSpec)
     J = kp_w.shape[1]
+    W, H = spec.image_size
     conf = rng.uniform(0.55, 1.0, (T, J))
     noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * (1 + 3 * (1 - conf)))[..., None]
     xy = uv + noise
     drop = rng.random((T, J)) < spec.dropout
-    out = rng.random((T, J)) < spec.outliers
-    xy[out] += rng.uniform(40, 120, (out.sum(), 1)) * rng.normal(0, 1, (out.sum(), 2))
-    conf[out] = rng.uniform(0.3, 0.6, out.sum())
-    conf[drop | ~in_view] = 0.0
+    gross = (rng.random((T, J)) < spec.gross_errors) & in_view
+    size = np.exp(rng.uniform(np.log(30.0), np.log(130.0), gross.sum()))
+    ang = rng.uniform(0, 2 * np.pi, gross.sum())
+    xy[gross] += size[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)
+    conf[gross] = rng.uniform(0.8, 1.0, gross.sum())  # confidence does not flag them
+    # out-of-view joints reported just inside the border, confidently
+    hall = ~in_view & (kp_c[..., 2] > 0.05) & (rng.random((T, J)) < spec.hallucinated)
+    xy[hall] = np.clip(uv[hall], [0, 0], [W - 1, H - 1]) + rng.normal(0, 8.0, (hall.sum(), 2))
+    conf[hall] = rng.uniform(0.6, 1.0, hall.sum())
+    # the detector losing the person for a run of frames
+    lost = np.zeros(T, bool)
+    if T > 1 and rng.random() < spec.lost_run_chance:
+        n = int(rng.integers(5, 16))
+        start = int(rng.integers(0, max(1, T - n + 1)))
+        lost[start:start + n] = True
+    conf[drop | (~in_view & ~hall) | lost[:, None]] = 0.0
     xy[conf == 0] = 0.0
     xyc = np.concatenate([xy, conf[..., None]], -1)
     true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
@@ -159,5 +182,5 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "vertices_world": world.vertices.float().numpy(), "world_from_cam": w_from_c, "K": K,
           "scene_scale": np.array(s), "sfm_from_world_R": R_a, "sfm_from_world_t": o,
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
-          "shape": shape.double().numpy(), "partial": partial, "joint_set": np.array(spec.joint_set)}
+          "shape": shape.double().numpy(), "stature": np.array(stature), "partial": partial, "joint_set": np.array(spec.joint_set)}
     return Sequence(spec, kps, cams, scene, gt)
