@@ -56,7 +56,9 @@ def test_rendered_body_mask_centroid_sits_on_its_projection(renderer):
     cv2.fillPoly(ref, list(tri), 1, lineType=cv2.LINE_8, shift=4)
     ys, xs = np.nonzero(mask)
     ry, rx = np.nonzero(ref)
-    assert abs(xs.mean() - rx.mean()) < 1.0 and abs(ys.mean() - ry.mean()) < 1.0
+    # within 1.5 px: OpenCV's both-sided edge pixels shift its centroid by up to ~1 px on this
+    # 140 px body (a half-pixel convention error would also show in the exact square test above)
+    assert abs(xs.mean() - rx.mean()) < 1.5 and abs(ys.mean() - ry.mean()) < 1.5
     assert abs(mask.sum() / ref.sum() - 1) < 0.1  # OpenCV fills edge pixels on both sides
     # and the keypoints fall inside the rendered silhouette
     kp = _project(out.keypoints[0].detach().numpy())

@@ -137,7 +137,7 @@ class Fitter:
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
-        self.rejected: torch.Tensor | None = None  # detections dropped as gross errors (reject_outliers)
+        self.rejected: torch.Tensor | None = None  # detections dropped by the last reject_outliers
 
     # -- forward ----------------------------------------------------------------------------
     def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -328,8 +328,9 @@ class Fitter:
 
     def reject_outliers(self) -> torch.Tensor:
         """Drop detections far from the current fit: residual above ``outlier_px`` and above
-        ``outlier_ratio`` times the frame's median residual. Returns this call's dropped mask
-        [T, K]; ``self.rejected`` accumulates over the calls.
+        ``outlier_ratio`` times the frame's median residual. Each call judges every detection
+        again (one dropped early, when the fit was rough, may return). Returns the dropped mask
+        [T, K], also kept as ``self.rejected``.
 
         Why: a detector's gross errors (MediaPipe on our renders: 11% of visible joints off by
         more than 30 px, as confident as the rest) sit in the Geman-McClure kernel's rising part
@@ -348,12 +349,12 @@ class Fitter:
         """
         with torch.no_grad():
             e = self.reproj.residuals(self.state()).norm(dim=-1)
-            c = self.reproj.conf
+            c = self.obs[..., 2]  # every pass judges all detections anew: one dropped early may return
             obs = c > 0
             med = torch.where(obs, e, torch.nan).nanmedian(dim=1, keepdim=True).values.nan_to_num(0.0)
             bad = obs & (e > self.cfg.outlier_px) & (e > self.cfg.outlier_ratio * med)
             self.reproj.conf = torch.where(bad, torch.zeros_like(c), c)
-        self.rejected = bad if self.rejected is None else self.rejected | bad
+        self.rejected = bad
         return bad
 
     def run_stage(self, stage: FitStage, progress=None) -> None:
