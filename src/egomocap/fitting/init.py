@@ -33,6 +33,12 @@ _ALIASES = {"body25": {"left_shoulder": "LShoulder", "right_shoulder": "RShoulde
                        "right_elbow": "RElbow"}}
 _ALIASES["coco18"] = _ALIASES["body25"]
 
+# Foreshortening makes each similar-triangle estimate too far, a gross detector error (a joint
+# 30-130 px off) too near. Full bench (egomocap bench) with the median instead of the lower
+# quartile: full MPJPE 144 against 147 mm, W-MPJPE 300 against 293 mm, S error 0.080 against
+# 0.079: no better, so the quartile stays.
+DEPTH_QUANTILE = 0.25
+
 
 def _index(joint_set: str, name: str) -> int | None:
     ns = joint_sets.names(joint_set)
@@ -77,7 +83,7 @@ def initial_params(body, xyc: np.ndarray, joint_set: str, K: np.ndarray, cam_fro
             if l_px > 2.0:
                 est.append(f * np.linalg.norm(rest[i] - rest[j]) / l_px)
         if len(est) >= 2:
-            depth[t] = np.quantile(est, 0.25)
+            depth[t] = np.quantile(est, DEPTH_QUANTILE)
     ok = np.isfinite(depth)
     if not ok.any():
         depth[:] = 3.0  # nothing visible anywhere: a social distance
