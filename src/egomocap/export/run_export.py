@@ -146,11 +146,10 @@ def write_skeleton_bvh(path: Path, bodies: BodySequence, metric_world_from_cam: 
     import torch
 
     from ..body.base import BodyParams
-    from ..config import FitConfig
-    from ..fitting.stage import make_body
+    from ..fitting.stage import body_named
     from .bvh import write_bvh
 
-    body = make_body(FitConfig(body=bodies.model))
+    body = body_named(bodies.model)
     shape = torch.as_tensor(np.asarray(bodies.params["shape"])[:1], dtype=torch.float32)
     rest_params = body.zero_params(1)
     # standing in our world (+Z up): anny's body axes already are; others map through axes_to_anny

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import logging
 from typing import Any
 
@@ -27,6 +28,13 @@ def make_body(cfg: FitConfig):
 
         return SmplxBody(cfg.body_model_path, torch.float32)
     raise InputError(f"--body {cfg.body}: unknown body model; expected anny or smplx")
+
+
+@functools.lru_cache(maxsize=4)
+def body_named(model: str, model_path: str | None = None):
+    """The body model of that name (and SMPL-X path), built once per process: render, compare
+    and export of one run share it."""
+    return make_body(FitConfig(body=model, body_model_path=model_path))
 
 
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:

@@ -22,6 +22,7 @@ import torch
 from ..atomic import write_npz
 from ..body.base import BodyParams
 from ..keypoints.truncation import inside_image, partial_frames
+from ..look_at import look_along
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
 from .population import sample_adult_shape
@@ -66,21 +67,15 @@ class Sequence:
         write_npz(path, **self.gt, spec=np.array(repr(asdict(self.spec))))
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
-    """world_from_cam (OpenCV axes: x right, y down, z forward) looking from eye to target."""
+def head_camera(eye: np.ndarray, target: np.ndarray, yaw: float = 0.0, pitch: float = 0.0) -> np.ndarray:
+    """world_from_cam of the wearer's camera at eye, gazing at target turned by a head yaw
+    (about the vertical) and tilted by pitch."""
     f = target - eye
     f = f / np.linalg.norm(f)
-    # head turn: rotate the gaze about the vertical, then tilt it
     cy, sy = np.cos(yaw), np.sin(yaw)
     f = np.array([cy * f[0] - sy * f[1], sy * f[0] + cy * f[1], f[2]])
     f[2] += pitch
-    f /= np.linalg.norm(f)
-    x = np.cross(f, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(f, x)
-    m = np.eye(4)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = x, y, f, eye
-    return m
+    return look_along(eye, f)
 
 
 def ground_mesh(half: float = 25.0, step: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +114,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     kp_w = world.keypoints.double().numpy()
     joints_w = world.joints.double().numpy()
     pelvis = joints_w[:, 0]
-    w_from_c = np.stack([look_at(m.eye[t], pelvis[t] + [0, 0, 0.15], m.look_yaw_offset[t], m.look_pitch[t])
+    w_from_c = np.stack([head_camera(m.eye[t], pelvis[t] + [0, 0, 0.15], m.look_yaw_offset[t], m.look_pitch[t])
                          for t in range(T)])
     c_from_w = np.linalg.inv(w_from_c)
     K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])

@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..look_at import look_at
+
 
 @dataclass
 class Plane:
@@ -132,19 +134,6 @@ def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size:
             out[sel] = vals
         depth[ok] = t[ok]
     return (out, depth) if return_depth else out  # rays have z = 1: t is the camera-frame z
-
-
-def look_at(centre: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """world_from_cam of an OpenCV camera at ``centre`` looking at ``target``."""
-    z = target - centre
-    z = z / np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, float))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z], 1)
-    T[:3, 3] = centre
-    return T
 
 
 def walk_cameras(n: int, eye: float = 1.6, step: float = 0.3, seed: int = 0) -> np.ndarray:

@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from ..errors import EgomocapError
+from ..look_at import look_at
 from ..types import BodySequence, CameraTrack, Frames, Keypoints2D, SceneMesh
 from .contact_sheet import draw_keypoints
 from .render import Mesh, Renderer, composite
@@ -33,10 +34,9 @@ def body_vertices(bodies: BodySequence, batch: int = 32) -> tuple[np.ndarray, np
     import torch
 
     from ..body.base import BodyParams
-    from ..config import FitConfig
-    from ..fitting.stage import make_body
+    from ..fitting.stage import body_named
 
-    body = make_body(FitConfig(body=bodies.model))
+    body = body_named(bodies.model)
     p = {k: torch.as_tensor(np.asarray(v), dtype=torch.float32) for k, v in bodies.params.items()}
     out = []
     with torch.no_grad():
@@ -47,27 +47,12 @@ def body_vertices(bodies: BodySequence, batch: int = 32) -> tuple[np.ndarray, np
     return np.concatenate(out), body.faces.numpy()
 
 
-def look_at_cam(eye: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """cam_from_world of an OpenCV camera at ``eye`` looking at ``target``."""
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, np.asarray(up, float))
-    if np.linalg.norm(x) < 1e-9:
-        x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z])
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = R, -R @ eye
-    return T
-
-
 def chase_camera(wearer: np.ndarray, partner: np.ndarray) -> np.ndarray:
     """cam_from_world 2.5 m behind the wearer and 1.5 m above, looking at the partner's middle."""
     back = wearer - partner
     back[2] = 0
     back = back / max(np.linalg.norm(back), 1e-6)
-    return look_at_cam(wearer + 2.5 * back + np.array([0, 0, 1.5]), partner + [0, 0, 0.8])
+    return np.linalg.inv(look_at(wearer + 2.5 * back + np.array([0, 0, 1.5]), partner + [0, 0, 0.8]))
 
 
 def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: float) -> np.ndarray:
@@ -145,7 +130,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
                 cam_from_world = chase_camera(metric[t, :3, 3], root[t])
             else:
                 eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
-                cam_from_world = look_at_cam(eye, centre, up=(1.0, 0.0, 0.0))
+                cam_from_world = np.linalg.inv(look_at(eye, centre, up=(1.0, 0.0, 0.0)))
             meshes = [Mesh(_transform(verts_world[t], cam_from_world), faces, BODY_COLOUR)]
             if scene_mesh is not None:
                 meshes.append(Mesh(_transform(scene_mesh[0], cam_from_world), scene_mesh[1], SCENE_COLOUR))
