@@ -239,3 +239,11 @@ def test_synthetic_detections_have_the_measured_detector_errors(body):
     assert 0.07 < np.mean(big) < 0.15, big
     assert 0.18 < np.mean(hall_frac) < 0.38, hall_frac
     assert lost > 0  # some sequence loses the person for a run of frames
+
+
+def test_a_partner_height_that_is_not_a_standing_height_is_refused_by_name(body):
+    from egomocap.errors import InputError
+
+    seq = make_sequence(SynthSpec(frames=4, seed=7), body)
+    with pytest.raises(InputError, match="fit.partner_height 172"):
+        Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(partner_height=172.0))  # cm, not m

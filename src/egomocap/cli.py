@@ -16,7 +16,7 @@ from typing import Optional
 
 import typer
 
-from .config import RunConfig
+from .config import RunConfig, check_partner_height
 from .errors import EgomocapError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -92,8 +92,7 @@ def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_siz
             raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
         cfg.fit.method = method
     if partner_height is not None:
-        if not 0.5 < partner_height < 2.6:
-            raise InputError(f"--partner-height {partner_height}: expected a standing height in metres (e.g. 1.72)")
+        check_partner_height(partner_height, "--partner-height")
         cfg.fit.partner_height = partner_height
     return cfg
 

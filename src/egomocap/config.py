@@ -88,6 +88,16 @@ def _default_stages() -> list[FitStage]:
     ]
 
 
+PARTNER_HEIGHT_RANGE_M = (0.5, 2.6)
+
+
+def check_partner_height(height: float | None, where: str) -> None:
+    """Raise if ``height`` (metres) is not a person's standing height; ``where`` names the flag or key."""
+    lo, hi = PARTNER_HEIGHT_RANGE_M
+    if height is not None and not lo < height < hi:
+        raise InputError(f"{where} {height}: expected a standing height in metres (e.g. 1.72)")
+
+
 @dataclass
 class FitConfig:
     body: str = "anny"

@@ -23,7 +23,7 @@ import roma
 import torch
 
 from ..body import joint_sets
-from ..config import FitConfig, FitStage
+from ..config import FitConfig, FitStage, check_partner_height
 from ..errors import EgomocapError
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .init import initial_params
@@ -125,12 +125,11 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
-        if cfg.partner_height is not None and not 0.5 < cfg.partner_height < 2.6:
-            raise EgomocapError(f"fit.partner_height {cfg.partner_height}: expected a standing height in metres")
+        check_partner_height(cfg.partner_height, "fit.partner_height")
         self.stature = Stature(body, cfg.partner_height) if cfg.partner_height is not None else None
-        groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
         if cfg.contact not in ("nearest", "all"):
             raise EgomocapError(f"fit.contact '{cfg.contact}': expected 'nearest' or 'all'")
+        groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
         self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
             if scene is not None and len(scene.faces) else None
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
@@ -238,9 +237,8 @@ class Fitter:
             nxt = torch.searchsorted(idx, miss).clamp(max=len(idx) - 1)
             prv = (torch.searchsorted(idx, miss) - 1).clamp(min=0)
             a, b = idx[prv], idx[nxt]
+            # before the first or after the last detected frame a == b, so w = 0: held
             w = torch.where(b > a, (miss - a).to(S) / (b - a).clamp(min=1).to(S), torch.zeros_like(S))
-            w = torch.where(miss < idx[0], torch.zeros_like(w), w)  # before the first: hold it
-            w = torch.where(miss > idx[-1], torch.zeros_like(w), w)
             tau_m = tau[a] + w[:, None] * (tau[b] - tau[a])
             # before the first and after the last detected frame: constant velocity (that of the
             # nearest EDGE_FRAMES detected frames), so a partner walking in or out keeps walking
@@ -366,12 +364,14 @@ class Fitter:
         hist = self.history.setdefault(stage.name, [])
         good = {k: t.detach().clone() for k, t in self.v.items()}
         first = None
+        reject_its = {int(f * stage.iterations) for f in REJECT_AT} \
+            if stage.name == "data" and self.cfg.outlier_px is not None else set()
         for it in range(stage.iterations):
             if stage.name == "data":
                 a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
                 limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
                 self.reproj.k = self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k)
-                if it in [int(a * stage.iterations) for a in REJECT_AT] and self.cfg.outlier_px is not None:
+                if it in reject_its:
                     self.reject_outliers()
             else:
                 self.reproj.k = self.base_k

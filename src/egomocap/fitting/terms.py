@@ -164,7 +164,9 @@ class Contact:
         self.normals = torch.as_tensor(np.concatenate([mesh.face_normals[face], mesh.vertex_normals]))
         self.tree = cKDTree(self.points.numpy())
         self.sigma = sigma_m
-        self.groups = None if groups is None or int(groups.max()) == 0 else groups.long()
+        self.onehot = None  # [C, G] contact vertex -> group, when there are several groups
+        if groups is not None and int(groups.max()) > 0:
+            self.onehot = torch.nn.functional.one_hot(groups.long(), int(groups.max()) + 1).double()
         self._idx: torch.Tensor | None = None
         self._calls = 0
 
@@ -185,9 +187,8 @@ class Contact:
         c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
         d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
         rho = geman_mcclure(d.square(), self.sigma).reshape(T, C)
-        if self.groups is not None:
-            G = int(self.groups.max()) + 1
-            onehot = torch.nn.functional.one_hot(self.groups, G).to(rho)  # [C, G]
+        if self.onehot is not None:
+            onehot = self.onehot.to(rho)
             mean = (rho.detach() @ onehot) / onehot.sum(0)  # [T, G]
             rho = rho * onehot[:, mean.argmin(1)].T  # keep the nearest group's vertices
         per_frame = rho.sum(-1)
