@@ -79,6 +79,27 @@ def test_contact_pulls_only_the_group_nearest_the_scene():
     assert float(nearest(lifted)[0]) == pytest.approx(2.0, rel=1e-4)  # the nearer pair, now 5 cm up
 
 
+def test_only_methods_with_the_temporal_term_fill_undetected_frames(body):
+    """Filling a lost frame from its neighbours is temporal evidence: the per-frame rows leave it
+    at its own start (there is no data term to move it), em+et and full fill it."""
+    spec = SynthSpec(interaction="touring", distance=2.0, frames=12, seed=2, gross_errors=0.0, hallucinated=0.0,
+                     lost_run_chance=0.0)
+    seq = make_sequence(spec, body)
+    seq.keypoints.xyc[4:7] = 0.0
+    cfg = FitConfig()
+    for s in cfg.stages:
+        s.iterations = 20
+    for method, fills in (("em", False), ("em+ec", False), ("em+et", True), ("full", True)):
+        f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, method=method))
+        assert f.fills() == fills, method
+        start = f.v["transl"][4:7].clone()
+        f.run()
+        if method == "em":
+            torch.testing.assert_close(f.v["transl"][4:7], start)
+        if method == "full":
+            assert (f.v["transl"][4:7] - start).norm(dim=-1).min() > 0.01
+
+
 def test_gross_detector_errors_are_dropped_during_the_data_stage(body):
     spec = SynthSpec(interaction="touring", distance=1.5, frames=16, seed=1, hallucinated=0.0, lost_run_chance=0.0)
     seq = make_sequence(spec, body)

@@ -118,8 +118,9 @@ class FitConfig:
     default: on the full bench 25 px lowered full's MPJPE (159 -> 143 mm) but raised PJE-P
     (12.1 -> 15.0 px) and W-MPJPE (337 -> 365 mm) and left S as it was."""
     fill_undetected: bool = True
-    """Frames where the partner was not detected are placed between their detected neighbours
-    in the world before each stage (and after the last); False leaves them where they fall."""
+    """Methods with the temporal term (``em+et``, ``full``) place frames where the partner was not
+    detected between their detected neighbours in the world before each stage; False leaves
+    them where they fall. The per-frame methods never fill."""
     sigma_contact: float = 0.05
     """Geman-McClure sigma of the contact term, metres (body units)."""
     contact: str = "nearest"

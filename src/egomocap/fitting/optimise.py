@@ -203,13 +203,17 @@ class Fitter:
                 if S0 is not None:
                     self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
                 self.scale_init = float(self.v["log_scale"].exp())
-            if self.cfg.fill_undetected:
+            if self.fills():
                 self.fill_undetected()
             self.run_stage(stage, progress)
-        last = self.stages()[-1]
-        if self.cfg.fill_undetected and last.w_temporal == 0:
-            self.fill_undetected()  # nothing but the fill places them; with E_T they stay as it smoothed them
         return self.result()
+
+    def fills(self) -> bool:
+        """Whether this method places undetected frames between their neighbours: only one with
+        the temporal term. Filling from neighbouring frames is temporal evidence, so the
+        per-frame rows (``em``, ``em+ec``) leave such a frame where its own start put it, as a
+        per-frame fit (SMPLify-X) would."""
+        return self.cfg.fill_undetected and any(s.w_temporal > 0 for s in self.stages())
 
     def fill_undetected(self) -> None:
         """Place the bodies of frames with fewer than ``MIN_FOUND`` detected joints between their
