@@ -174,10 +174,11 @@ def test_gradients_reach_every_parameter_including_scale(body):
 @pytest.mark.parametrize("scale", [0.3, 4.0])
 def test_full_method_recovers_scale(body, scale):
     """S within 3% when the partner's size is known and the keypoints carry pixel noise and
-    dropouts; within 10% under the whole detector model (gross errors, hallucinated joints, a
-    lost run) with the size from the adult prior. The size sets S (a body twice as large twice
-    as far looks the same), so without a known height S is only as good as the size prior
-    (adult statures vary by ~4%)."""
+    dropouts (seed 11: 1.4% and 1.2%; seeds 12, 13: 2.6/2.4%, 1.6/1.0%); within 6% under the
+    whole detector model (gross errors, hallucinated joints, a lost run) with the size from the
+    adult prior (seed 11: 1.7/1.1%; 12: 4.3/3.6%; 13: 5.0/4.5%). The size sets S (a body twice
+    as large twice as far looks the same), so without a known height S is only as good as the
+    size prior (adult statures spread by ~5%; this partner is 2% shorter than the prior)."""
     spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=scale, seed=11,
                      gross_errors=0.0, hallucinated=0.0, lost_run_chance=0.0)
     seq = make_sequence(spec, body)
@@ -189,7 +190,7 @@ def test_full_method_recovers_scale(body, scale):
 
     seq = make_sequence(dataclasses.replace(spec, gross_errors=0.10, hallucinated=0.28, lost_run_chance=0.4), body)
     r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, partner_height=None)).run()
-    assert abs(r.scale / scale - 1) < 0.10, r.scale
+    assert abs(r.scale / scale - 1) < 0.06, r.scale
 
 
 def test_high_camera_scale_is_found_from_ground_contact(body):

@@ -122,7 +122,10 @@ class FitConfig:
     detected between their detected neighbours in the world before each stage; False leaves
     them where they fall. The per-frame methods never fill."""
     sigma_contact: float = 0.05
-    """Geman-McClure sigma of the contact term, metres (body units)."""
+    """Geman-McClure sigma of the contact term, metres (body units). Measured (bench suite, full,
+    partner height given, mean |S error|): 0.02: 2.5%, 0.05: 2.8%, 0.1: 3.3%. 0.02 is better on
+    all eight sequences but by little, and its basin is narrow (a vertex 20 cm off feels almost
+    no pull), which real SfM grounds, noisy by centimetres, would test; 0.05 stays."""
     contact: str = "nearest"
     """``nearest``: per frame, only the contact group (a sole, the buttocks, the back, a palm)
     nearest the scene is pulled onto it; ``all``: every contact vertex, as the paper sums."""
