@@ -132,7 +132,8 @@ class FitConfig:
     sigma_temporal: float = 0.05
     """Geman-McClure sigma of the acceleration term, metres per frame^2."""
     pose_prior_file: str | None = None
-    """A learned pose prior from ``egomocap train-prior`` (added to the joint limits); None: limits only."""
+    """A learned pose prior from ``egomocap train-prior`` (added to the body's own: for anny, joint limits
+    and an L2 towards the rest pose); None: the body's own only."""
     w_shape: float = 1.0
     w_pose: float = 1.0
     partner_height: float | None = None

@@ -3,8 +3,9 @@
 ``egomocap train-prior MOCAP_DIR --out prior.npz`` retargets every BVH clip of a folder onto the
 body (:mod:`.retarget`), fits a mixture of ``components`` full-covariance Gaussians to the
 flattened axis-angle poses by EM, and saves weights, means and covariances. The fitting uses it
-through ``fit.pose_prior_file``: its pose term is then the joint limits plus the mixture's
-negative log-likelihood (as SMPLify's GMM prior); with no file the limits alone are used.
+through ``fit.pose_prior_file``: its pose term is then the body's own prior (anny: joint limits
+and an L2 towards the rest pose) plus the mixture's negative log-likelihood (as SMPLify's GMM
+prior); with no file the body's own prior alone is used.
 """
 
 from __future__ import annotations

@@ -109,7 +109,8 @@ class Stature:
 
 
 class PosePrior:
-    """The body's own pose prior (anny: joint limits), plus a learned mixture when given.
+    """The body's own pose prior (anny: joint limits and an L2 towards the rest pose), plus a
+    learned mixture when given.
 
     The mixture's negative log-likelihood is shifted by its value at the mixture's best mean,
     so a likely pose costs about 0, and weighted by ``gmm_weight`` against the limits.
