@@ -102,6 +102,9 @@ def test_priors(body64):
     good[:, knee, 0] = 1.2  # flex the knee: the shin goes back
     bad[:, knee, 0] = -1.2  # hyperextend it
     assert body64.pose_prior(bad)[0] > 10 * body64.pose_prior(good)[0]
+    # within the limits a bend still costs its L2 towards the rest pose (which holds the fit's
+    # limbs in the image plane instead of bent towards the camera)
+    assert float(body64.pose_prior(good)[0]) == pytest.approx(body64.POSE_L2 * 1.2 ** 2, rel=1e-6)
     spine = body64.pose_joint_names.index("spine03")
     twist = z.body_pose.clone()
     twist[:, spine, 2] = 1.0

@@ -299,10 +299,11 @@ class AnnyBody(BodyModel):
     # away from the camera looks shorter, so the fit bends limbs out of the image plane and
     # brings the body closer, and the contact term turns the short depth into too large an S.
     # An L2 towards the rest pose of 0.1 (SMPL-X's prior here has the same) instead of 0.01
-    # removes it. Measured (benchmark suite, 8 x 30 frames, clean detections, partner height
-    # given; data stage, median depth over true depth / MPJPE in mm): 0.01: 0.94-1.01 (median
-    # 0.985), 112 mm mean; 0.11: 0.95-1.03 (median 1.007), 94 mm. Under the whole detector
-    # model, mean camera-frame error (not root-aligned) 373 -> 284 mm; 0.04: 328 mm, 0.31: 292 mm.
+    # removes it. ``python benchmarks/pose_prior_depth.py`` (bench suite, partner height given,
+    # data stage; median fitted/true depth, its range, camera-frame error not root-aligned):
+    # clean detections 0.01: 0.987 (0.943-1.012), 112 mm; 0.1: 1.006 (0.952-1.021), 93 mm.
+    # With ``--detector`` (the whole detector model): 0.01: 0.976, 373 mm; 0.03: 0.985, 326 mm;
+    # 0.1: 0.997, 284 mm; 0.3: 1.007, 291 mm.
     POSE_L2 = 0.1
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
