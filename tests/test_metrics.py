@@ -58,10 +58,16 @@ def test_camera_alignment_and_w_mpjpe():
 
 def test_scale_skating_penetration():
     assert metrics.scale_error(1.03, 1.0) == pytest.approx(0.03)
-    feet = np.zeros((3, 1, 3))
-    feet[:, 0, 0] = [0.0, 0.01, 0.02]  # sliding 10 mm per frame on the ground
+    feet = np.zeros((6, 2, 3))
+    feet[:3, 0, 0] = [0.0, 0.01, 0.02]  # foot 0 slides 10 mm per frame on the ground,
+    feet[3:, 0, 2] = 0.5  # then swings, 0.1 m per frame in the air (not skating)
+    feet[3:, 0, 0] = [0.1, 0.2, 0.3]
+    feet[:, 1, 2] = 0.3  # foot 1 stays in the air, moving
+    feet[:, 1, 1] = np.arange(6) * 0.2
     assert metrics.foot_skating(feet) == pytest.approx(10.0)
-    feet[:, 0, 2] = 0.5  # in the air: not skating
+    feet[..., 2] += 0.2  # the whole body floats (a scale error): the same skating
+    assert metrics.foot_skating(feet) == pytest.approx(10.0)
+    feet[:3, 0, 0] = 0.0  # planted: no skating
     assert metrics.foot_skating(feet) == 0.0
     pts = np.array([[[0, 0, -0.01], [0, 0, 0.3]]])
     assert metrics.ground_penetration(pts) == pytest.approx(5.0)

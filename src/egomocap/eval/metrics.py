@@ -99,14 +99,19 @@ def scale_error(S: float, S_true: float) -> float:
 
 
 def foot_skating(feet_world: np.ndarray, contact_height: float = 0.05) -> float:
-    """Mean horizontal foot speed (mm/frame) while a foot is within ``contact_height`` of z = 0.
+    """Mean horizontal foot speed (mm/frame) while a foot is within ``contact_height`` of the
+    sequence's own ground level: the 5th percentile of its foot heights.
 
-    feet_world: [T, F, 3] foot joints in a gravity-aligned world whose ground is z = 0.
+    feet_world: [T, F, 3] foot joints in a gravity-aligned world (+Z up). Heights count from the
+    feet's own level, not from the true z = 0: a scale error floats or sinks the whole body in
+    the aligned world, which would otherwise switch the metric off (every foot "in the air")
+    or on, whatever the feet do.
     """
     if len(feet_world) < 2:
         return float("nan")
+    z = feet_world[..., 2] - np.percentile(feet_world[..., 2], 5)
     v = np.linalg.norm(feet_world[1:, :, :2] - feet_world[:-1, :, :2], axis=-1)
-    down = (feet_world[1:, :, 2] < contact_height) & (feet_world[:-1, :, 2] < contact_height)
+    down = (z[1:] < contact_height) & (z[:-1] < contact_height)
     return float(1000 * v[down].mean()) if down.any() else 0.0
 
 
