@@ -226,7 +226,7 @@ def test_stature_term_zero_at_the_given_height_with_a_gradient(body):
     e, per = Stature(body, h0)(_state(shape=shape))
     assert float(e.detach()) == pytest.approx(0.0, abs=1e-6) and per.shape == (3,)
     e, _ = Stature(body, h0 + 0.05)(_state(shape=shape))
-    assert float(e) == pytest.approx(3 * 25.0, rel=1e-3)  # (5 cm / 1 cm)^2 per frame, 3 frames
+    assert float(e.detach()) == pytest.approx(3 * 25.0, rel=1e-3)  # (5 cm / 1 cm)^2 per frame, 3 frames
     e.backward()
     assert shape.grad.abs().sum() > 0
 
