@@ -36,7 +36,12 @@ def _gait(pose: np.ndarray, idx: dict, phase: np.ndarray, amp: float) -> None:
     for side, sign in (("L", 1.0), ("R", -1.0)):
         ss = sign * s
         pose[:, idx[f"upperleg01.{side}"], 0] = -0.45 * amp * ss  # hip flexion is -x (leg forward)
-        pose[:, idx[f"lowerleg01.{side}"], 0] = amp * (0.15 + 0.55 * np.clip(sign * -c, 0, None))
+        # the knee bends while the leg swings forward (hip angle rising: sign * cos > 0), so the
+        # straight-kneed stance foot moves backwards under the pelvis while the body moves on.
+        # (It bent on the backward swing before, and the stance foot slid forwards: median heel
+        # speed in stance 284 mm/frame for touring at 120 mm/frame of root speed, 672 at 260 for
+        # jogging; now 70 and 180-200. Not zero: the gait is sinusoidal, with no foot locking.)
+        pose[:, idx[f"lowerleg01.{side}"], 0] = amp * (0.15 + 0.55 * np.clip(sign * c, 0, None))
         pose[:, idx[f"foot.{side}"], 0] = -0.15 * amp * ss
         pose[:, idx[f"upperarm01.{side}"], 0] = 0.4 * amp * ss  # arms swing against the legs
         pose[:, idx[f"lowerarm01.{side}"], 0] = 0.0

@@ -139,10 +139,12 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     xy[hall] = np.clip(uv[hall], [0, 0], [W - 1, H - 1]) + rng.normal(0, 8.0, (hall.sum(), 2))
     conf[hall] = rng.uniform(0.6, 1.0, hall.sum())
     # the detector losing the person for a run of frames
+    # (its own stream: whether a run is lost must not hang on how many gross errors came before)
     lost = np.zeros(T, bool)
-    if T > 1 and rng.random() < spec.lost_run_chance:
-        n = int(rng.integers(5, 16))
-        start = int(rng.integers(0, max(1, T - n + 1)))
+    lost_rng = np.random.default_rng([spec.seed, 1])
+    if T > 1 and lost_rng.random() < spec.lost_run_chance:
+        n = int(lost_rng.integers(5, 16))
+        start = int(lost_rng.integers(0, max(1, T - n + 1)))
         lost[start:start + n] = True
     conf[drop | (~in_view & ~hall) | lost[:, None]] = 0.0
     xy[conf == 0] = 0.0
