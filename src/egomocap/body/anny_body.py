@@ -301,9 +301,10 @@ class AnnyBody(BodyModel):
     # An L2 towards the rest pose of 0.1 (SMPL-X's prior here has the same) instead of 0.01
     # removes it. ``python benchmarks/pose_prior_depth.py`` (bench suite, partner height given,
     # data stage; median fitted/true depth, its range, camera-frame error not root-aligned):
-    # clean detections 0.01: 0.987 (0.943-1.012), 112 mm; 0.1: 1.006 (0.952-1.021), 93 mm.
-    # With ``--detector`` (the whole detector model): 0.01: 0.976, 373 mm; 0.03: 0.985, 326 mm;
-    # 0.1: 0.997, 284 mm; 0.3: 1.007, 291 mm.
+    # clean detections 0.01: 0.987 (0.943-1.026), 111 mm; 0.1: 1.006 (0.952-1.021), 92 mm.
+    # With ``--detector`` (the whole detector model; measured before the synthetic gait's knee
+    # was corrected): 0.01: 0.976, 373 mm; 0.03: 0.985, 326 mm; 0.1: 0.997, 284 mm; 0.3:
+    # 1.007, 291 mm.
     POSE_L2 = 0.1
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
