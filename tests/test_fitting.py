@@ -174,9 +174,9 @@ def test_gradients_reach_every_parameter_including_scale(body):
 @pytest.mark.parametrize("scale", [0.3, 4.0])
 def test_full_method_recovers_scale(body, scale):
     """S within 3% when the partner's size is known and the keypoints carry pixel noise and
-    dropouts (seed 11: 1.4% and 1.2%; seeds 12, 13: 2.6/2.4%, 1.6/1.0%); within 6% under the
+    dropouts (seed 11: 1.5% and 1.3%; seeds 12, 13: 1.5/1.0%, 2.4/1.6%); within 6% under the
     whole detector model (gross errors, hallucinated joints, a lost run) with the size from the
-    adult prior (seed 11: 1.7/1.1%; 12: 4.3/3.6%; 13: 5.0/4.5%). The size sets S (a body twice
+    adult prior (seed 11: 0.8/0.3%; 12: 3.9/3.0%; 13: 3.5/2.5%). The size sets S (a body twice
     as large twice as far looks the same), so without a known height S is only as good as the
     size prior (adult statures spread by ~5%; this partner is 2% shorter than the prior)."""
     spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=scale, seed=11,
