@@ -32,12 +32,11 @@ def main() -> None:
     ap.add_argument("--detector", action="store_true", help="the whole detector model, not clean detections")
     args = ap.parse_args()
     body = AnnyBody(torch.float32)
-    default = AnnyBody.POSE_L2
     specs = [s if args.detector else dataclasses.replace(s, **CLEAN) for s in suite(False)]
     print("| L2 weight | depth ratio, median | range | camera-frame error mm |")
     print("|---|---|---|---|")
     for w in args.weights:
-        AnnyBody.POSE_L2 = w
+        body.POSE_L2 = w  # this instance's prior only
         ratios, errors = [], []
         for spec in specs:
             seq = make_sequence(spec, body)
@@ -50,7 +49,6 @@ def main() -> None:
             ratios.append(np.median(np.median(kc[..., 2], 1) / np.median(true[..., 2], 1)))
             errors.append(metrics.mpjpe(kc, true))
         print(f"| {w:g} | {np.median(ratios):.3f} | {min(ratios):.3f}-{max(ratios):.3f} | {np.mean(errors):.0f} |")
-    AnnyBody.POSE_L2 = default
 
 
 if __name__ == "__main__":

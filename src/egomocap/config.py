@@ -125,7 +125,8 @@ class FitConfig:
     """Geman-McClure sigma of the contact term, metres (body units). Measured (bench suite, full,
     partner height given, mean |S error|): 0.02: 2.5%, 0.05: 2.8%, 0.1: 3.3%. 0.02 is better on
     all eight sequences but by little, and its basin is narrow (a vertex 20 cm off feels almost
-    no pull), which real SfM grounds, noisy by centimetres, would test; 0.05 stays."""
+    no pull), which real SfM grounds, noisy by centimetres, would test; 0.05 stays. (Measured
+    before the synthetic gait's knee was corrected.)"""
     contact: str = "nearest"
     """``nearest``: per frame, only the contact group (a sole, the buttocks, the back, a palm)
     nearest the scene is pulled onto it; ``all``: every contact vertex, as the paper sums."""

@@ -50,8 +50,8 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "foot_skating": metrics.foot_skating(aligned[:, feet]) if feet else float("nan"),
         "ground_penetration": metrics.ground_penetration(aligned[:, feet]) if feet else float("nan"),
         "gt_smoothness": metrics.smoothness(gt["keypoints_world"]),
-        # the truth's own skating: the procedural motions move the root at a steady speed while
-        # the legs cycle, so their feet slide too (touring ~210, jogging ~550 mm/frame)
+        # the truth's own skating: the procedural gait is sinusoidal with no foot locking, so its
+        # feet slide too (bench suite: touring ~130, jogging ~200 mm/frame)
         "gt_foot_skating": metrics.foot_skating(gt["keypoints_world"][:, feet]) if feet else float("nan"),
         "partial_frames": float(partial.mean()),
     }

@@ -148,7 +148,8 @@ class Contact:
     term's minimum 0.4-2.3% above the true S; pulling only each group's lowest vertex (signed
     distance, normals towards the cameras) removes that at the truth but measured equal in the
     fit (suite, clean detections, height given: mean |S error| 1.72% against 1.73%, worse on
-    jogging at 3 m, 4.4% against 2.2%), so it was not kept.
+    jogging at 3 m, 4.4% against 2.2%), so it was not kept. (Both measured before the synthetic
+    gait's knee was corrected; its stance foot slid then.)
 
     ``min over the scene`` is a KD-tree query (scipy) over points sampled densely on the mesh
     surface, with their face normals; the residual is the point-to-plane distance to the
