@@ -145,7 +145,7 @@ def test_undetected_frames_are_placed_between_their_neighbours_in_the_world(body
 
 
 def test_stage_schedule_freezes_and_frees_what_the_paper_says(body):
-    seq = make_sequence(SynthSpec(frames=6, seed=3), body)
+    seq = make_sequence(SynthSpec(frames=6, seed=3, lost_run_chance=0.0), body)
     f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(method="full"))
     st = {s.name: s for s in f.stages()}
     assert list(st) == ["data", "contact", "temporal"]
@@ -153,6 +153,25 @@ def test_stage_schedule_freezes_and_frees_what_the_paper_says(body):
     assert "log_scale" in f.trainable(st["contact"]) and "cam_rot" not in f.trainable(st["contact"])
     assert {"log_scale", "cam_rot", "cam_t"} <= set(f.trainable(st["temporal"]))
     assert METHODS["em"] == ("data",) and METHODS["em+et"] == ("data", "temporal")
+    # once S is solved in closed form it is held (fit.hold_scale), unless the paper's way is asked for
+    f.choose_initial_scale()
+    assert f.scale_cues["contact"] is not None and f.scale_held
+    assert "log_scale" not in f.trainable(st["contact"]) and "log_scale" not in f.trainable(st["temporal"])
+    paper = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(method="full", hold_scale=False))
+    paper.choose_initial_scale()
+    assert not paper.scale_held and "log_scale" in paper.trainable(st["contact"])
+
+
+def test_em_et_has_no_contact_term_and_keeps_s_at_one(body):
+    """E_M + E_T shares the temporal stage (which carries the contact weight) but not E_C."""
+    seq = make_sequence(SynthSpec(interaction="touring", frames=6, seed=3), body)
+    cfg = FitConfig(method="em+et")
+    for s in cfg.stages:
+        s.iterations = 5
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    r = f.run()
+    assert "contact" not in f.history["temporal"][-1] and "temporal" in f.history["temporal"][-1]
+    assert r.scale == 1.0 and f.scale_init is None
 
 
 def test_gradients_reach_every_parameter_including_scale(body):
@@ -193,9 +212,26 @@ def test_full_method_recovers_scale(body, scale):
     assert abs(r.scale / scale - 1) < 0.06, r.scale
 
 
+def test_wearer_height_given_fixes_the_scale(body):
+    """The wearer's height makes the camera's height above the ground a measurement of S: under
+    the whole detector model, with the partner's size unknown, S within 2% (seed 11: VALUES),
+    and it stays where the closed form put it through the later stages."""
+    spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=2.0, seed=11)
+    seq = make_sequence(spec, body)
+    from egomocap.synth.population import EYE_HEIGHT_RATIO
+
+    cfg = FitConfig(method="full", wearer_height=float(seq.gt["wearer_eye_height"]) / EYE_HEIGHT_RATIO)
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    r = f.run()
+    assert f.scale_cues["p_at_eye"] > 0.5 and abs(r.scale / 2.0 - 1) < 0.02, (r.scale, f.scale_cues)
+    held = [h["scale"] for st in ("contact", "temporal") for h in f.history[st]]
+    assert max(abs(x / r.scale - 1) for x in held) < 1e-6 and r.scale == pytest.approx(f.scale_init)
+
+
 def test_high_camera_scale_is_found_from_ground_contact(body):
-    """A camera 2.1 m up: the eye-height guess of S is 27% off and leaves the feet ~0.5 m from
-    the ground, where the contact term is flat; the ground-contact start recovers S."""
+    """A camera 2.1 m up: the eye-height guess of S is 33% off and would leave the feet ~0.5 m
+    from the ground, where the contact term is flat. The two cues disagree by more than a camera
+    at eye height allows, so S comes from where the body stands on the ground."""
     spec = SynthSpec(interaction="touring", distance=2.0, frames=16, scene_scale=0.5, seed=3, eye_height=2.1)
     seq = make_sequence(spec, body)
     cfg = FitConfig(method="em+ec")
@@ -204,6 +240,7 @@ def test_high_camera_scale_is_found_from_ground_contact(body):
     f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
     r = f.run()
     assert f.scale_init is not None and abs(f.scale_init / 0.5 - 1) < 0.15, f.scale_init
+    assert f.scale_cues["p_at_eye"] < 0.1 and abs(f.scale_cues["eye"] / 0.5 - 1) > 0.25, f.scale_cues
     assert abs(r.scale / 0.5 - 1) < 0.1, r.scale
 
 

@@ -16,7 +16,7 @@ from typing import Optional
 
 import typer
 
-from .config import RunConfig, check_partner_height
+from .config import RunConfig, check_height
 from .errors import EgomocapError, InputError
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
@@ -45,6 +45,8 @@ BodyPathOpt = typer.Option(None, "--body-model-path", help="SMPL-X model file or
 MethodOpt = typer.Option(None, "--method", help="Fitting method: em, em+ec, em+et or full.")
 HeightOpt = typer.Option(None, "--partner-height",
                          help="The partner's standing height in metres, when known: fixes the body size and so the scene scale.")
+WearerHeightOpt = typer.Option(None, "--wearer-height",
+                               help="The camera wearer's standing height in metres, when known: the camera's height above the ground then measures the scene scale.")
 VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
 
 
@@ -56,7 +58,7 @@ def _setup_logging(verbose: bool) -> None:
 def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_size=None,
                   max_frames=None, person=None, detect_mode=None, intrinsics=None, matcher=None,
                   body=None, body_model_path=None, method=None, partner_height=None,
-                  base: dict | None = None) -> RunConfig:
+                  wearer_height=None, base: dict | None = None) -> RunConfig:
     if config is not None:
         cfg = RunConfig.load(config)
     elif base is not None:
@@ -92,8 +94,11 @@ def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_siz
             raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
         cfg.fit.method = method
     if partner_height is not None:
-        check_partner_height(partner_height, "--partner-height")
+        check_height(partner_height, "--partner-height")
         cfg.fit.partner_height = partner_height
+    if wearer_height is not None:
+        check_height(wearer_height, "--wearer-height")
+        cfg.fit.wearer_height = wearer_height
     return cfg
 
 
@@ -164,13 +169,15 @@ def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or fold
         scene_mesh: Optional[Path] = SceneMeshOpt, intrinsics: Optional[str] = IntrinsicsOpt,
         matcher: Optional[str] = MatcherOpt, body: Optional[str] = BodyOpt,
         body_model_path: Optional[Path] = BodyPathOpt, method: Optional[str] = MethodOpt,
-        partner_height: Optional[float] = HeightOpt, verbose: bool = VerboseOpt) -> None:
+        partner_height: Optional[float] = HeightOpt, wearer_height: Optional[float] = WearerHeightOpt,
+        verbose: bool = VerboseOpt) -> None:
     """Run every stage (frames, detect, sfm, fit) on VIDEO into the run folder; resumes."""
     _setup_logging(verbose)
     _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps,
                   fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
                   person=person, detect_mode=detect_mode, intrinsics=intrinsics, matcher=matcher,
-                  body=body, body_model_path=body_model_path, method=method, partner_height=partner_height)
+                  body=body, body_model_path=body_model_path, method=method, partner_height=partner_height,
+                  wearer_height=wearer_height)
 
 
 @app.command()
@@ -209,6 +216,7 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
         config: Optional[Path] = ConfigOpt, force: list[str] = ForceOpt,
         body: Optional[str] = BodyOpt, body_model_path: Optional[Path] = BodyPathOpt,
         method: Optional[str] = MethodOpt, partner_height: Optional[float] = HeightOpt,
+        wearer_height: Optional[float] = WearerHeightOpt,
         fit_dir: Optional[str] = typer.Option(None, "--fit-dir", help="Write this fit into RUN/NAME (e.g. fit_em) instead of fit/, leaving the pipeline's fit alone; for 'render --compare'."),
         verbose: bool = VerboseOpt) -> None:
     """Fit bodies to the keypoints in the scene (writes fit/bodies.npz, fit/summary.json)."""
@@ -225,13 +233,13 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
 
         saved = ws.saved_config if (ws.saved_config or {}).get("fit") else None
         cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
-                            partner_height=partner_height, base=saved)
+                            partner_height=partner_height, wearer_height=wearer_height, base=saved)
         info = run_fit(ws, cfg.fit, out_dir=ws.root / fit_dir)
         typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
         return
     if (ws.saved_inputs or {}).get("video"):
         _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
-                      method=method, partner_height=partner_height)
+                      method=method, partner_height=partner_height, wearer_height=wearer_height)
         return
     # no video behind this folder (a synthetic sequence, or keypoints and cameras brought by the
     # user): run the fit stage alone on the files that are there
@@ -241,7 +249,7 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     from .workspace import fingerprint
 
     cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
-                        partner_height=partner_height)
+                        partner_height=partner_height, wearer_height=wearer_height)
     fp = fingerprint("fit-only", cfg.to_dict()["fit"])
     ws.mark_running("fit", fp)
     t0 = time.perf_counter()

@@ -88,12 +88,12 @@ def _default_stages() -> list[FitStage]:
     ]
 
 
-PARTNER_HEIGHT_RANGE_M = (0.5, 2.6)
+HEIGHT_RANGE_M = (0.5, 2.6)
 
 
-def check_partner_height(height: float | None, where: str) -> None:
+def check_height(height: float | None, where: str) -> None:
     """Raise if ``height`` (metres) is not a person's standing height; ``where`` names the flag or key."""
-    lo, hi = PARTNER_HEIGHT_RANGE_M
+    lo, hi = HEIGHT_RANGE_M
     if height is not None and not lo < height < hi:
         raise InputError(f"{where} {height}: expected a standing height in metres (e.g. 1.72)")
 
@@ -140,6 +140,18 @@ class FitConfig:
     partner_height: float | None = None
     """The partner's standing height in metres, when known: it fixes the body's size, and so the
     scale S, which otherwise rests on the shape prior's adult mean (1.69 m for anny)."""
+    wearer_height: float | None = None
+    """The camera wearer's standing height in metres, when known: the camera's height above the
+    SfM ground over the wearer's eye height (0.936 of the stature) is a second cue to S, beside
+    the partner's size (``fitting.scale_prior``); unknown, the population's eye height, 1.58 m."""
+    w_eye_height: float = 1.0
+    """Weight of that eye-height cue (1: weighed as the population's spread says); 0 turns it off."""
+    hold_scale: bool = True
+    """True: S is solved before the contact stage in closed form (where the data stage's bodies
+    stand on the SfM ground, fused with the eye-height cue; ``fitting.scale_prior``) and held
+    through the later stages; False: the stages marked ``optimise_scale`` move it from there with
+    Adam, as the paper does. Without a ground plane the stages solve S either way. Measured
+    (``python benchmarks/scale_cues.py``): RESULTS."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start. Measured (``egomocap bench``, full suite, with

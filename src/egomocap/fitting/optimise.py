@@ -23,9 +23,10 @@ import roma
 import torch
 
 from ..body import joint_sets
-from ..config import FitConfig, FitStage, check_partner_height
+from ..config import FitConfig, FitStage, check_height
 from ..errors import EgomocapError
 from ..types import CameraTrack, Keypoints2D, SceneMesh
+from . import scale_prior
 from .init import initial_params
 from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Stature, Temporal
 
@@ -69,8 +70,8 @@ class FitResult:
     wall_s: dict[str, float] = field(default_factory=dict)
 
 
-def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: float = 1.6) -> float:
-    """S0 = the cameras' height above the SfM ground divided by a wearer's eye height."""
+def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: float) -> float:
+    """S0 = the cameras' height above the SfM ground divided by the wearer's eye height (m)."""
     z = cameras.world_from_cam[:, 2, 3]
     ground = scene.ground if scene is not None and scene.ground is not None else None
     if ground is not None:
@@ -81,9 +82,6 @@ def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: f
     else:
         return 1.0
     return float(max(abs(h), 1e-6) / eye_height_m)
-
-
-GROUND_INIT_TRIGGER_M = 0.3  # see Fitter.ground_contact_scale
 
 
 class Fitter:
@@ -125,8 +123,10 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
-        check_partner_height(cfg.partner_height, "fit.partner_height")
+        check_height(cfg.partner_height, "fit.partner_height")
         self.stature = Stature(body, cfg.partner_height) if cfg.partner_height is not None else None
+        check_height(cfg.wearer_height, "fit.wearer_height")
+        self.camera_height = scale_prior.camera_height(cameras, scene)  # SfM units, or None
         if cfg.contact not in ("nearest", "all"):
             raise EgomocapError(f"fit.contact '{cfg.contact}': expected 'nearest' or 'all'")
         groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
@@ -136,6 +136,7 @@ class Fitter:
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
+        self.scale_cues: dict | None = None  # the two cues to S that scale_init came from
         self.rejected: torch.Tensor | None = None  # detections dropped by the last reject_outliers
 
     # -- forward ----------------------------------------------------------------------------
@@ -162,7 +163,7 @@ class Fitter:
                  "pose": (self.cfg.w_pose, self.pose_prior)}
         if self.stature is not None:
             terms["stature"] = (1.0, self.stature)
-        if stage.w_contact > 0 and self.contact is not None:
+        if stage.w_contact > 0 and self.solves_scale():  # not in em+et, whose temporal stage it shares
             terms["contact"] = (stage.w_contact, self.contact)
         if stage.w_temporal > 0:
             terms["temporal"] = (stage.w_temporal, self.temporal)
@@ -187,7 +188,8 @@ class Fitter:
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
         # SfM world with S = 1, as the paper's baseline does
-        S = initial_scale(cameras, self.scene) if self.scene is not None and "contact" in METHODS[method] else 1.0
+        eye = scale_prior.eye_height(self.cfg.wearer_height)[0]
+        S = initial_scale(cameras, self.scene, eye) if self.scene is not None and "contact" in METHODS[method] else 1.0
         return torch.tensor(math.log(S), dtype=self.body.dtype)
 
     def run(self, progress=None) -> FitResult:
@@ -198,11 +200,8 @@ class Fitter:
             if stage.name != "data" and self.v["shape"].shape[0] > 1:
                 # the paper: one consistent shape, the median of the per-frame shapes
                 self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
-            if stage.optimise_scale and "log_scale" in self.trainable(stage) and self.scale_init is None:
-                S0 = self.ground_contact_scale(float(self.v["log_scale"].exp()))
-                if S0 is not None:
-                    self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
-                self.scale_init = float(self.v["log_scale"].exp())
+            if stage.w_contact > 0 and self.solves_scale() and self.scale_init is None:
+                self.choose_initial_scale()
             if self.fills():
                 self.fill_undetected()
             self.run_stage(stage, progress)
@@ -267,24 +266,63 @@ class Fitter:
             body_pose[miss] = pose_m
             self.v["global_orient"], self.v["transl"], self.v["body_pose"] = orient, transl, body_pose
 
-    def ground_contact_scale(self, S_eye: float) -> float | None:
-        """A better starting S when the eye-height guess leaves the body far from the ground.
+    def solves_scale(self) -> bool:
+        """Whether this method solves S: only with the contact term and a scene (em and em+et keep
+        S = 1, as the paper's baselines do)."""
+        return self.contact is not None and "contact" in METHODS[self.cfg.method]
 
-        After the data stage the body's pose and its metric offset from the camera are known;
-        a world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
+    @property
+    def scale_held(self) -> bool:
+        """S was solved in closed form and stays (``fit.hold_scale``)."""
+        return bool(self.cfg.hold_scale and self.scale_cues and self.scale_cues["contact"] is not None)
+
+    def choose_initial_scale(self) -> None:
+        """S before the first stage with the contact term: the body cue (:meth:`contact_scale`)
+        fused with the wearer's eye height (:mod:`scale_prior`; ``fit.w_eye_height`` 0: the body
+        cue alone), the body rescaled to match and held at that stature. With ``fit.hold_scale``
+        S then stays. Without a ground plane: the eye-height guess (:func:`initial_scale`),
+        which the stages then solve."""
+        S_eye = float(self.v["log_scale"].exp())  # initial_scale: camera height / eye height
+        S_c = self.contact_scale()
+        S0, p_eye = S_eye, 0.0
+        if S_c is not None:
+            S0 = S_c
+            if self.camera_height is not None and self.cfg.w_eye_height > 0:
+                sd_eye = scale_prior.eye_height(self.cfg.wearer_height)[1] / math.sqrt(self.cfg.w_eye_height)
+                S0, p_eye = scale_prior.fuse(S_c, scale_prior.body_cue_log_sd(self.cfg.partner_height),
+                                             S_eye, sd_eye, may_not_be_at_eye=self.cfg.wearer_height is None)
+                if p_eye < 0.5:
+                    log.warning("the camera's height above the ground says S %.3g, the partner's size %.3g: "
+                                "too far apart for a camera at eye height (chance %.2f), so S is mostly the "
+                                "partner's size's: %.3g", S_eye, S_c, p_eye, S0)
+            self.rescale_body(S_c / S0)
+        self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
+        self.scale_init, self.scale_cues = S0, {"eye": S_eye, "contact": S_c, "p_at_eye": p_eye}
+
+    def rescale_body(self, k: float) -> None:
+        """Make every body k times larger and k times farther from its camera (the same image, the
+        same place in the SfM world at S / k), and hold it at that stature from now on."""
+        with torch.no_grad():
+            H = float(self.body.stature(self.v["shape"][:1])[0])
+            self.v["shape"] = scale_prior.shape_with_stature(self.body, self.v["shape"][:1], k * H) \
+                .expand_as(self.v["shape"]).clone()
+            self.v["transl"] = self.v["transl"] * k
+        self.stature = Stature(self.body, k * H)
+
+    def contact_scale(self) -> float | None:
+        """The body cue to S: the median over detected frames of the S at which the lowest contact
+        vertex of the current (camera-frame) body touches the ground plane; None without a ground
+        or when no frame has its contact vertices below its camera.
+
+        A world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
         lowest contact vertex touches the plane n.x + d = 0 at ``S_t = -(n.c_t + d) / (n.R_t v)``.
-        If, at ``S_eye`` (:func:`initial_scale`: the wearer's eye at 1.6 m), that vertex is more
-        than ``GROUND_INIT_TRIGGER_M`` from the ground in the median frame, the median of S_t is
-        returned; otherwise None (keep S_eye).
-
-        Evidence: on the pexels clip (camera about 2.1 m up) S_eye put the feet 0.5 m under the
-        road; every contact vertex then sat in the flat tail of the Geman-McClure term (sigma
-        5 cm), and the contact stage pulled the body flat onto the ground (reprojection 0.7 ->
-        55) instead of solving S; from the ground-contact S it kept the fit (0.7 -> 2.3, S 3.2).
-        On the synthetic quick suite, whose wearers' eyes are at 1.6 m, S_eye is the better start
-        (scale error 0.16 against 0.22 from the ground-contact S), and the feet start within
-        0.2 m of the ground, so the trigger leaves it alone there.
-        """
+        In a walking or standing partner's frame the lowest vertex is the stance foot's, on the
+        ground; the median over frames rides over a jogger's flight phases. Before it, S started
+        from the eye-height guess, which on the pexels clip (camera about 2.1 m up) put the feet
+        0.5 m under the road, where the contact term (sigma 5 cm) is flat: the contact stage pulled
+        the body flat onto the ground (reprojection 0.7 -> 55) instead of solving S. (Using only
+        frames with a detected foot joint, and a larger spread where there were none, changed S
+        by 0.0-0.3% on the 16 sequences of ``benchmarks/scale_cues.py`` and was not kept.)"""
         if self.scene is None or self.scene.ground is None:
             return None
         n = torch.as_tensor(self.scene.ground[:3], dtype=self.body.dtype)
@@ -293,13 +331,10 @@ class Fitter:
             s = self.state()
             R, t = self.cameras()
             rel = s.contact_world - (t / s.scale)[:, None]  # R_t v, metres, world axes
-            low = (rel @ n).min(1).values                    # [T] most negative height offset
-            cam_h = t @ n + d                                # [T] camera heights, SfM units
-            ok = (low < -0.2) & (cam_h > 0)
+            low = (rel @ n).min(1).values  # [T] most negative height offset
+            cam_h = t @ n + d  # [T] camera heights, SfM units
+            ok = (low < -0.2) & (cam_h > 0) & ((self.reproj.conf > 0).sum(1) >= MIN_FOUND)
             if not ok.any():
-                return None
-            offset = float((cam_h[ok] / S_eye + low[ok]).median())  # lowest vertex height at S_eye, m
-            if abs(offset) <= GROUND_INIT_TRIGGER_M:
                 return None
             return float((-cam_h[ok] / low[ok]).median())
 
@@ -317,12 +352,12 @@ class Fitter:
         other.v["log_scale"] = other._initial_log_scale(method, cameras)
         other.history = {k: list(v) for k, v in self.history.items()}
         other.wall = dict(self.wall)
-        other.scale_init = None
+        other.scale_init, other.scale_cues = None, None
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:
         names = ["global_orient", "transl", "body_pose", "shape"]
-        if stage.optimise_scale and self.contact is not None and self.cfg.method in ("em+ec", "full"):
+        if stage.optimise_scale and self.solves_scale() and not self.scale_held:
             names.append("log_scale")
         if stage.optimise_cameras:
             names += ["cam_rot", "cam_t"]

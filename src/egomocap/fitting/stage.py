@@ -81,6 +81,9 @@ def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dic
                        frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam)
     seq.save(out / "bodies.npz")
     summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
+               # the two cues S came from (fitting.scale_prior): S from the partner's size ("contact"),
+               # from the camera's height at eye level ("eye"), and the chance the camera is at eye level
+               "scale_cues": fitter.scale_cues,
                "stages": {name: {"iterations": len(h) and h[-1]["iteration"] + 1, "final": h[-1] if h else {}}
                           for name, h in r.history.items()},
                "history": r.history}

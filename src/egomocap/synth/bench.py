@@ -17,6 +17,7 @@ import numpy as np
 from ..atomic import write_json, write_text
 from ..config import FitConfig
 from ..eval.evaluate import evaluate
+from .population import EYE_HEIGHT_RATIO
 from .sequence import SynthSpec, make_sequence
 
 METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
@@ -25,6 +26,9 @@ METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et"
 # is what sets S, so this row shows the scale error the method makes once size is known, and the
 # full row's extra error is the size prior's (adult statures spread by ~4%).
 HEIGHT_ROW = ("full+height", "full, partner height given")
+# And told the camera wearer's true height (``fit.wearer_height``, what a user recording their own
+# video knows): the camera's height above the ground then measures S.
+WEARER_ROW = ("full+wearer", "full, wearer height given")
 PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
          "full": (66.03, 24.03, 1.82)}
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
@@ -63,7 +67,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
 
     out_dir = Path(out_dir)
     body = AnnyBody(torch.float32)
-    rows_used = METHOD_ROWS + [HEIGHT_ROW]
+    rows_used = METHOD_ROWS + [HEIGHT_ROW, WEARER_ROW]
     per_method: dict[str, list[dict]] = {m: [] for m, _ in rows_used}
     t0 = time.perf_counter()
     for spec in suite(quick):
@@ -79,6 +83,11 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
                 hcfg = copy.deepcopy(cfg)
                 hcfg.method, hcfg.partner_height = "full", float(seq.gt["stature"])
                 r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, hcfg).run()
+            elif method == WEARER_ROW[0]:
+                wcfg = copy.deepcopy(cfg)
+                wcfg.method = "full"
+                wcfg.wearer_height = float(seq.gt["wearer_eye_height"]) / EYE_HEIGHT_RATIO
+                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, wcfg).run()
             else:
                 r = base.branch(method, seq.cameras).run()
             m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,

@@ -25,7 +25,7 @@ from ..keypoints.truncation import inside_image, partial_frames
 from ..look_at import look_along
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
-from .population import sample_adult_shape
+from .population import sample_adult_shape, sample_eye_height
 
 
 @dataclass
@@ -52,7 +52,14 @@ class SynthSpec:
     lost_run_chance: float = 0.4  # the person lost for 5-15 consecutive frames, once
     cam_rot_noise_deg: float = 0.3
     cam_t_noise_m: float = 0.015
-    eye_height: float = 1.65  # m, the camera above the ground (a head-mounted camera's wearer)
+    eye_height: float | None = None
+    """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
+    adult population (``population.sample_eye_height``, from its own seeded stream)."""
+
+    def wearer_eye_height(self) -> float:
+        if self.eye_height is not None:
+            return float(self.eye_height)
+        return sample_eye_height(np.random.default_rng([self.seed, 2]))
 
 
 @dataclass
@@ -93,8 +100,8 @@ def ground_mesh(half: float = 25.0, step: float = 1.0) -> tuple[np.ndarray, np.n
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
-    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng,
-                    spec.eye_height)
+    eye_height = spec.wearer_eye_height()
+    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng, eye_height)
     dt = body.dtype
     pose = torch.as_tensor(m.body_pose, dtype=dt)
     shape, stature = sample_adult_shape(body, rng)
@@ -179,5 +186,6 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "vertices_world": world.vertices.float().numpy(), "world_from_cam": w_from_c, "K": K,
           "scene_scale": np.array(s), "sfm_from_world_R": R_a, "sfm_from_world_t": o,
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
-          "shape": shape.double().numpy(), "stature": np.array(stature), "partial": partial, "joint_set": np.array(spec.joint_set)}
+          "shape": shape.double().numpy(), "stature": np.array(stature),
+          "wearer_eye_height": np.array(eye_height), "partial": partial, "joint_set": np.array(spec.joint_set)}
     return Sequence(spec, kps, cams, scene, gt)

@@ -47,7 +47,8 @@ def collect(run: Path) -> dict[str, Any]:
                                                "matching_s", "mapping_s")}
     fit = _load(run / "fit" / "summary.json")
     if fit:
-        out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "wall_s": fit.get("wall_s"),
+        out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
+                      "wall_s": fit.get("wall_s"),
                       "final": {s: v.get("final", {}) for s, v in fit.get("stages", {}).items()}}
     metrics = _load(run / "eval.json")
     if metrics:
@@ -80,6 +81,11 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
     if "fit" in info:
         f = info["fit"]
         rows = [("method", _fmt(f["method"])), ("scale S", _fmt(f["scale"]))]
+        cues = f.get("scale_cues") or {}
+        if cues.get("contact") is not None:
+            rows += [("S from the partner's size", _fmt(cues["contact"])),
+                     ("S from the camera at eye height", _fmt(cues.get("eye"))),
+                     ("chance the camera is at eye height", _fmt(cues.get("p_at_eye")))]
         rows += [(f"stage {k}", _fmt(v)) for k, v in f["final"].items()]
         t.append(("Fit", rows))
     if "metrics" in info:
