@@ -163,6 +163,28 @@ def test_too_few_registered_frames_stop_before_the_fit(synthetic_sfm, tmp_path):
         run_sfm(ws, cfg, colmap_model=ws.sfm_dir / "model")
 
 
+def test_a_model_without_3d_points_stops_with_a_clear_error(synthetic_sfm, tmp_path):
+    """A wearer who stands still can leave COLMAP with registered frames but no points."""
+    import pycolmap
+
+    ws, _, _ = synthetic_sfm
+    rec = pycolmap.Reconstruction(str(ws.sfm_dir / "model"))
+    for pid in list(rec.point3D_ids()):
+        rec.delete_point3D(pid)
+    assert rec.num_points3D() == 0 and rec.num_reg_images() > 0
+    (tmp_path / "empty").mkdir()
+    rec.write(str(tmp_path / "empty"))
+    cfg = RunConfig()
+    cfg.video.fps = None
+    ws2 = Workspace(tmp_path / "run2")  # not the fixture's run folder, which other tests read
+    run_stages(ws2, cfg, Inputs(video=ws.root.parent / "frames_in"), until="frames")
+    from egomocap.scene.stage import run_sfm
+
+    with pytest.raises(EgomocapError, match="kept no 3D points.*moved too little"):
+        run_sfm(ws2, cfg.sfm, colmap_model=tmp_path / "empty")
+    assert json.loads((ws2.sfm_dir / "report.json").read_text())["points3D"] == 0  # the report is kept
+
+
 def test_sacre_coeur_photos_all_register(tmp_path):
     folder = shared("sfm/sacre_coeur")
     from egomocap.scene.colmap_sfm import run_colmap

@@ -151,7 +151,10 @@ class FitConfig:
     stand on the SfM ground, fused with the eye-height cue; ``fitting.scale_prior``) and held
     through the later stages; False: the stages marked ``optimise_scale`` move it from there with
     Adam, as the paper does. Without a ground plane the stages solve S either way. Measured
-    (``python benchmarks/scale_cues.py``): RESULTS."""
+    (``python benchmarks/scale_cues.py``, bench suite and 8 more sequences, mean |S error|,
+    knowing nothing / the partner's height / the wearer's height): held 2.4% / 1.4% / 0.4%;
+    moved by the stages from the same start 4.5% / 3.8% / 3.1%, too large on 46 of 48 runs
+    (the contact term pulls the raised vertices of a rolling stance foot onto the ground)."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start. Measured (``egomocap bench``, full suite, with

@@ -17,11 +17,19 @@ by ``k = S_c / S*`` (its image and its place in the SfM world unchanged) and hel
 stature, so the later stages solve S with a known size, as with ``fit.partner_height``.
 
 Why a fusion step and not a prior term on S in the energy: measured (bench suite, full), a
-term ``((log S - log S_e) / sigma)^2`` of any useful weight took S almost all the way to S_e,
-even with the partner's height given (touring 3 m: +6.3% against +0.4% without it), because the
-image barely resists moving the body along the viewing rays (at the reprojection kernel's 100
-px a 1% depth change costs less than a 1% change of S under the eye term), so the body's size
-never weighed in. Fusing the two numbers directly weighs each as its spread says.
+term ``((log S - log S_e) / sigma)^2`` weighted to match the shape prior took S almost all the
+way to S_e, even with the partner's height given (touring 3 m: S +6.3%, where the eye cue alone
+says +6.6% and the body cue +0.5%), because the image barely resists moving the body along the
+viewing rays (at the reprojection kernel's 100 px a 1% depth change costs less than a 1% change
+of S under the eye term), so the body's size never weighed in. Fusing the two numbers directly
+weighs each as its spread says.
+
+Measured (``python benchmarks/scale_cues.py``: the bench suite and 8 more sequences, whose
+wearers and partners are drawn from the same adults; mean |S / S_true - 1|), knowing nothing /
+the partner's height / the wearer's height: the body cue alone 5.3% / 1.6% / 5.3%, the eye cue
+alone 4.1% / 4.1% / 0.2%, fused and held 2.4% / 1.4% / 0.4%. The fusion cannot beat the
+population: two adults' heights, each 5.7%, average to ~4% sd (~3% mean error) at best, and a
+16-sequence sample lands on either side of that.
 
 A camera that is not at eye height (chest mount, hand-held, a tall helmet) disagrees with a
 plausible body by more than the two spreads allow; :func:`fuse` weighs the chance of that
@@ -59,8 +67,9 @@ CONTACT_LOG_SD = 0.02
 # (from a camera at knee height, -1.0, to one on a 2-m pole, +0.3: about +-0.7). With these the
 # cues are fused up to ~25% apart (3 sd of the difference of two adults' heights), half-way
 # trusted at ~28%, and the eye cue is dropped beyond ~33%. Measured (``benchmarks/scale_cues.py``,
-# bench suite and 8 more sequences, nothing given): with 0.1 and +-0.5 instead, which hedge from
-# ~15% apart, the mean S error was 2.9% against RESULT; a hard cut at 20%: 2.6%.
+# bench suite and 8 more sequences, nothing given, mean |S error|): these 2.4%; 0.1 and +-0.5,
+# which hedge from ~15% apart, 2.9% (with a foot-frame selection since dropped, see
+# ``Fitter.contact_scale``); a hard cut at 20% and CONTACT_LOG_SD 0.03, 2.6%.
 P_NOT_AT_EYE = 0.05
 NOT_AT_EYE_LOG = 0.7
 

@@ -127,6 +127,12 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         raise EgomocapError(f"{sfm / 'report.json'}: only {report['registered']} of {len(frames)} frames "
                             f"registered ({rate:.0%} < sfm.min_registered {cfg.min_registered:.0%}); stopping "
                             "before the fit. Try --matcher exhaustive, more texture in view, or --colmap-model")
+    if report["points3D"] == 0 and given_mesh is None:
+        # seen on a rendered throw-and-catch whose wearer stands still: 17 frames registered in a
+        # model with no 3D points left after COLMAP's filtering
+        raise EgomocapError(f"{sfm / 'report.json'}: COLMAP registered {report['registered']} of {len(frames)} "
+                            "frames but kept no 3D points, so there is no scene: the camera moved too little "
+                            "for parallax. Walk while filming, or give --colmap-model and --scene-mesh")
     world_from_cam = interpolate_poses(poses.world_from_cam, poses.registered)
 
     points, colours = model_points(rec)
