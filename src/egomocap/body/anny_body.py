@@ -53,7 +53,8 @@ PHENOTYPES = ["gender", "age", "muscle", "weight", "height", "proportions"]
 # 1.69 m: the mean of adult men (~1.75 m) and women (~1.62 m) in national surveys. (anny's own
 # mean phenotype, all 0.5, is a 1.62 m teenager.) The partner's size sets the scale S that the
 # method can recover (a body twice as large twice as far gives the same image), so this mean is
-# the scale's prior too; ``fit.partner_height`` replaces it with a measured height.
+# one of the scale's two cues (the other the wearer's eye height: ``fitting.scale_prior``);
+# ``fit.partner_height`` replaces it with a measured height.
 PRIOR_PHENOTYPES = {"gender": 0.5, "age": 0.75, "muscle": 0.5, "weight": 0.5, "height": 0.3704,
                     "proportions": 0.5}
 

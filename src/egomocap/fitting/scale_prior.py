@@ -9,12 +9,12 @@ S (SfM units per metre) has two independent cues:
   the SfM ground (SfM units) over that eye height (metres) is S. Unknown, it is the population's.
 
 Both heights are adults', each spread over the population by 5.7% (log sd of adult statures), so
-neither alone does better than that. Before the first stage that solves S the fit takes the
+neither alone does better than that. Between the data and contact stages the fit takes the
 body cue S_c (the median over frames of the S at which the data stage's lowest contact vertex
 touches the ground, :meth:`Fitter.contact_scale`) and the eye cue S_e, and fuses them in log
 space weighted by their variances (:func:`fuse`). The body is then rescaled about each camera
 by ``k = S_c / S*`` (its image and its place in the SfM world unchanged) and held at that
-stature, so the later stages solve S with a known size, as with ``fit.partner_height``.
+stature, and S is held (``fit.hold_scale``) while the later stages place the body.
 
 Why a fusion step and not a prior term on S in the energy: measured (bench suite, full), a
 term ``((log S - log S_e) / sigma)^2`` weighted to match the shape prior took S almost all the
@@ -45,8 +45,8 @@ import torch
 
 from ..types import CameraTrack, SceneMesh
 
-# Standing eye height over stature: Pheasant's anthropometric tables (British adults): eye height
-# 1630 of stature 1740 mm for men (0.937), 1505 of 1610 mm for women (0.935).
+# Standing eye height over stature, after Pheasant's anthropometric tables (British adults, about
+# 1630 of 1740 mm for men, 1505 of 1610 mm for women: 0.937, 0.935).
 EYE_HEIGHT_RATIO = 0.936
 # Adults (men 1.75 +- 0.07 m, women 1.62 +- 0.065 m, equal numbers): mean stature 1.685 m, log sd
 # 0.057. So an unknown wearer's eye is at 0.936 * 1.685 = 1.577 m, spread by 5.7%.

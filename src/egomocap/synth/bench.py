@@ -23,8 +23,8 @@ from .sequence import SynthSpec, make_sequence
 METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
                ("full", "E_M + E_C + E_T (full)")]
 # The full method again, told the partner's true height (``fit.partner_height``): the body's size
-# is what sets S, so this row shows the scale error the method makes once size is known, and the
-# full row's extra error is the size prior's (adult statures spread by ~4%).
+# is one of S's two cues, so this row shows the scale error once the partner's size is known; the
+# full row fuses the adult size prior with the wearer's eye height, each spread by ~5.7%.
 HEIGHT_ROW = ("full+height", "full, partner height given")
 # And told the camera wearer's true height (``fit.wearer_height``, what a user recording their own
 # video knows): the camera's height above the ground then measures S.

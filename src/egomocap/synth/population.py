@@ -5,8 +5,9 @@ Adult men stand about 1.75 m and women about 1.62 m, each with a standard deviat
 chance, of an adult age (anny's age phenotype 0.70-0.85, between its 'young' and 'old' anchors), with muscle, weight and proportions spread about anny's middle, and
 the stature drawn from their sex's distribution (the height phenotype is solved for it).
 The camera wearers are drawn from the same adults, so their eye height, one of the method's
-cues to the scale, varies as it does among real wearers. Children are left out: the method's shape prior is an adult's, and a child's size would be read
-as a distant adult's (the scale S cannot tell them apart).
+cues to the scale, varies as it does among real wearers. Children are left out: the method's
+shape prior is an adult's, and a child's size would be read as a distant adult's (the scale S
+cannot tell them apart).
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ import torch
 
 STATURE_M = {"male": (1.75, 0.07), "female": (1.62, 0.065)}
 
-# Standing eye height over stature: Pheasant's anthropometric tables (British adults) give eye
-# height 1630 of stature 1740 mm for men (0.937), 1505 of 1610 mm for women (0.935).
+# Standing eye height over stature (the truth's own copy of the anthropometric ratio the method
+# assumes in fitting.scale_prior, so that changing the method's does not change the truth).
 EYE_HEIGHT_RATIO = 0.936
 
 
