@@ -143,3 +143,13 @@ def test_amass_export_reproduces_the_world_vertices(body, monkeypatch):
                        torch.as_tensor(a["betas"][None], dtype=torch.float32))
         again = body(q, "coco17", full_mesh=True).vertices.double().numpy()
     np.testing.assert_allclose(again, world, atol=1e-4)
+
+
+def test_the_scale_fusion_can_resize_an_smplx_body(body):
+    """The fit rescales the body to the fused S through its stature (fitting.scale_prior)."""
+    from egomocap.fitting import scale_prior
+
+    z0 = torch.zeros(1, body.shape_dim)
+    H0 = float(body.stature(z0)[0])
+    z = scale_prior.shape_with_stature(body, z0, 1.04 * H0)
+    assert float(body.stature(z)[0]) == pytest.approx(1.04 * H0, rel=2e-3)
