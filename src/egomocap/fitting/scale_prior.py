@@ -64,9 +64,10 @@ GIVEN_PARTNER_LOG_SD = 0.006
 CONTACT_LOG_SD = 0.02
 # A head-mounted camera is the premise of the method, but a user's may ride on the chest, in a
 # hand or on a pole: the chance of that, and how far (in log S) such a camera may sit from the eye
-# (from a camera at knee height, -1.0, to one on a 2-m pole, +0.3: about +-0.7). With these the
-# cues are fused up to ~25% apart (3 sd of the difference of two adults' heights), half-way
-# trusted at ~28%, and the eye cue is dropped beyond ~33%. Measured (``benchmarks/scale_cues.py``,
+# (from a camera at knee height, -1.0, to one on a 2-m pole, +0.3: about +-0.7). With these and
+# neither height given, the cues are fused (chance at eye > 0.9) up to 20% apart, half-trusted
+# at 30% (3.2 sd of the difference of two adults' heights), and the eye cue is dropped (< 0.1)
+# beyond 37%; with the partner's height given, half-trusted at 22%. Measured (``benchmarks/scale_cues.py``,
 # bench suite and 8 more sequences, nothing given, mean |S error|): these 2.4%; 0.1 and +-0.5,
 # which hedge from ~15% apart, 2.9% (with a foot-frame selection since dropped, see
 # ``Fitter.contact_scale``); a hard cut at 20% and CONTACT_LOG_SD 0.03, 2.6%.
@@ -107,9 +108,9 @@ def fuse(S_body: float, sd_body: float, S_eye: float, sd_eye: float,
 
     Two models of the eye cue: the camera is at the wearer's eye (prior ``1 - P_NOT_AT_EYE``;
     the cues then differ by a normal of sd ``hypot(sd_body, sd_eye)``) or it is anywhere within
-    ``NOT_AT_EYE_LOG`` of it (a uniform in log S, whose density also stands for farther). The answer is the posterior mean of log S: the
-    variance-weighted mean of the two cues under the first model, the body cue under the second,
-    mixed by their posterior probabilities."""
+    ``NOT_AT_EYE_LOG`` of it (a uniform in log S, whose density also stands for farther). The
+    answer is the posterior mean of log S: the variance-weighted mean of the two cues under the
+    first model, the body cue under the second, mixed by their posterior probabilities."""
     a, b = math.log(S_body), math.log(S_eye)
     wa, wb = sd_body ** -2, sd_eye ** -2
     fused = (wa * a + wb * b) / (wa + wb)
