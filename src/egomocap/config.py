@@ -79,7 +79,9 @@ class FitStage:
 
 def _default_stages() -> list[FitStage]:
     # The paper's schedule: data terms only; then contact (0.1) with cameras frozen, solving S;
-    # then temporal (0.1) with cameras free.
+    # then temporal (0.1) with cameras free. ``optimise_scale`` takes effect only with
+    # ``FitConfig.hold_scale`` false: by default S is solved in closed form before the contact
+    # stage and held.
     return [
         FitStage("data", iterations=300, lr=0.03),
         FitStage("contact", iterations=150, lr=0.01, w_contact=0.1, optimise_scale=True),

@@ -3,7 +3,8 @@
 Everything here is metric, in a gravity-aligned world (+Z up, ground at z = 0), and seeded.
 
 Partner: a gait (hips, knees, ankles and arms swinging at the step rate) carried along a path,
-or standing with an upper-body action (waving, throwing). Camera wearer: eye height about 1.65 m,
+or standing with an upper-body action (waving, throwing). Camera wearer: at the given eye height
+(drawn per sequence from the adult population by ``sequence.SynthSpec``),
 head bob at the step rate, and quick head turns (sudden yaw offsets that relax) that push the
 partner towards or past the frame edge, so that partial frames occur at close range.
 """
