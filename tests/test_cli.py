@@ -43,3 +43,15 @@ def test_bad_option_values(tmp_path, video30, capsys):
     assert "--method magic" in capsys.readouterr().err
     assert main(["run", str(video30), "--out", str(tmp_path / "r"), "--intrinsics", "1,2"]) == 2
     assert "fx,fy,cx,cy" in capsys.readouterr().err
+
+
+def test_synth_takes_the_wearers_eye_height_or_draws_it(tmp_path, capsys):
+    import numpy as np
+
+    assert main(["synth", "-o", str(tmp_path / "a"), "--frames", "4", "--eye-height", "1.7"]) == 0
+    assert float(np.load(tmp_path / "a" / "gt.npz")["wearer_eye_height"]) == 1.7
+    assert "wearer's eye at 1.70 m" in capsys.readouterr().out
+    assert main(["synth", "-o", str(tmp_path / "b"), "--frames", "4", "--eye-height", "170"]) == 2
+    assert "--eye-height 170" in capsys.readouterr().err and not (tmp_path / "b").exists()
+    assert main(["synth", "-o", str(tmp_path / "c"), "--frames", "4", "--seed", "3"]) == 0
+    assert 1.2 < float(np.load(tmp_path / "c" / "gt.npz")["wearer_eye_height"]) < 2.0

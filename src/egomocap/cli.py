@@ -275,6 +275,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           frames: int = typer.Option(60, help="Number of frames."),
           scene_scale: float = typer.Option(0.5, help="Unknown SfM scale applied to the scene and cameras."),
           seed: int = typer.Option(0, help="Random seed (same seed, same truth)."),
+          eye_height: Optional[float] = typer.Option(None, "--eye-height",
+                                                     help="The wearer's eye height in metres (default: drawn from the adult population by the seed)."),
           render: bool = typer.Option(False, help="Also render RGB frames into OUT/rgb/ (textured scene, lit body)."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
@@ -283,12 +285,16 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
     from .synth.sequence import SynthSpec
 
     try:
-        spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed)
+        if eye_height is not None:
+            check_height(eye_height, "--eye-height")
+        spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
+                         eye_height=eye_height)
         ws, seq = write_synthetic_run(out, spec, render=render)
     except ValueError as e:
         raise InputError(str(e)) from None
     typer.echo(f"wrote {ws.root}: keypoints.npz, cameras.npz, scene.npz, gt.npz{', rgb/' if render else ''} "
-               f"({frames} frames, {seq.keypoints.partial.mean():.0%} partial)")
+               f"({frames} frames, {seq.keypoints.partial.mean():.0%} partial; partner {float(seq.gt['stature']):.2f} m, "
+               f"wearer's eye at {float(seq.gt['wearer_eye_height']):.2f} m)")
 
 
 @app.command()
