@@ -20,7 +20,6 @@ from egomocap.body.anny_body import AnnyBody
 from egomocap.config import FitConfig
 from egomocap.fitting.optimise import Fitter
 from egomocap.synth.bench import quick_config, suite
-from egomocap.synth.population import EYE_HEIGHT_RATIO
 from egomocap.synth.sequence import SynthSpec, make_sequence
 
 COLS = ["S_c", "S_e", "S*", "final", "held"]
@@ -59,7 +58,7 @@ def main() -> None:
             if know == "partner":
                 cfg.partner_height = float(seq.gt["stature"])
             elif know == "wearer":
-                cfg.wearer_height = float(seq.gt["wearer_eye_height"]) / EYE_HEIGHT_RATIO
+                cfg.wearer_height = float(seq.gt["wearer_height"])
             f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
             f.run_stage(f.stages()[0])
             held = f.branch("full", seq.cameras)  # the same data stage, S held (fit.hold_scale)

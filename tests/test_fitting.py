@@ -218,9 +218,7 @@ def test_wearer_height_given_fixes_the_scale(body):
     and it stays where the closed form put it through the later stages."""
     spec = SynthSpec(interaction="touring", distance=1.5, frames=16, scene_scale=2.0, seed=11)
     seq = make_sequence(spec, body)
-    from egomocap.synth.population import EYE_HEIGHT_RATIO
-
-    cfg = FitConfig(method="full", wearer_height=float(seq.gt["wearer_eye_height"]) / EYE_HEIGHT_RATIO)
+    cfg = FitConfig(method="full", wearer_height=float(seq.gt["wearer_height"]))
     f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
     r = f.run()
     assert f.scale_cues["p_at_eye"] == 1.0 and abs(r.scale / 2.0 - 1) < 0.01, (r.scale, f.scale_cues)

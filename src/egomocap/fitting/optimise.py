@@ -75,8 +75,7 @@ def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: f
     z = cameras.world_from_cam[:, 2, 3]
     ground = scene.ground if scene is not None and scene.ground is not None else None
     if ground is not None:
-        n, d = ground[:3], ground[3]
-        h = np.median(cameras.world_from_cam[:, :3, 3] @ n + d)
+        h = scale_prior.median_height_above(cameras, ground)
     elif scene is not None and len(scene.vertices):
         h = np.median(z) - np.quantile(scene.vertices[:, 2], 0.1)
     else:

@@ -75,13 +75,18 @@ P_NOT_AT_EYE = 0.05
 NOT_AT_EYE_LOG = 0.7
 
 
+def median_height_above(cameras: CameraTrack, ground: np.ndarray) -> float:
+    """The median signed height of the camera centres above the plane ``n . x + d = 0``."""
+    n, d = np.asarray(ground[:3], float), float(ground[3])
+    return float(np.median(cameras.world_from_cam[:, :3, 3] @ n + d))
+
+
 def camera_height(cameras: CameraTrack, scene: SceneMesh | None) -> float | None:
     """The median height of the cameras above the scene's ground plane, SfM units; None without
     a ground plane (or with the cameras below it)."""
     if scene is None or scene.ground is None:
         return None
-    n, d = np.asarray(scene.ground[:3], float), float(scene.ground[3])
-    h = float(np.median(cameras.world_from_cam[:, :3, 3] @ n + d))
+    h = median_height_above(cameras, scene.ground)
     return h if h > 0 else None
 
 

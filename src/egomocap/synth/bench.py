@@ -17,7 +17,6 @@ import numpy as np
 from ..atomic import write_json, write_text
 from ..config import FitConfig
 from ..eval.evaluate import evaluate
-from .population import EYE_HEIGHT_RATIO
 from .sequence import SynthSpec, make_sequence
 
 METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
@@ -29,6 +28,7 @@ HEIGHT_ROW = ("full+height", "full, partner height given")
 # And told the camera wearer's true height (``fit.wearer_height``, what a user recording their own
 # video knows): the camera's height above the ground then measures S.
 WEARER_ROW = ("full+wearer", "full, wearer height given")
+TOLD = {HEIGHT_ROW[0]: ("partner_height", "stature"), WEARER_ROW[0]: ("wearer_height", "wearer_height")}
 PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
          "full": (66.03, 24.03, 1.82)}
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
@@ -79,15 +79,12 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
         base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
         base.run_stage(base.stages()[0])
         for method, _ in rows_used:
-            if method == HEIGHT_ROW[0]:
-                hcfg = copy.deepcopy(cfg)
-                hcfg.method, hcfg.partner_height = "full", float(seq.gt["stature"])
-                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, hcfg).run()
-            elif method == WEARER_ROW[0]:
-                wcfg = copy.deepcopy(cfg)
-                wcfg.method = "full"
-                wcfg.wearer_height = float(seq.gt["wearer_eye_height"]) / EYE_HEIGHT_RATIO
-                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, wcfg).run()
+            if method in TOLD:  # full, told a true height: a fit of its own from the data stage on
+                key, gt_key = TOLD[method]
+                tcfg = copy.deepcopy(cfg)
+                tcfg.method = "full"
+                setattr(tcfg, key, float(seq.gt[gt_key]))
+                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, tcfg).run()
             else:
                 r = base.branch(method, seq.cameras).run()
             m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,

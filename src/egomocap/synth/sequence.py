@@ -25,7 +25,7 @@ from ..keypoints.truncation import inside_image, partial_frames
 from ..look_at import look_along
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
-from .population import sample_adult_shape, sample_eye_height
+from .population import EYE_HEIGHT_RATIO, sample_adult_shape, sample_eye_height
 
 
 @dataclass
@@ -187,5 +187,6 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "scene_scale": np.array(s), "sfm_from_world_R": R_a, "sfm_from_world_t": o,
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
           "shape": shape.double().numpy(), "stature": np.array(stature),
-          "wearer_eye_height": np.array(eye_height), "partial": partial, "joint_set": np.array(spec.joint_set)}
+          "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
+          "partial": partial, "joint_set": np.array(spec.joint_set)}
     return Sequence(spec, kps, cams, scene, gt)
