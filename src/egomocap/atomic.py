@@ -53,9 +53,22 @@ def atomic_open(path: str | os.PathLike, mode: str = "w") -> Iterator[IO[Any]]:
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
+    """Valid JSON always: NaN and infinities are written as null."""
     with atomic_open(path) as f:
-        json.dump(obj, f, indent=2, default=_json_default)
+        json.dump(_finite(obj), f, indent=2, default=_json_default, allow_nan=False)
         f.write("\n")
+
+
+def _finite(o: Any) -> Any:
+    if isinstance(o, float | np.floating):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_finite(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _finite(o.tolist())
+    return o
 
 
 def write_npz(path: str | os.PathLike, **arrays: Any) -> None:

@@ -51,54 +51,45 @@ VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
 
 
 def _setup_logging(verbose: bool) -> None:
+    """Warnings on the terminal (every step with --verbose); RUN/run.log gets every step anyway."""
     logging.basicConfig(level=logging.INFO if verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    for h in logging.getLogger().handlers:
+        h.setLevel(logging.INFO if verbose else logging.WARNING)
 
 
-def _build_config(config: Optional[Path], *, fps=None, all_frames=False, max_size=None,
-                  max_frames=None, person=None, detect_mode=None, intrinsics=None, matcher=None,
-                  body=None, body_model_path=None, method=None, partner_height=None,
-                  wearer_height=None, base: dict | None = None) -> RunConfig:
+# the config key each flag sets (validation messages name the flag the user typed)
+FLAG_KEYS = {"fps": "video.fps", "max_size": "video.max_size", "max_frames": "video.max_frames",
+             "person": "detect.person", "detect_mode": "detect.mode", "matcher": "sfm.matcher",
+             "body": "fit.body", "body_model_path": "fit.body_model_path", "method": "fit.method",
+             "partner_height": "fit.partner_height", "wearer_height": "fit.wearer_height"}
+
+
+def _build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,
+                  **overrides) -> RunConfig:
+    """The run's config: a file (or a run folder's saved one, or the defaults), then the flags
+    given on the command line, checked together (``config.validate``)."""
+    from .config import validate
+
     if config is not None:
         cfg = RunConfig.load(config)
     elif base is not None:
         cfg = RunConfig.from_dict(base, source="run.json")
     else:
         cfg = RunConfig()
+    flags = {}
+    for name, value in overrides.items():
+        if value is None:
+            continue
+        key = FLAG_KEYS[name]
+        sec, field = key.split(".")
+        setattr(getattr(cfg, sec), field, str(value) if isinstance(value, Path) else value)
+        flags[key] = "--" + name.replace("_", "-")
     if all_frames:
         cfg.video.fps = None
-    elif fps is not None:
-        if fps <= 0:
-            raise InputError(f"--fps {fps}: must be positive")
-        cfg.video.fps = fps
-    if max_size is not None:
-        cfg.video.max_size = max_size
-    if max_frames is not None:
-        cfg.video.max_frames = max_frames
-    if person is not None:
-        cfg.detect.person = person
-    if detect_mode is not None:
-        if detect_mode not in ("video", "image"):
-            raise InputError(f"--detect-mode {detect_mode}: expected video or image")
-        cfg.detect.mode = detect_mode
     if intrinsics is not None:
         cfg.sfm.intrinsics = _parse_intrinsics(intrinsics)
-    if matcher is not None:
-        cfg.sfm.matcher = matcher
-    if body is not None:
-        cfg.fit.body = body
-    if body_model_path is not None:
-        cfg.fit.body_model_path = str(body_model_path)
-    if method is not None:
-        if method not in ("em", "em+ec", "em+et", "full"):
-            raise InputError(f"--method {method}: expected em, em+ec, em+et or full")
-        cfg.fit.method = method
-    if partner_height is not None:
-        check_height(partner_height, "--partner-height")
-        cfg.fit.partner_height = partner_height
-    if wearer_height is not None:
-        check_height(wearer_height, "--wearer-height")
-        cfg.fit.wearer_height = wearer_height
+    validate(cfg, str(config) if config is not None else "run.json" if base is not None else "config", flags)
     return cfg
 
 
@@ -125,15 +116,39 @@ def _parse_intrinsics(value: str) -> tuple[float, float, float, float]:
     return vals  # type: ignore[return-value]
 
 
+_RUN_DIR: Path | None = None  # the run folder of this command, for run.log and crash reports
+
+
+def _open_run(root: Path):
+    """The run folder, with this command's log lines also going to RUN/run.log."""
+    global _RUN_DIR
+    from .workspace import Workspace
+
+    ws = Workspace(root)
+    _RUN_DIR = ws.root
+    logger = logging.getLogger("egomocap")
+    for h in [h for h in logger.handlers if getattr(h, "egomocap_run_log", False)]:
+        logger.removeHandler(h)
+        h.close()
+    handler = logging.FileHandler(ws.log_file)
+    handler.egomocap_run_log = True  # type: ignore[attr-defined]
+    handler.setLevel(logging.INFO)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    return ws
+
+
 def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optional[Path],
                   force: list[str], keypoints: Optional[str] = None, colmap_model: Optional[Path] = None,
                   scene_mesh: Optional[Path] = None, source_fps: Optional[float] = None,
                   **overrides) -> None:
     from .stages import Inputs, run_stages
-    from .workspace import Workspace
 
+    if source_fps is not None and not source_fps > 0:
+        raise InputError(f"--source-fps {source_fps}: must be positive")
     if out is None and source.is_dir() and (source / "run.json").exists():
-        ws = Workspace(source)  # an existing run folder: run again with its saved inputs
+        ws = _open_run(source)  # an existing run folder: run again with its saved inputs
         if ws.saved_inputs is None:
             raise InputError(f"{source / 'run.json'}: no saved inputs; run 'egomocap run VIDEO --out DIR'")
         inputs = Inputs.from_dict(ws.saved_inputs)
@@ -143,15 +158,16 @@ def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optiona
             raise InputError(f"{source}: give --out DIR for the run folder")
         from .io.video import probe
 
-        probe(source)  # fail on a bad video before anything is written
-        ws = Workspace(out)
+        probe(source)  # fail on a bad video, and on bad options, before anything is written
+        cfg = _build_config(config, **overrides)
+        ws = _open_run(out)
         inputs = Inputs(video=source, keypoints=keypoints, colmap_model=colmap_model,
                         scene_mesh=scene_mesh, source_fps=source_fps)
-        cfg = _build_config(config, **overrides)
     for name, value in (("keypoints", keypoints), ("colmap_model", colmap_model), ("scene_mesh", scene_mesh)):
         if value is not None:
             setattr(inputs, name, value)
-    report = run_stages(ws, cfg, inputs, force=tuple(force), until=until)
+    with ws.locked():
+        report = run_stages(ws, cfg, inputs, force=tuple(force), until=until)
     for stage, r in report.items():
         wall = r.get("wall_s")
         typer.echo(f"{stage:8s} {r['status']:8s} {'' if wall is None else f'{wall:7.1f} s'}")
@@ -223,23 +239,27 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     _setup_logging(verbose)
     if not (run_dir / "run.json").exists():
         raise InputError(f"{run_dir}: not a run folder (no run.json); run 'egomocap run VIDEO --out DIR' first")
-    from .workspace import Workspace
+    ws = _open_run(run_dir)
+    if (ws.saved_inputs or {}).get("video") and fit_dir is None:
+        _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
+                      method=method, partner_height=partner_height, wearer_height=wearer_height)
+        return
+    with ws.locked():
+        _fit_here(ws, config, fit_dir, body=body, body_model_path=body_model_path, method=method,
+                  partner_height=partner_height, wearer_height=wearer_height)
 
-    ws = Workspace(run_dir)
+
+def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], **overrides) -> None:
+    """The fit stage alone on the files of a run folder (into fit/, or RUN/FIT_DIR)."""
     if fit_dir is not None:
         if "/" in fit_dir or fit_dir in ("fit", "", ".", ".."):
             raise InputError(f"--fit-dir {fit_dir}: give a new folder name inside the run, such as fit_em")
-        from .fitting.stage import run_fit
+            from .fitting.stage import run_fit
 
         saved = ws.saved_config if (ws.saved_config or {}).get("fit") else None
-        cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
-                            partner_height=partner_height, wearer_height=wearer_height, base=saved)
+        cfg = _build_config(config, base=saved, **overrides)
         info = run_fit(ws, cfg.fit, out_dir=ws.root / fit_dir)
         typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
-        return
-    if (ws.saved_inputs or {}).get("video"):
-        _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
-                      method=method, partner_height=partner_height, wearer_height=wearer_height)
         return
     # no video behind this folder (a synthetic sequence, or keypoints and cameras brought by the
     # user): run the fit stage alone on the files that are there
@@ -248,12 +268,18 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
     from .fitting.stage import run_fit
     from .workspace import fingerprint
 
-    cfg = _build_config(config, body=body, body_model_path=body_model_path, method=method,
-                        partner_height=partner_height, wearer_height=wearer_height)
+    cfg = _build_config(config, **overrides)
     fp = fingerprint("fit-only", cfg.to_dict()["fit"])
     ws.mark_running("fit", fp)
     t0 = time.perf_counter()
-    info = run_fit(ws, cfg.fit)
+    try:
+        info = run_fit(ws, cfg.fit)
+    except EgomocapError as e:
+        ws.mark_failed("fit", fp, str(e))
+        raise
+    except BaseException as e:
+        ws.mark_failed("fit", fp, f"{type(e).__name__}: {e}")
+        raise
     ws.mark_done("fit", fp, time.perf_counter() - t0, info)
     typer.echo(f"fit      done     {time.perf_counter() - t0:7.1f} s   S = {info['scale']:.4f}")
 
@@ -380,27 +406,81 @@ def export(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodie
     typer.echo(f"wrote {run_dir / 'export'}: {', '.join(info['files'])}")
 
 
-def main(argv: list[str] | None = None) -> int:
+EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _click_exceptions():
+    """typer's own click (typer >= 0.16 vendors it as ``typer._click``), else click."""
     try:
-        app(args=argv, standalone_mode=False)
+        from typer._click import exceptions
+    except ImportError:  # older typer depends on click
+        from click import exceptions
+    return exceptions
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input or usage (one line), 130 interrupted, 1 a bug (the
+    traceback goes to RUN/run.log, or a file in the temporary folder, and one line says where)."""
+    global _RUN_DIR
+    _RUN_DIR = None
+    exc = _click_exceptions()
+    try:
+        rv = app(args=argv, standalone_mode=False)
     except EgomocapError as e:
         typer.echo(f"egomocap: error: {e}", err=True)
-        return 2
+        return EXIT_INPUT
     except KeyboardInterrupt:
-        typer.echo("egomocap: interrupted; re-run the same command to resume", err=True)
-        return 130
+        return _interrupted()
     except SystemExit as e:  # typer's own exits (--help)
         return int(e.code or 0)
-    except Exception as e:  # click usage errors
-        import click
-
-        if isinstance(e, click.exceptions.ClickException):
+    except exc.ClickException as e:  # usage errors: click's one-line message
+        if isinstance(e, exc.UsageError):
+            typer.echo(f"egomocap: usage error: {e.format_message()} (see 'egomocap {_command(argv)}--help')", err=True)
+        else:
             e.show()
-            return e.exit_code
-        if isinstance(e, click.exceptions.Abort):
-            return 1
-        raise
-    return 0
+        return EXIT_INPUT if isinstance(e, exc.UsageError) else e.exit_code
+    except Exception as e:  # noqa: BLE001 - a bug: one line here, the traceback in a file
+        import traceback
+
+        import typer as _t
+
+        if isinstance(e, _t.Abort):
+            return _interrupted()
+        where = _crash_log(traceback.format_exc())
+        typer.echo(f"egomocap: internal error: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                   f" (a bug; the traceback is in {where})", err=True)
+        return EXIT_BUG
+    if rv == EXIT_INTERRUPTED:  # typer turns Ctrl-C into Exit(130)
+        return _interrupted()
+    return int(rv) if isinstance(rv, int) else EXIT_OK
+
+
+def _command(argv) -> str:
+    args = sys.argv[1:] if argv is None else argv
+    return f"{args[0]} " if args and not args[0].startswith("-") else ""
+
+
+def _interrupted() -> int:
+    where = f"; re-run the same command to resume from {_RUN_DIR}" if _RUN_DIR else ""
+    typer.echo(f"egomocap: interrupted{where}", err=True)
+    return EXIT_INTERRUPTED
+
+
+def _crash_log(text: str) -> Path:
+    import tempfile
+    import time
+
+    if _RUN_DIR is not None:
+        try:
+            with open(_RUN_DIR / "run.log", "a") as f:
+                f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} internal error\n{text}")
+            return _RUN_DIR / "run.log"
+        except OSError:
+            pass
+    fd, path = tempfile.mkstemp(prefix="egomocap-crash-", suffix=".log")
+    with open(fd, "w") as f:
+        f.write(text)
+    return Path(path)
 
 
 if __name__ == "__main__":

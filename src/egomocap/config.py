@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,8 +31,6 @@ class VideoConfig:
 
 @dataclass
 class DetectConfig:
-    detector: str = "mediapipe"
-    """``mediapipe``, or ``openpose:DIR`` to read OpenPose JSON instead."""
     mode: str = "video"
     """``video`` (tracking between frames) or ``image`` (each frame on its own)."""
     person: int | None = None
@@ -46,6 +45,9 @@ class DetectConfig:
     openpose_skeleton: str = "auto"
     """Skeleton of an OpenPose folder: ``auto`` (from the point count and geometry), ``body25``,
     ``body25b`` or ``coco18``."""
+    min_detected: float = 0.3
+    """Stop after the detect stage when the partner is found in fewer than this fraction of the
+    kept frames: a fit on a person who is not there invents a result (0 turns the check off)."""
 
 
 @dataclass
@@ -165,7 +167,68 @@ class FitConfig:
     iteration at 300 frames costs 370 ms per-frame against ~60 ms shared (the shape-dependent
     kinematics run once instead of once per frame): the speed target decides."""
     stages: list[FitStage] = field(default_factory=_default_stages)
-    seed: int = 0
+
+
+# -- value checks -----------------------------------------------------------------------------
+# Each key's allowed values, checked whenever a config is built (file, run.json or flags), so a
+# bad value is one line naming the key, never a hang or a traceback later.
+CHOICES = {
+    "detect.mode": ("video", "image"),
+    "detect.openpose_skeleton": ("auto", "body25", "body25b", "coco18"),
+    "sfm.matcher": ("sequential", "exhaustive", "vocabtree"),
+    "sfm.mapper": ("incremental", "global"),
+    "fit.body": ("anny", "smplx"),
+    "fit.method": ("em", "em+ec", "em+et", "full"),
+    "fit.contact": ("nearest", "all"),
+}
+POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
+            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.outlier_px",
+            "fit.outlier_ratio")
+FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
+NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height")
+
+
+def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | None = None) -> None:
+    """Raise :class:`InputError` naming the key if any value is out of its range.
+
+    ``flags`` maps a key (``video.fps``) to the command-line flag that set it (``--fps``), so the
+    message names what the user typed.
+    """
+    import math
+
+    flags = flags or {}
+
+    def get(key):
+        sec, name = key.split(".")
+        return getattr(getattr(cfg, sec), name)
+
+    def at(key):
+        return f"{flags[key]} {get(key)}" if key in flags else f"{where}: {key} = {get(key)!r}"
+
+    for key, allowed in CHOICES.items():
+        if get(key) not in allowed:
+            raise InputError(f"{at(key)}: expected one of {', '.join(allowed)}")
+    for key in POSITIVE:
+        v = get(key)
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise InputError(f"{at(key)}: must be positive" + (" (at least 1)" if key == "video.max_frames" else ""))
+    for key in FRACTION:
+        v = get(key)
+        if not (math.isfinite(v) and 0 <= v <= 1):
+            raise InputError(f"{at(key)}: expected a fraction between 0 and 1")
+    for key in NON_NEGATIVE:
+        v = get(key)
+        if not (math.isfinite(v) and v >= 0):
+            raise InputError(f"{at(key)}: must be zero or positive")
+    check_height(cfg.fit.partner_height, flags.get("fit.partner_height", f"{where}: fit.partner_height"))
+    check_height(cfg.fit.wearer_height, flags.get("fit.wearer_height", f"{where}: fit.wearer_height"))
+    for i, st in enumerate(cfg.fit.stages):
+        if st.iterations < 0 or not (math.isfinite(st.lr) and st.lr > 0):
+            raise InputError(f"{where}: fit.stages[{i}] ({st.name}): iterations must be >= 0 and lr positive")
+    if cfg.sfm.intrinsics is not None:
+        k = cfg.sfm.intrinsics
+        if len(k) != 4 or not all(math.isfinite(v) for v in k) or k[0] <= 0 or k[1] <= 0:
+            raise InputError(f"{where}: sfm.intrinsics = {list(k)}; expected positive fx, fy and cx, cy in pixels")
 
 
 @dataclass
@@ -180,7 +243,9 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], source: str = "config") -> "RunConfig":
-        return _build(cls, d, source)
+        cfg = _build(cls, d, source)
+        validate(cfg, source)
+        return cfg
 
     def save(self, path: str | Path) -> None:
         from .atomic import write_json, write_text
@@ -213,18 +278,57 @@ def _build(cls: type, d: dict[str, Any], where: str) -> Any:
     if unknown:
         raise InputError(f"{where}: unknown option(s) {sorted(unknown)} for {cls.__name__}; "
                          f"known: {sorted(fields)}")
+    hints = typing.get_type_hints(cls)
     kwargs = {}
     for name, value in d.items():
         default = getattr(cls(), name) if _has_defaults(cls) else None
-        if dataclasses.is_dataclass(default) and isinstance(value, dict):
+        if dataclasses.is_dataclass(default):
+            if not isinstance(value, dict):
+                raise InputError(f"{where}.{name}: expected a section (a mapping), got {value!r}")
             kwargs[name] = _build(type(default), value, f"{where}.{name}")
         elif name == "stages":
+            if not isinstance(value, list) or not all(isinstance(s, dict) for s in value):
+                raise InputError(f"{where}.stages: expected a list of stage mappings")
             kwargs[name] = [_build(FitStage, s, f"{where}.stages[{i}]") for i, s in enumerate(value)]
-        elif isinstance(value, list) and isinstance(default, tuple | type(None)) and name == "intrinsics":
-            kwargs[name] = tuple(float(v) for v in value)
+        elif name == "intrinsics" and isinstance(value, list | tuple):
+            try:
+                kwargs[name] = tuple(float(v) for v in value)
+            except (TypeError, ValueError):
+                raise InputError(f"{where}.intrinsics: expected four numbers fx, fy, cx, cy") from None
         else:
-            kwargs[name] = value
+            kwargs[name] = _typed(value, hints.get(name), f"{where}.{name}")
+    missing = [f.name for f in dataclasses.fields(cls) if f.name not in kwargs
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise InputError(f"{where}: missing required option(s) {missing}")
     return cls(**kwargs)
+
+
+def _typed(value: Any, hint: Any, where: str) -> Any:
+    """``value`` checked against the field's type (int, float, str, bool, optional of these)."""
+    args = typing.get_args(hint)
+    optional = type(None) in args
+    base = next((a for a in args if a is not type(None)), hint) if args else hint
+    if value is None:
+        if optional:
+            return None
+        raise InputError(f"{where}: a value is required (got null)")
+    if base is bool:
+        if isinstance(value, bool):
+            return value
+    elif base is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif base is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+    elif base is str:
+        if isinstance(value, str):
+            return value
+    else:
+        return value
+    raise InputError(f"{where}: expected {'an' if base is int else 'a'} {base.__name__}"
+                     f"{' or null' if optional else ''}, got {value!r}")
 
 
 def _has_defaults(cls: type) -> bool:

@@ -23,6 +23,7 @@ from .errors import EgomocapError
 from .io.video import iter_frames
 from .types import Frames
 from .workspace import STAGES, Workspace, file_fingerprint, fingerprint
+from .progress import bar
 
 log = logging.getLogger(__name__)
 
@@ -50,12 +51,10 @@ class Inputs:
 
 def extract_frames(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:
     """Decode, subsample and downscale the video into ``frames/``."""
-    from tqdm import tqdm
-
     ws.frames_dir.mkdir(parents=True, exist_ok=True)
     indices, times, paths = [], [], []
     scale, size = 1.0, None
-    for idx, t, img, scale in tqdm(iter_frames(inputs.video, cfg.video.fps, cfg.video.max_size,
+    for idx, t, img, scale in bar(iter_frames(inputs.video, cfg.video.fps, cfg.video.max_size,
                                                cfg.video.max_frames, inputs.source_fps),
                                    desc="frames", unit="frame", leave=False):
         name = f"{idx:06d}.jpg"

@@ -19,14 +19,17 @@ re-runs exactly that stage.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.metadata
 import json
 import os
 import platform
+import socket
+import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from .atomic import write_json
 from .errors import EgomocapError
@@ -125,6 +128,62 @@ class Workspace:
     def fit_summary(self) -> Path:
         return self.fit_dir / "summary.json"
 
+    @property
+    def lock_file(self) -> Path:
+        return self.root / ".lock"
+
+    @property
+    def log_file(self) -> Path:
+        return self.root / "run.log"
+
+    # -- one process at a time ----------------------------------------------------------------
+    @contextlib.contextmanager
+    def locked(self) -> Iterator["Workspace"]:
+        """Hold the run folder's lock (``.lock``: pid, host, start time, command) while writing.
+
+        A second process on the same folder is refused with a message; a lock whose process is
+        gone (same host, pid not alive) is stale and taken over. Re-entrant within one process.
+        """
+        if getattr(self, "_lock_depth", 0):
+            self._lock_depth += 1
+            try:
+                yield self
+            finally:
+                self._lock_depth -= 1
+            return
+        me = {"pid": os.getpid(), "host": socket.gethostname(),
+              "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv)}
+        for _ in range(3):
+            try:
+                fd = os.open(self.lock_file, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                holder = _read_lock(self.lock_file)
+                if holder is not None and not _stale(holder):
+                    raise EgomocapError(
+                        f"{self.root}: another egomocap process is using this run folder (pid "
+                        f"{holder.get('pid')} on {holder.get('host')}, since {holder.get('started')}); "
+                        f"wait for it to finish, or delete {self.lock_file} if it is dead") from None
+                with contextlib.suppress(FileNotFoundError):
+                    self.lock_file.unlink()  # stale: its process is gone
+                continue
+            except OSError as e:
+                raise EgomocapError(f"{self.lock_file}: cannot create the lock ({e.strerror})") from e
+            with os.fdopen(fd, "w") as f:
+                json.dump(me, f)
+            break
+        else:
+            raise EgomocapError(f"{self.lock_file}: could not take the run folder's lock")
+        self._lock_depth = 1
+        self._state = self._read_state()  # what the previous holder wrote
+        try:
+            yield self
+        finally:
+            self._lock_depth = 0
+            holder = _read_lock(self.lock_file)
+            if holder is not None and holder.get("pid") == me["pid"] and holder.get("host") == me["host"]:
+                with contextlib.suppress(FileNotFoundError):
+                    self.lock_file.unlink()
+
     # -- stage status -------------------------------------------------------------------------
     def _read_state(self) -> dict[str, Any]:
         if not self.run_json.exists():
@@ -173,6 +232,7 @@ class Workspace:
         self._write_state()
 
     def mark_failed(self, stage: str, fp: str, message: str) -> None:
+        """Record a failed stage (never left 'running'); its outputs are not trusted again."""
         self._state["stages"][stage] = {"status": "failed", "fingerprint": fp, "error": message}
         self._write_state()
 
@@ -181,9 +241,55 @@ class Workspace:
         self._state["stages"].pop(stage, None)
         self._write_state()
 
+    def bodies(self, fit_dir: str = "fit"):
+        """The fitted bodies of ``fit_dir`` (a BodySequence), refused when the fit did not finish.
+
+        The pipeline's ``fit/`` is only read when run.json does not say its last fit failed or is
+        still running; every array must be finite.
+        """
+        import numpy as np
+
+        from .types import BodySequence
+
+        path = self.root / fit_dir / "bodies.npz"
+        if not path.exists():
+            raise EgomocapError(f"{self.root}: no {fit_dir}/bodies.npz; run the fit first (egomocap fit {self.root})")
+        st = self.stage_status("fit") if fit_dir == "fit" else {}
+        if st.get("status") in ("failed", "running"):
+            why = f": {st['error']}" if st.get("error") else ""
+            raise EgomocapError(f"{self.run_json}: the last fit is {st['status']}{why}; "
+                                f"re-run 'egomocap fit {self.root}' before using {path.name}")
+        b = BodySequence.load(path)
+        if not (np.isfinite(b.joints_world).all() and np.isfinite(b.scale)):
+            raise EgomocapError(f"{path}: holds non-finite values (a diverged fit); re-run the fit")
+        return b
+
     def require(self, path: Path, stage: str) -> Path:
         """The output file of an earlier stage, or an error naming the stage to run first."""
         if not path.exists():
             raise EgomocapError(f"{self.root}: no {path.name} in the run folder; "
                                 f"run the '{stage}' stage first (egomocap {stage} ...)")
         return path
+
+
+def _read_lock(path: Path) -> dict[str, Any] | None:
+    try:
+        d = json.loads(path.read_text())
+        return d if isinstance(d, dict) else {}
+    except FileNotFoundError:
+        return None
+    except (OSError, json.JSONDecodeError):
+        return {}  # being written, or garbage: treated as held by an unknown process
+
+
+def _stale(holder: dict[str, Any]) -> bool:
+    """A lock whose process is known to be gone: same host and no such pid."""
+    if holder.get("host") != socket.gethostname() or not isinstance(holder.get("pid"), int):
+        return False
+    try:
+        os.kill(holder["pid"], 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False

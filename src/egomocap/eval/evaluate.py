@@ -80,7 +80,9 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
     from ..types import BodySequence, Keypoints2D
 
     run_dir, gt_path = Path(run_dir), Path(gt_path)
-    bodies = BodySequence.load(run_dir / fit_dir / "bodies.npz")
+    from ..workspace import Workspace
+
+    bodies = Workspace(run_dir).bodies(fit_dir)
     if not gt_path.is_file():
         raise InputError(f"{gt_path}: ground truth file not found")
     with np.load(gt_path) as z:

@@ -167,10 +167,9 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     import trimesh
 
     run = Path(run)
-    path = run / "fit" / "bodies.npz"
-    if not path.exists():
-        raise EgomocapError(f"{run}: no fit/bodies.npz; run the fit first (egomocap fit {run})")
-    bodies = BodySequence.load(path)
+    from ..workspace import Workspace
+
+    bodies = Workspace(run).bodies()
     frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
     fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
     scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -12,6 +13,7 @@ from ..atomic import atomic_path, write_json
 from ..config import FitConfig
 from ..errors import EgomocapError, InputError
 from ..types import BodySequence, CameraTrack, Keypoints2D, SceneMesh
+from ..progress import bar
 
 log = logging.getLogger(__name__)
 
@@ -37,13 +39,24 @@ def body_named(model: str, model_path: str | None = None):
     return make_body(FitConfig(body=model, body_model_path=model_path))
 
 
+def usable_keypoints(kps: Keypoints2D, path, min_frames: int = 1) -> Keypoints2D:
+    """``kps`` if it can be fitted: finite, and someone observed in at least ``min_frames`` frames."""
+    if not np.isfinite(kps.xyc).all():
+        bad = np.flatnonzero(~np.isfinite(kps.xyc).all(axis=(1, 2)))
+        raise InputError(f"{path}: keypoints hold NaN or infinite values (frames {bad[:5].tolist()}"
+                         f"{'...' if len(bad) > 5 else ''}); fix or re-detect them")
+    seen = int((kps.xyc[..., 2] > 0).any(1).sum())
+    if seen < min_frames:
+        raise InputError(f"{path}: no joint has a confidence above 0 in any of the {len(kps)} frames: "
+                         "nobody to fit")
+    return kps
+
+
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
     """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it)."""
-    from tqdm import tqdm
-
     from .optimise import FitDivergedError, Fitter
 
-    kps = Keypoints2D.load(ws.require(ws.keypoints_npz, "detect"))
+    kps = usable_keypoints(Keypoints2D.load(ws.require(ws.keypoints_npz, "detect")), ws.keypoints_npz)
     cams = CameraTrack.load(ws.require(ws.cameras_npz, "sfm"))
     scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
     if len(kps) != len(cams):
@@ -55,16 +68,18 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
     def progress(stage, it, logs):
         if stage not in bars:
             total = next(s.iterations for s in cfg.stages if s.name == stage)
-            bars[stage] = tqdm(total=total, desc=f"fit:{stage}", leave=False)
+            bars[stage] = bar(total=total, desc=f"fit:{stage}", leave=False)
         b = bars[stage]
         b.update(it + 1 - b.n)
         b.set_postfix({k: f"{v:.3g}" for k, v in logs.items() if k in ("total", "reprojection", "scale")})
 
     try:
         result = fitter.run(progress)
-    except FitDivergedError:
-        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True, out_dir=out_dir)
-        raise
+    except FitDivergedError as e:
+        # kept for inspection, never at the normal path: fit/diverged/ (or FIT_DIR/diverged/)
+        where = (Path(out_dir) if out_dir is not None else ws.fit_dir) / "diverged"
+        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True, out_dir=where)
+        raise FitDivergedError(f"{ws.keypoints_npz}: {e}; the diverged state is in {where}") from None
     finally:
         for b in bars.values():
             b.close()

@@ -103,6 +103,10 @@ def iter_frames(path: str | Path, target_fps: float | None = None, max_size: int
     """
     info = probe(path)
     fps = source_fps if source_fps is not None else info.fps
+    if target_fps is not None and not target_fps > 0:
+        raise InputError(f"fps {target_fps}: the target frame rate must be positive")
+    if max_frames is not None and max_frames < 1:
+        raise InputError(f"max_frames {max_frames}: keep at least one frame")
     kept = 0
     if info.path.is_dir():
         files = _image_files(info.path)
@@ -112,6 +116,9 @@ def iter_frames(path: str | Path, target_fps: float | None = None, max_size: int
             img = cv2.imread(str(files[i]))
             if img is None:
                 raise InputError(f"{files[i]}: cannot be decoded as an image")
+            if (img.shape[1], img.shape[0]) != info.size:
+                raise InputError(f"{files[i]}: {img.shape[1]}x{img.shape[0]} pixels, but {files[0].name} is "
+                                 f"{info.size[0]}x{info.size[1]}; the images of a sequence must share one size")
             img, s = resize_to_max(img, max_size)
             kept += 1
             yield int(i), (i / fps if math.isfinite(fps) else float(i)), img, s
@@ -140,3 +147,8 @@ def iter_frames(path: str | Path, target_fps: float | None = None, max_size: int
         cap.release()
     if kept == 0:
         raise InputError(f"{info.path}: no frame could be decoded (corrupt or unsupported video)")
+    stopped_early = max_frames is None or kept < max_frames
+    if stopped_early and info.num_frames > 0 and i < info.num_frames - max(2, 0.01 * info.num_frames):
+        raise InputError(f"{info.path}: decoding stopped at frame {i} of the {info.num_frames} the file "
+                         f"declares (truncated or damaged); re-encode it, or keep the first part with "
+                         f"--max-frames {kept}")

@@ -23,12 +23,13 @@ import numpy as np
 from ..atomic import write_json
 from ..body import joint_sets
 from ..config import DetectConfig
-from ..errors import InputError
+from ..errors import EgomocapError, InputError
 from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import MIN_IOU, Track, box_of, build_tracks, choose_partner, iou
 from .truncation import inside_image, partial_frames
+from ..progress import bar
 
 log = logging.getLogger(__name__)
 SHEET_FRAMES = 6
@@ -59,8 +60,6 @@ def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
 # -- MediaPipe ------------------------------------------------------------------------------
 
 def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tuple[Keypoints2D, dict]:
-    from tqdm import tqdm
-
     from .mediapipe_detector import JOINT_SET, MediaPipeDetector
 
     def load(i: int) -> np.ndarray:
@@ -74,7 +73,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         people: list[list[np.ndarray]] = []
         t0 = time.perf_counter()
         if cfg.max_people > 1:
-            for i in tqdm(range(T), desc="detect:people", unit="frame", leave=False):
+            for i in bar(range(T), desc="detect:people", unit="frame", leave=False):
                 scan = i % cfg.scan_every == 0 or i == T - 1
                 people.append(det.scan_people(load(i), cfg.max_people) if scan else [])
         t1 = time.perf_counter()
@@ -86,7 +85,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         xyc = np.zeros((T, 75, 3))
         face = np.zeros((T, 468, 3))
         rejected = 0
-        for i in tqdm(range(T), desc="detect:keypoints", unit="frame", leave=False):
+        for i in bar(range(T), desc="detect:keypoints", unit="frame", leave=False):
             if alone:
                 xyc[i], face[i] = det.holistic(load(i))
                 continue
@@ -227,6 +226,26 @@ def write_contact_sheet(kps: Keypoints2D, frames: Frames, frames_dir: Path, path
                   kps.joint_set, path)
 
 
+WARN_DETECTED = 0.6  # below this fraction of kept frames, a warning (the fit has many gaps)
+
+
+def check_detection_rate(found: np.ndarray, floor: float, source: str, frames: Frames, ws) -> None:
+    """Stop when the partner is in fewer than ``floor`` of the frames: fitting them invents a result.
+
+    The keypoints and the contact sheet are written before, so what was seen can be looked at.
+    """
+    n, T = int(found.sum()), len(found)
+    what = frames.source if source == "mediapipe" else source
+    if n == 0 or n < floor * T:
+        hint = ("is a person in view, large enough (try --max-size 1920 for a small one)? "
+                if source == "mediapipe" else "")
+        raise EgomocapError(f"{what}: the partner was found in {n} of {T} kept frames ({n / T:.0%}, below "
+                            f"detect.min_detected {floor:.0%}); nothing to fit. {hint}See {ws.keypoints_png}")
+    if n < WARN_DETECTED * T:
+        log.warning("%s: the partner was found in only %d of %d kept frames (%.0f%%); the fit fills the rest "
+                    "from their neighbours; see %s", what, n, T, 100 * n / T, ws.keypoints_png)
+
+
 def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, Any]:
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
     if source is None or source == "mediapipe":
@@ -238,6 +257,12 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
         kps = Keypoints2D.load(source)
         if len(kps) != len(frames):
             raise InputError(f"{source}: {len(kps)} frames, but the run has {len(frames)} kept frames")
+        if tuple(kps.image_size) != tuple(frames.image_size):
+            raise InputError(f"{source}: keypoints for {kps.image_size[0]}x{kps.image_size[1]} images, but the kept "
+                             f"frames are {frames.image_size[0]}x{frames.image_size[1]}")
+        from ..fitting.stage import usable_keypoints
+
+        usable_keypoints(kps, source)
         info = {}
     else:
         raise InputError(f"--keypoints {source}: expected openpose:DIR or a keypoints .npz file")
@@ -247,6 +272,7 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
     write_json(ws.root / "keypoints_tracks.json", info)
     write_contact_sheet(kps, frames, ws.frames_dir, ws.keypoints_png)
     write_openpose_folder(kps, frames, ws.root / "openpose")
+    check_detection_rate(found, cfg.min_detected, source or "mediapipe", frames, ws)
     return {"joint_set": kps.joint_set, "frames": len(kps), "detected": int(found.sum()),
             "detection_rate": float(found.mean()), "partial": int(kps.partial.sum()),
             "partner_track": info.get("partner"), "tracks": len(info.get("tracks", [])),

@@ -49,7 +49,14 @@ def match_frames(model_names: dict[str, int], frame_names: list[str], frame_indi
     return out
 
 
-def poses_from_model(rec, frame_names: list[str], frame_indices, image_size) -> ModelPoses:
+def poses_from_model(rec, frame_names: list[str], frame_indices, image_size,
+                     source_size: tuple[int, int] | None = None) -> ModelPoses:
+    """Per-frame poses from a COLMAP model whose images are these frames.
+
+    The model's camera must be at the kept frames' size or at the source video's
+    (``source_size``), whose K is then rescaled; any other size means the model is of other
+    images, and is refused.
+    """
     names = {im.name: im_id for im_id, im in rec.images.items()}
     ids = match_frames(names, frame_names, frame_indices)
     if all(i is None for i in ids):
@@ -76,7 +83,12 @@ def poses_from_model(rec, frame_names: list[str], frame_indices, image_size) -> 
     model = str(cam.model).split(".")[-1]
     dist = np.asarray(cam.params[3:] if model in ("SIMPLE_RADIAL", "RADIAL") else
                       cam.params[4:] if model in ("OPENCV", "FULL_OPENCV") else [], dtype=np.float64)
-    # the model's camera may be at another resolution than the kept frames: rescale K
+    # the model's camera may be at the source video's resolution: rescale K to the kept frames
+    sizes = [tuple(image_size)] + ([tuple(source_size)] if source_size is not None else [])
+    if not any(abs(cam.width - w) <= 1 and abs(cam.height - h) <= 1 for w, h in sizes):
+        raise EgomocapError(f"the COLMAP model's camera is {cam.width}x{cam.height} pixels, but the frames are "
+                            + " or ".join(f"{w}x{h}" for w, h in dict.fromkeys(sizes))
+                            + " (kept / source): the model is of other images")
     sx, sy = image_size[0] / cam.width, image_size[1] / cam.height
     if abs(sx - 1) > 1e-6 or abs(sy - 1) > 1e-6:
         K = np.diag([sx, sy, 1.0]) @ K

@@ -25,6 +25,7 @@ import numpy as np
 
 from ..config import SfmConfig
 from ..errors import EgomocapError, InputError
+from ..progress import bar
 
 log = logging.getLogger(__name__)
 CAMERA_MODEL = "SIMPLE_RADIAL"
@@ -51,6 +52,38 @@ def write_masks(mask_dir: Path, names: list[str], boxes: list[np.ndarray | None]
             x0, y0, x1, y1 = box
             m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
         cv2.imwrite(str(mask_dir / f"{name}.png"), m)
+
+
+def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
+                        mask_dir: Path | None = None, per_image_cameras: bool = False,
+                        log_path: Path | None = None) -> SfmOutput:
+    """:func:`run_colmap` in a child process (:mod:`egomocap.isolate`): a native crash of
+    pycolmap becomes an error of the sfm stage. The child writes the kept model to
+    ``work/best_model``, read back here."""
+    import pycolmap
+
+    from ..isolate import run_in_child
+
+    num_models, sizes, timings = run_in_child(
+        _colmap_child, image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path,
+        what=f"COLMAP on the {len(names)} frames in {image_dir}",
+        hint=f"see {log_path or work / 'colmap.log'}; try --matcher exhaustive, sfm.mapper: global, or --colmap-model")
+    return SfmOutput(pycolmap.Reconstruction(work / "best_model"), num_models, sizes, timings)
+
+
+def _colmap_child(image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path):
+    import contextlib
+
+    from .colmap_log import colmap_log_to
+
+    with colmap_log_to(log_path) if log_path is not None else contextlib.nullcontext():
+        out = run_colmap(image_dir, names, work, cfg, mask_dir, per_image_cameras)
+    best = Path(work) / "best_model"
+    if best.exists():
+        shutil.rmtree(best)
+    best.mkdir(parents=True)
+    out.reconstruction.write(best)
+    return out.num_models, out.model_sizes, out.timings
 
 
 def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
@@ -84,10 +117,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.use_gpu = False
     extraction.num_threads = -1
 
-    from tqdm import tqdm
-
-    bar = tqdm(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
-    bar.set_postfix_str(f"features on {len(names)} frames")
+    steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
+    steps.set_postfix_str(f"features on {len(names)} frames")
     t = time.perf_counter()
     log.info("sfm: features on %d frames", len(names))
     pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=(pycolmap.CameraMode.PER_IMAGE if per_image_cameras
@@ -96,8 +127,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                               device=pycolmap.Device.cpu)
     timings["features_s"] = time.perf_counter() - t
 
-    bar.update()
-    bar.set_postfix_str(f"{cfg.matcher} matching")
+    steps.update()
+    steps.set_postfix_str(f"{cfg.matcher} matching")
     t = time.perf_counter()
     log.info("sfm: %s matching", cfg.matcher)
     matching = pycolmap.FeatureMatchingOptions()
@@ -126,8 +157,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
     timings["matching_s"] = time.perf_counter() - t
 
-    bar.update()
-    bar.set_postfix_str(f"{cfg.mapper} mapping")
+    steps.update()
+    steps.set_postfix_str(f"{cfg.mapper} mapping")
     t = time.perf_counter()
     log.info("sfm: %s mapping", cfg.mapper)
     models_dir = work / "models"
@@ -147,8 +178,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     else:
         raise InputError(f"--mapper {cfg.mapper}: expected incremental or global")
     timings["mapping_s"] = time.perf_counter() - t
-    bar.update()
-    bar.close()
+    steps.update()
+    steps.close()
     if not recs:
         raise EgomocapError(f"{work}: COLMAP could not reconstruct any model from {len(names)} frames "
                             "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")

@@ -97,16 +97,14 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     timings: dict[str, float] = {}
     report: dict[str, Any] = {"frames": len(frames)}
     if rec is None:
-        from .colmap_sfm import run_colmap, write_masks
-        from .colmap_log import colmap_log_to
+        from .colmap_sfm import run_colmap_isolated, write_masks
 
         mask_dir = None
         if cfg.mask_person and ws.keypoints_npz.exists():
             kps = Keypoints2D.load(ws.keypoints_npz)
             mask_dir = sfm / "masks"
             write_masks(mask_dir, names, partner_boxes(kps, len(frames), frames.image_size), frames.image_size)
-        with colmap_log_to(sfm / "colmap.log"):
-            out = run_colmap(ws.frames_dir, names, sfm, cfg, mask_dir)
+        out = run_colmap_isolated(ws.frames_dir, names, sfm, cfg, mask_dir, log_path=sfm / "colmap.log")
         rec = out.reconstruction
         timings = out.timings
         report.update({"models": out.num_models, "model_sizes": out.model_sizes})
@@ -115,7 +113,11 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     (sfm / "model").mkdir(exist_ok=True)
     rec.write(sfm / "model")
 
-    poses = poses_from_model(rec, names, frames.frame_indices, frames.image_size)
+    src_size = (round(frames.image_size[0] / frames.scale), round(frames.image_size[1] / frames.scale))
+    try:
+        poses = poses_from_model(rec, names, frames.frame_indices, frames.image_size, src_size)
+    except EgomocapError as e:
+        raise InputError(f"{colmap_model or sfm / 'model'}: {e}") from None
     rate = float(poses.registered.mean())
     report.update({"registered": int(poses.registered.sum()), "registration_rate": rate,
                    "unregistered_frames": [int(frames.frame_indices[t]) for t in np.flatnonzero(~poses.registered)],

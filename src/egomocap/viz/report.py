@@ -93,6 +93,48 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
     return t
 
 
+def _inline(text: str) -> str:
+    """Escaped text with Markdown's `code` and **bold** spans."""
+    import re
+
+    t = html.escape(text)
+    t = re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", t)
+
+
+def markdown_to_html(md: str) -> str:
+    """The Markdown this package writes (headings, pipe tables, paragraphs) as HTML."""
+    out: list[str] = []
+    lines = md.splitlines()
+    i = 0
+    while i < len(lines):
+        line = lines[i].strip()
+        if not line:
+            i += 1
+        elif line.startswith("#"):
+            level = min(len(line) - len(line.lstrip("#")), 6)
+            out.append(f"<h{level}>{_inline(line[level:].strip())}</h{level}>")
+            i += 1
+        elif line.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].strip().startswith("|"):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(set(c) <= set("-: ") for c in cells):  # the |---| rule
+                    rows.append(cells)
+                i += 1
+            head, rest = rows[0], rows[1:]
+            out.append("<table><tr>" + "".join(f"<th>{_inline(c)}</th>" for c in head) + "</tr>"
+                       + "".join("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in rest)
+                       + "</table>")
+        else:
+            para = []
+            while i < len(lines) and lines[i].strip() and not lines[i].strip().startswith(("#", "|")):
+                para.append(lines[i].strip())
+                i += 1
+            out.append(f"<p>{_inline(' '.join(para))}</p>")
+    return "\n".join(out)
+
+
 def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
     run = Path(run)
     info = collect(run)
@@ -107,7 +149,7 @@ def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
     write_text(run / "report.md", "\n".join(md))
     body = [f"<h1>egomocap run report</h1><p><code>{html.escape(info['run'])}</code></p>"]
     if extra_markdown:
-        body.append(f"<pre>{html.escape(extra_markdown)}</pre>")
+        body.append(markdown_to_html(extra_markdown))
     for title, rows in tables:
         body.append(f"<h2>{html.escape(title)}</h2><table>" + "".join(
             f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows) + "</table>")

@@ -73,10 +73,9 @@ def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
 def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
     """All renders of a run; ``compare``: other fit folders (``fit_em`` ...) for a side-by-side."""
     run = Path(run)
-    bodies_path = run / "fit" / "bodies.npz"
-    if not bodies_path.exists():
-        raise EgomocapError(f"{run}: no fit/bodies.npz; run the fit first (egomocap fit {run})")
-    bodies = BodySequence.load(bodies_path)
+    from ..workspace import Workspace
+
+    bodies = Workspace(run).bodies()
     cams = CameraTrack.load(run / "cameras.npz")
     kps = Keypoints2D.load(run / "keypoints.npz") if (run / "keypoints.npz").exists() else None
     scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
@@ -163,7 +162,9 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
         if not p.exists():
             raise EgomocapError(f"{p}: not found; fit that method into {run / d} first "
                                 f"(egomocap fit {run} --method M --fit-dir {d})")
-        b = BodySequence.load(p)
+        from ..workspace import Workspace
+
+        b = Workspace(run).bodies(d)
         v, faces = body_vertices(b)
         m = b.world_from_cam.copy()
         m[:, :3, 3] /= b.scale
