@@ -241,6 +241,7 @@ def test_ctrl_c_exits_130_and_says_how_to_resume(tmp_path, video30, monkeypatch,
     assert not (tmp_path / "r" / ".lock").exists()
 
 
+@pytest.mark.slow
 def test_a_real_sigint_exits_130(tmp_path):
     import signal
     import time

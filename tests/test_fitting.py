@@ -100,6 +100,7 @@ def test_only_methods_with_the_temporal_term_fill_undetected_frames(body):
             assert (f.v["transl"][4:7] - start).norm(dim=-1).min() > 0.01
 
 
+@pytest.mark.slow
 def test_gross_detector_errors_are_dropped_during_the_data_stage(body):
     spec = SynthSpec(interaction="touring", distance=1.5, frames=16, seed=1, hallucinated=0.0, lost_run_chance=0.0)
     seq = make_sequence(spec, body)
@@ -190,6 +191,7 @@ def test_gradients_reach_every_parameter_including_scale(body):
         assert g is not None and torch.isfinite(g).all() and g.abs().sum() > 0, k
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scale", [0.3, 4.0])
 def test_full_method_recovers_scale(body, scale):
     """S within 2% when the partner's size is known and the keypoints carry pixel noise and
@@ -212,6 +214,7 @@ def test_full_method_recovers_scale(body, scale):
     assert abs(r.scale / scale - 1) < 0.04, r.scale
 
 
+@pytest.mark.slow
 def test_wearer_height_given_fixes_the_scale(body):
     """The wearer's height makes the camera's height above the ground a measurement of S: under
     the whole detector model, with the partner's size unknown, S within 1% (seed 11: -0.16%),
@@ -226,6 +229,7 @@ def test_wearer_height_given_fixes_the_scale(body):
     assert max(abs(x / r.scale - 1) for x in held) < 1e-6 and r.scale == pytest.approx(f.scale_init)
 
 
+@pytest.mark.slow
 def test_high_camera_scale_is_found_from_ground_contact(body):
     """A camera 2.1 m up: the eye-height guess of S is 33% off and would leave the feet ~0.5 m
     from the ground, where the contact term is flat. The two cues disagree by more than a camera

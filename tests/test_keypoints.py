@@ -243,6 +243,7 @@ def _detect(tmp_path, video, **cfg):
     return Keypoints2D.load(ws.keypoints_npz), json.loads((ws.root / "keypoints_tracks.json").read_text())
 
 
+@pytest.mark.slow
 def test_mediapipe_finds_the_walker_and_follows_image_shifts(tmp_path):
     frames = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 8)
     # two empty frames: kept, with confidence 0, never dropped or filled. (They come last: after
@@ -263,6 +264,7 @@ def test_mediapipe_finds_the_walker_and_follows_image_shifts(tmp_path):
     np.testing.assert_allclose(d, [40, 24], atol=2.0)
 
 
+@pytest.mark.slow
 def test_two_people_in_view_one_track_and_person_picks_the_other(tmp_path):
     """Two people side by side: full-frame MediaPipe finds neither; the scan finds both."""
     a = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 6)
@@ -295,3 +297,30 @@ def test_cli_detect_with_openpose_folder_picks_the_kept_frames(tmp_path, video30
     kps = Keypoints2D.load(out / "keypoints.npz")
     assert kps.frame_indices.tolist() == [0, 3, 6, 9, 12, 15, 18, 21, 24, 27]
     np.testing.assert_allclose(kps.xyc[:, 0, 0], 10.5 + kps.frame_indices)
+
+
+def test_the_partner_is_the_person_plain_mediapipe_followed_unless_it_wandered():
+    from egomocap.keypoints.stage import choose_partner_by_plain, detections_with_plain, plain_owners
+    from egomocap.keypoints.tracking import build_tracks
+
+    T = 9
+    big = np.array([[280.0, 100, 0.9], [360, 400, 0.9]])  # a large person in the centre
+    small = np.array([[20.0, 200, 0.9], [60, 300, 0.9]])  # a small one at the side
+    plain = np.zeros((T, 75, 3))
+    plain[:8, :2] = small  # plain MediaPipe sat on the small person in 8 frames
+    scan = [[np.r_[big, np.zeros((31, 3))], np.r_[small + [1, 0, 0], np.zeros((31, 3))]] if t % 3 == 0 else []
+            for t in range(T)]
+    boxes, member = detections_with_plain(plain, scan)
+    assert [len(b) for b in boxes[:4]] == [2, 1, 1, 2]  # the scan's box on plain's person is plain's
+    tracks = build_tracks(boxes)
+    owner = plain_owners(tracks, member)
+    assert len(tracks) == 2 and owner[8] is None and len({id(o) for o in owner[:8]}) == 1
+    followed = [sum(o is tr for o in owner) for tr in tracks]
+    partner, rule = choose_partner_by_plain(tracks, followed, (640, 480))
+    assert partner is owner[0] and "plain MediaPipe followed" in rule
+    centre = next(tr for tr in tracks if tr is not partner)
+    # plain found nobody: size and centrality choose the large central person
+    partner, rule = choose_partner_by_plain(tracks, [0, 0], (640, 480))
+    assert partner is centre and "largest" in rule
+    # --person wins over both
+    assert choose_partner_by_plain(tracks, followed, (640, 480), person=centre.id)[0] is centre

@@ -26,6 +26,7 @@ def test_gmm_recovers_two_clusters():
     assert float(t) == pytest.approx(float(g.nll(np.array([[-1.0, -1.0]]))[0]), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_prior_prefers_held_out_mocap_over_random_poses_within_limits(body, tmp_path):
     from egomocap.body.gmm_prior import GmmPrior, fit_gmm
     from egomocap.body.retarget import retarget

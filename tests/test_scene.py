@@ -113,6 +113,7 @@ def synthetic_sfm(tmp_path_factory):
     return ws, truth, info
 
 
+@pytest.mark.slow
 def test_sfm_recovers_known_cameras_and_the_ground(synthetic_sfm):
     ws, truth, info = synthetic_sfm
     cams = CameraTrack.load(ws.cameras_npz)
@@ -139,6 +140,7 @@ def test_sfm_recovers_known_cameras_and_the_ground(synthetic_sfm):
     assert (ws.sfm_dir / "colmap.log").stat().st_size > 0 and (ws.sfm_dir / "scene.png").exists()
 
 
+@pytest.mark.slow
 def test_existing_colmap_model_gives_the_same_cameras(synthetic_sfm, tmp_path):
     ws, truth, _ = synthetic_sfm
     cfg = RunConfig()
@@ -154,6 +156,7 @@ def test_existing_colmap_model_gives_the_same_cameras(synthetic_sfm, tmp_path):
         run_sfm(ws2, cfg.sfm, colmap_model=tmp_path)
 
 
+@pytest.mark.slow
 def test_too_few_registered_frames_stop_before_the_fit(synthetic_sfm, tmp_path):
     ws, _, _ = synthetic_sfm
     cfg = SfmConfig(min_registered=1.01)
@@ -163,6 +166,7 @@ def test_too_few_registered_frames_stop_before_the_fit(synthetic_sfm, tmp_path):
         run_sfm(ws, cfg, colmap_model=ws.sfm_dir / "model")
 
 
+@pytest.mark.slow
 def test_a_model_without_3d_points_stops_with_a_clear_error(synthetic_sfm, tmp_path):
     """A wearer who stands still can leave COLMAP with registered frames but no points."""
     import pycolmap
@@ -185,6 +189,7 @@ def test_a_model_without_3d_points_stops_with_a_clear_error(synthetic_sfm, tmp_p
     assert json.loads((ws2.sfm_dir / "report.json").read_text())["points3D"] == 0  # the report is kept
 
 
+@pytest.mark.slow
 def test_sacre_coeur_photos_all_register(tmp_path):
     folder = shared("sfm/sacre_coeur")
     from egomocap.scene.colmap_sfm import run_colmap

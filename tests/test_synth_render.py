@@ -1,10 +1,13 @@
 """Rendered RGB synthetic frames of the demo's sequence: the real detector and the real SfM on them."""
 
+import pytest
+
 import numpy as np
 
 from egomocap.body import joint_sets
 
 
+@pytest.mark.slow
 def test_demo_sequence_detection_and_registration(tmp_path):
     from egomocap.config import RunConfig
     from egomocap.demo import DEMO_SPEC

@@ -171,6 +171,11 @@ def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optiona
     for stage, r in report.items():
         wall = r.get("wall_s")
         typer.echo(f"{stage:8s} {r['status']:8s} {'' if wall is None else f'{wall:7.1f} s'}")
+    fit_info = (report.get("fit") or {}).get("info") or {}
+    if fit_info.get("world_ok") is False:
+        typer.echo("world    NOT PLAUSIBLE: " + "; ".join(fit_info["world_problems"]) + f" (see {ws.root / 'report.html'})")
+    elif fit_info.get("world_ok"):
+        typer.echo("world    plausible (partner upright, feet on the ground, camera at a person's height)")
     typer.echo(f"run folder: {ws.root}")
 
 

@@ -224,6 +224,8 @@ class BodySequence(NpzContainer):
     keypoints_world: [T, K, 3] detector keypoints (joint set ``joint_set``) in the metric world.
     scale: the solved scale S (scene units per body metre).
     frame_indices: [T] int.
+    filled: [T] bool, True where the partner was not detected and the body was placed between its
+    detected neighbours (or held), not fitted to keypoints of its own.
     """
 
     kind: ClassVar[str] = "bodies"
@@ -236,6 +238,7 @@ class BodySequence(NpzContainer):
     scale: float
     frame_indices: np.ndarray
     world_from_cam: np.ndarray | None = None
+    filled: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.model = str(self.model)

@@ -89,22 +89,41 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
 def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
     from pathlib import Path
 
+    from .optimise import MIN_FOUND
+    from .plausibility import check_world
+
     out = Path(out_dir) if out_dir is not None else ws.fit_dir
     out.mkdir(parents=True, exist_ok=True)
+    detected = (kps.xyc[..., 2] > 0).sum(1) >= MIN_FOUND
     seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
                        keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,
-                       frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam)
+                       frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam, filled=~detected)
     seq.save(out / "bodies.npz")
+    world = None
+    if not diverged:
+        scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
+        ground = None
+        if scene is not None and scene.ground is not None:
+            ground = np.r_[scene.ground[:3], scene.ground[3] / r.scale]  # the plane in the metric world
+        world = check_world(r.keypoints_world, kps.joint_set, detected, ground, r.world_from_cam[:, :3, 3] / r.scale)
+        if not world["ok"]:
+            log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "
+                        "likely wrong (see %s and the report's world check)", out / "bodies.npz",
+                        "; ".join(world["problems"]), ws.sfm_dir / "scene.png")
     summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
                # the two cues S came from (fitting.scale_prior): S from the partner's size ("contact"),
                # from the camera's height at eye level ("eye"), and the chance the camera is at eye level
                "scale_cues": fitter.scale_cues,
+               # fitting.plausibility: upright partner, feet on the ground, camera at a person's height
+               "plausibility": world, "filled_frames": int((~detected).sum()),
                "stages": {name: {"iterations": len(h) and h[-1]["iteration"] + 1, "final": h[-1] if h else {}}
                           for name, h in r.history.items()},
                "history": r.history}
     write_json(out / "summary.json", summary)
     plot_losses(r.history, out / "loss.png")
-    return {"scale": r.scale, "method": cfg.method, "frames": len(kps)}
+    return {"scale": r.scale, "method": cfg.method, "frames": len(kps), "filled_frames": int((~detected).sum()),
+            "world_ok": None if world is None else world["ok"],
+            "world_problems": None if world is None else world["problems"]}
 
 
 def plot_losses(history: dict[str, list[dict]], path, size=(640, 360)) -> None:

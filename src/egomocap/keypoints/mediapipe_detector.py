@@ -97,14 +97,16 @@ class MediaPipeDetector:
         self._holistic = mp.solutions.holistic.Holistic(static_image_mode=(mode == "image"),
                                                         model_complexity=1)
         self._static = None  # a per-image Holistic for retries, made when first needed
+        self._crop = None  # a video-mode Holistic for crops around the partner (its own tracking)
         # only the model_complexity=1 landmark model ships inside the wheel (0 and 2 are downloaded)
         self._scan = mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1)
 
     def close(self) -> None:
         self._holistic.close()
         self._scan.close()
-        if self._static is not None:
-            self._static.close()
+        for g in (self._static, self._crop):
+            if g is not None:
+                g.close()
 
     def __enter__(self) -> "MediaPipeDetector":
         return self
@@ -181,19 +183,23 @@ class MediaPipeDetector:
         if sx1 > sx0 and sy1 > sy0:
             canvas[sy0 - cy0:sy1 - cy0, sx0 - cx0:sx1 - cx0] = img[sy0:sy1, sx0:sx1]
         canvas = cv2.resize(canvas, (CROP_SIZE, CROP_SIZE), interpolation=cv2.INTER_AREA)
-        kps, face = self._run_holistic(canvas)
+        kps, face = self._run_holistic(canvas, crop=True)
         for a in (kps, face):  # crop pixels (corner origin) to image pixels: exact affine map
             seen = a[:, 2] > 0
             a[seen, :2] = a[seen, :2] * (side / CROP_SIZE) + np.array([cx0, cy0])
         return kps, face
 
-    def _run_holistic(self, img: np.ndarray, static: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def _run_holistic(self, img: np.ndarray, static: bool = False, crop: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        import mediapipe as mp
+
         h, w = img.shape[:2]
         if static and self._static is None:
-            import mediapipe as mp
-
             self._static = mp.solutions.holistic.Holistic(static_image_mode=True, model_complexity=1)
-        r = (self._static if static else self._holistic).process(img)
+        if crop and self._crop is None:
+            self._crop = mp.solutions.holistic.Holistic(static_image_mode=(self._mode == "image"), model_complexity=1)
+        graph = self._static if static else self._crop if crop else self._holistic
+        r = graph.process(img)
         kps = np.zeros((N_BODY + 2 * N_HAND, 3))
         face = np.zeros((N_FACE, 3))
         if r.pose_landmarks is None:

@@ -60,6 +60,22 @@ def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
 # -- MediaPipe ------------------------------------------------------------------------------
 
 def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tuple[Keypoints2D, dict]:
+    """The partner's keypoints in every kept frame, never fewer than plain MediaPipe finds.
+
+    1. *Plain*: Holistic on the full frame, video mode, every frame: exactly what a user of
+       MediaPipe alone gets (with a per-image retry where tracking found nobody).
+    2. *People scan* every ``scan_every`` frames (``max_people`` > 1): everyone in view. Its
+       boxes and plain's (one per frame; a scan box on plain's person is the same detection)
+       are linked into tracks (:mod:`.tracking`), so plain's frame-to-frame tracking carries
+       a person's identity between scans.
+    3. The partner is the track plain MediaPipe followed most (it locks onto the dominant
+       person), or by size and centrality when it followed nobody for long, or ``--person``.
+    4. Per frame: plain's detection where it is on the partner; else Holistic on a crop
+       around the partner's box with the others painted out; else plain's detection where it
+       matches no other person. So a frame where plain found the partner always has them.
+
+    Measured on the shared real clips: ``python benchmarks/detect_real.py`` (docs/decisions.md).
+    """
     from .mediapipe_detector import JOINT_SET, MediaPipeDetector
 
     def load(i: int) -> np.ndarray:
@@ -69,42 +85,100 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
     T = len(frames)
+    plain = np.zeros((T, 75, 3))
+    plain_face = np.zeros((T, 468, 3))
+    people: list[list[np.ndarray]] = []
     with MediaPipeDetector(cfg.mode) as det:
-        people: list[list[np.ndarray]] = []
         t0 = time.perf_counter()
-        if cfg.max_people > 1:
-            for i in bar(range(T), desc="detect:people", unit="frame", leave=False):
+        for i in bar(range(T), desc="detect:plain", unit="frame", leave=False):
+            rgb = load(i)
+            plain[i], plain_face[i] = det.holistic(rgb)
+            if cfg.max_people > 1:
                 scan = i % cfg.scan_every == 0 or i == T - 1
-                people.append(det.scan_people(load(i), cfg.max_people) if scan else [])
+                people.append(det.scan_people(rgb, cfg.max_people) if scan else [])
         t1 = time.perf_counter()
-        boxes = [[b for b in (box_of(p) for p in ps) if b is not None] for ps in people]
-        tracks = build_tracks(boxes) if people else []
-        partner = choose_partner(tracks, frames.image_size, cfg.person)
-        # one person in view: no painting, no checks, Holistic follows them on its own
-        alone = len(tracks) <= 1
-        xyc = np.zeros((T, 75, 3))
-        face = np.zeros((T, 468, 3))
+        boxes, plain_member = detections_with_plain(plain, people)
+        tracks = build_tracks(boxes)
+        owner = plain_owners(tracks, plain_member)
+        followed = [sum(o is tr for o in owner) for tr in tracks]
+        partner, rule = choose_partner_by_plain(tracks, followed, frames.image_size, cfg.person)
+        xyc, face = plain.copy(), plain_face.copy()
+        source = np.where((plain[:, :, 2] > 0).any(1), "plain", "none").astype(object)
         rejected = 0
-        for i in bar(range(T), desc="detect:keypoints", unit="frame", leave=False):
-            if alone:
-                xyc[i], face[i] = det.holistic(load(i))
-                continue
-            box = partner.box_at(i)
-            if box is None:  # the partner is not in view: nobody else is taken instead
-                continue
-            paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
-            kp, fc = det.holistic_crop(load(i), box, paint=paint)
-            if belongs_to_partner(kp, i, partner, tracks):
-                xyc[i], face[i] = kp, fc
-            else:
-                rejected += 1
+        if len(tracks) > 1 and partner is not None:
+            for i in bar(range(T), desc="detect:partner", unit="frame", leave=False):
+                if owner[i] is partner:
+                    continue
+                box = partner.box_at(i)
+                if box is not None:
+                    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
+                    kp, fc = det.holistic_crop(load(i), box, paint=paint)
+                    if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, partner, tracks):
+                        xyc[i], face[i], source[i] = kp, fc, "crop"
+                        continue
+                if (plain[i, :, 2] > 0).any() and owner[i] is None:
+                    continue  # plain's detection is nobody's track (too brief to be one): kept
+                if (plain[i, :, 2] > 0).any():
+                    rejected += 1  # plain was on someone else, and the crop found nobody
+                xyc[i], face[i], source[i] = 0.0, 0.0, "none"
     info = tracks_info(tracks, partner, frames.image_size)
+    info["rule"] = rule
+    info["plain_frames_per_track"] = {str(tr.id): int(n) for tr, n in zip(tracks, followed)}
     info["rejected_other_person"] = rejected
-    info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)
+    info["source_per_frame"] = [str(s) for s in source]
+    info["plain_detected"] = int((plain[:, :, 2] > 0).any(1).sum())
+    info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)  # plain + scan
     info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
                       image_size=frames.image_size, face=face)
     return kps, info
+
+
+DUPLICATE_IOU = 0.5  # a scan box overlapping plain's box this much is the same person
+
+
+def detections_with_plain(plain: np.ndarray, people: list[list[np.ndarray]]
+                          ) -> tuple[list[list[np.ndarray]], list[int | None]]:
+    """Per frame, plain's body box first (when it found someone), then the scan's other boxes;
+    and the index of plain's box in each frame's list (0, or None)."""
+    boxes, member = [], []
+    for t in range(len(plain)):
+        pb = box_of(plain[t, :33])
+        fb = [] if pb is None else [pb]
+        member.append(None if pb is None else 0)
+        for p in (people[t] if t < len(people) else []):
+            b = box_of(p)
+            if b is not None and not (pb is not None and iou(b, pb) >= DUPLICATE_IOU):
+                fb.append(b)
+        boxes.append(fb)
+    return boxes, member
+
+
+def plain_owners(tracks: list[Track], plain_member: list[int | None]) -> list[Track | None]:
+    """The track that holds plain's detection at each frame (None: nobody found, or a ghost)."""
+    owner: list[Track | None] = [None] * len(plain_member)
+    for tr in tracks:
+        for t, j in zip(tr.frames, tr.members):
+            if plain_member[t] is not None and j == plain_member[t]:
+                owner[t] = tr
+    return owner
+
+
+# plain MediaPipe "follows" a track when it was on it in at least this fraction of its frames
+# with a detection; below, it wandered, and size and centrality choose.
+FOLLOWED_FRACTION = 0.3
+
+
+def choose_partner_by_plain(tracks: list[Track], followed: list[int], image_size,
+                            person: int | None = None) -> tuple[Track | None, str]:
+    """The partner and the rule that chose it (see :func:`detect_mediapipe`)."""
+    if person is not None or not tracks:
+        return choose_partner(tracks, image_size, person), ("--person" if person is not None else "nobody seen")
+    total = sum(followed)
+    if total and max(followed) >= FOLLOWED_FRACTION * total:
+        best = max(range(len(tracks)), key=lambda k: (followed[k], tracks[k].score(image_size)))
+        return tracks[best], "the person plain MediaPipe followed most"
+    return choose_partner(tracks, image_size), "largest and most central over time (sum of box area x centrality)"
 
 
 def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:

@@ -48,7 +48,7 @@ def collect(run: Path) -> dict[str, Any]:
     fit = _load(run / "fit" / "summary.json")
     if fit:
         out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
-                      "wall_s": fit.get("wall_s"),
+                      "wall_s": fit.get("wall_s"), "plausibility": fit.get("plausibility"),
                       "final": {s: v.get("final", {}) for s, v in fit.get("stages", {}).items()}}
     metrics = _load(run / "eval.json")
     if metrics:
@@ -88,6 +88,12 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
                      ("chance the camera is at eye height", _fmt(cues.get("p_at_eye")))]
         rows += [(f"stage {k}", _fmt(v)) for k, v in f["final"].items()]
         t.append(("Fit", rows))
+        w = f.get("plausibility")
+        if w:
+            t.append(("World check", [("verdict", "plausible" if w["ok"] else "NOT PLAUSIBLE: " + "; ".join(w["problems"])),
+                                      ("partner's trunk from upright, deg", _fmt(w.get("tilt_deg"))),
+                                      ("feet above the ground, m", _fmt(w.get("foot_offset_m"))),
+                                      ("camera above the ground, m", _fmt(w.get("camera_height_m")))]))
     if "metrics" in info:
         t.append(("Metrics against the truth", [(k, _fmt(v)) for k, v in info["metrics"].items()]))
     return t

@@ -1,0 +1,83 @@
+"""Is the fitted world physically possible? Checked on every fit, reported, never silent.
+
+A pan with almost no translation once gave SfM a wrong structure, a tilted ground and a wrong
+gravity: "30/30 registered", a fit that converged, an overlay that looked right, and in the world
+the partner upside down in the air above the camera. The fit's own numbers cannot see that; the
+world can. In the metric, gravity-aligned world (+Z up) of a finished fit:
+
+* **upright**: the partner's trunk (mid-hip to mid-shoulder) within ``MAX_TILT_DEG`` of +Z, median
+  over the frames where they were detected (people stand, walk, talk: the paper's interactions);
+* **on the ground**: the lower ankle's height above the ground plane, minus an ankle's height
+  over the sole, within ``MAX_FOOT_OFFSET_M`` (median over frames), neither under the ground nor
+  floating;
+* **camera height**: the camera above the ground at a height a person can hold, within
+  ``CAMERA_HEIGHT_M`` (median over frames).
+
+The result goes to ``fit/summary.json`` (``plausibility``), the report and a warning line.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..body import joint_sets
+
+MAX_TILT_DEG = 20.0
+MAX_FOOT_OFFSET_M = 0.10
+ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL-X: 7-9 cm)
+CAMERA_HEIGHT_M = (0.3, 2.5)
+
+
+def _index(joint_set: str, part: str) -> list[int]:
+    names = [n.lower() for n in joint_sets.names(joint_set)]
+    want = {f"left_{part}", f"right_{part}", f"l{part}", f"r{part}"}
+    return [i for i, n in enumerate(names) if n in want]
+
+
+def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarray,
+                ground: np.ndarray | None, camera_centres: np.ndarray) -> dict[str, Any]:
+    """The three checks on a metric world; ``ground`` is the plane (n, d) in that world.
+
+    ``keypoints_world`` [T, K, 3] and ``camera_centres`` [T, 3] are metric; ``detected`` [T]
+    marks the frames whose body rests on keypoints (filled frames are not evidence).
+    """
+    out: dict[str, Any] = {"problems": []}
+    frames = np.flatnonzero(detected)
+    if len(frames) == 0:
+        out["problems"].append("no detected frame to check")
+        out["ok"] = False
+        return out
+    kw = keypoints_world[frames]
+    body = joint_sets.body_set(joint_set)
+    hips, shoulders, ankles = _index(body, "hip"), _index(body, "shoulder"), _index(body, "ankle")
+    up = np.array([0.0, 0.0, 1.0]) if ground is None else np.asarray(ground[:3], float)
+    up = up / np.linalg.norm(up)
+    if hips and shoulders:
+        trunk = kw[:, shoulders].mean(1) - kw[:, hips].mean(1)
+        cos = trunk @ up / np.maximum(np.linalg.norm(trunk, axis=1), 1e-9)
+        tilt = float(np.degrees(np.arccos(np.clip(np.median(cos), -1, 1))))
+        out["tilt_deg"] = round(tilt, 1)
+        if tilt > MAX_TILT_DEG:
+            out["problems"].append(f"the partner's trunk is {tilt:.0f} deg from upright (over {MAX_TILT_DEG:.0f}"
+                                   f"{'; upside down' if tilt > 120 else ''})")
+    d = 0.0 if ground is None else float(ground[3])
+    if ankles and ground is not None:
+        foot = (kw[:, ankles] @ up + d).min(1) - ANKLE_ABOVE_SOLE_M
+        off = float(np.median(foot))
+        out["foot_offset_m"] = round(off, 3)
+        if abs(off) > MAX_FOOT_OFFSET_M:
+            out["problems"].append(f"the partner's feet are {abs(off):.2f} m {'under' if off < 0 else 'above'} "
+                                   f"the ground (over {MAX_FOOT_OFFSET_M:.2f} m)")
+    if ground is not None:
+        h = float(np.median(camera_centres @ up + d))
+        out["camera_height_m"] = round(h, 3)
+        lo, hi = CAMERA_HEIGHT_M
+        if not lo <= h <= hi:
+            out["problems"].append(f"the camera is {h:.2f} m {'above' if h >= 0 else 'under'} the ground "
+                                   f"(a person holds it {lo}-{hi} m up)")
+    else:
+        out["problems"].append("no ground plane: feet and camera height not checked")
+    out["ok"] = not out["problems"]
+    return out

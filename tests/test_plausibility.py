@@ -1,0 +1,60 @@
+"""The fit's world check: an upright partner on the ground and a camera at a person's height pass;
+the upside-down world of a wrong SfM, a floating body and a buried camera do not."""
+
+import numpy as np
+
+from egomocap.body import joint_sets
+from egomocap.fitting.plausibility import check_world
+
+NAMES = joint_sets.names("mediapipe33")
+
+
+def _standing(T=10, x0=2.0):
+    """mediapipe33 keypoints of a person standing at (x0, 0) on z = 0: ankles 8 cm, hips 0.9, shoulders 1.4."""
+    kw = np.zeros((T, len(NAMES), 3))
+    for side, y in (("left", 0.15), ("right", -0.15)):
+        for part, z in (("ankle", 0.08), ("knee", 0.5), ("hip", 0.9), ("shoulder", 1.4), ("heel", 0.03)):
+            kw[:, NAMES.index(f"{side}_{part}")] = [x0, y, z]
+    kw[:, NAMES.index("nose")] = [x0, 0, 1.6]
+    return kw
+
+
+def test_an_upright_partner_on_the_ground_passes():
+    T = 10
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    w = check_world(_standing(T), "mediapipe33+hands", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)
+    assert w["ok"] and w["problems"] == [] and w["tilt_deg"] < 1 and abs(w["foot_offset_m"]) < 0.01
+    assert w["camera_height_m"] == 1.6
+
+
+def test_the_upside_down_world_of_a_pan_is_caught():
+    T = 10
+    kw = _standing(T)
+    kw[..., 2] = 3.0 - kw[..., 2]  # the partner hangs head down, 3 m up, above the camera
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    w = check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)
+    assert not w["ok"] and w["tilt_deg"] > 170
+    assert any("upside down" in p for p in w["problems"]) and any("above the ground" in p for p in w["problems"])
+
+
+def test_floating_feet_and_a_camera_under_the_ground_are_named():
+    T = 10
+    kw = _standing(T)
+    kw[..., 2] += 0.3
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, -0.5)]
+    w = check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)
+    assert not w["ok"] and w["foot_offset_m"] == 0.3
+    assert any("0.30 m above the ground" in p for p in w["problems"])
+    assert any("camera is -0.50 m under the ground" in p for p in w["problems"])
+
+
+def test_only_detected_frames_count_and_a_ground_that_is_not_z_is_used():
+    T = 10
+    kw = _standing(T)
+    kw[5:] = kw[5:] * [1, 1, -1]  # filled frames placed badly: not evidence
+    detected = np.r_[np.ones(5, bool), np.zeros(5, bool)]
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    assert check_world(kw, "mediapipe33", detected, np.array([0, 0, 1.0, 0]), cams)["ok"]
+    # the same world with the ground plane tilted 90 deg: the trunk lies along the ground
+    w = check_world(kw, "mediapipe33", detected, np.array([1.0, 0, 0, 0]), cams)
+    assert not w["ok"] and 80 < w["tilt_deg"] < 100
