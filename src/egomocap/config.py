@@ -63,7 +63,17 @@ class SfmConfig:
     min_registered: float = 0.5
     """Stop before fitting when fewer than this fraction of frames register."""
     mask_person: bool = True
-    """Mask the partner out of feature extraction (a moving body breaks static geometry)."""
+    """Mask every tracked person out of feature extraction (moving bodies break static geometry)."""
+    max_features: int = 8192
+    """SIFT features per frame (COLMAP's default 8192)."""
+    rotation_fallback: bool = True
+    """Where SfM cannot give the world (too few frames registered, no points, too little
+    parallax), pose the frames as a camera that turns without travelling (``scene.rotation``),
+    with gravity and the ground from the partner; False stops with an error instead."""
+    retry: bool = True
+    """When the first attempt leaves frames unregistered, try again: wider matching with a relaxed
+    initialisation, then plain COLMAP's own settings (no masks), and keep the attempt that
+    registered most (``scene.stage.attempts``; each is recorded in ``sfm/report.json``)."""
 
 
 @dataclass
@@ -182,6 +192,7 @@ CHOICES = {
     "fit.contact": ("nearest", "all"),
 }
 POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
+            "sfm.max_features",
             "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.outlier_px",
             "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")

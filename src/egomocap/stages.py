@@ -115,7 +115,7 @@ def stage_fingerprints(cfg: RunConfig, inputs: Inputs) -> dict[str, str]:
         kp_src = "openpose:" + ext(kp_src.split(":", 1)[1])
     fps["detect"] = fingerprint("detect", dataclasses.asdict(cfg.detect), fps["frames"], kp_src)
     fps["sfm"] = fingerprint("sfm", dataclasses.asdict(cfg.sfm), fps["frames"],
-                             fps["detect"] if cfg.sfm.mask_person else None,
+                             fps["detect"],  # people masks, and the partner's ground where SfM has none
                              ext(inputs.colmap_model), ext(inputs.scene_mesh))
     fps["fit"] = fingerprint("fit", dataclasses.asdict(cfg.fit), fps["detect"], fps["sfm"])
     return fps
@@ -156,6 +156,9 @@ def run_stages(ws: Workspace, cfg: RunConfig, inputs: Inputs, force: tuple[str, 
                 raise
             wall = time.perf_counter() - t0
             ws.mark_done(stage, fp, wall, info)
+            for later in STAGES[STAGES.index(stage) + 1:]:  # they read this stage's old files
+                if ws.stage_status(later):
+                    ws.invalidate(later)
             report[stage] = {"status": "done", "wall_s": wall, "info": info}
         if stage == until:
             break

@@ -159,6 +159,8 @@ class CameraTrack(NpzContainer):
     dist: [k] distortion coefficients (COLMAP's model order), empty for none.
     registered: [T] bool, False where the pose was interpolated from neighbours.
     frame_indices: [T] int.
+    pose_source: [T] str, where each pose came from: ``sfm`` (registered by COLMAP),
+    ``interpolated`` (between registered neighbours), ``given`` (a user's model or trajectory).
     image_size: (2,) int (width, height).
     """
 
@@ -169,6 +171,7 @@ class CameraTrack(NpzContainer):
     frame_indices: np.ndarray
     image_size: np.ndarray
     dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    pose_source: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.world_from_cam = np.asarray(self.world_from_cam, dtype=np.float64)

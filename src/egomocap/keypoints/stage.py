@@ -127,6 +127,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     info["rejected_other_person"] = rejected
     info["source_per_frame"] = [str(s) for s in source]
     info["plain_detected"] = int((plain[:, :, 2] > 0).any(1).sum())
+    # every tracked person's box per frame (observed or interpolated): the sfm stage masks them all
+    info["people_boxes"] = [[[round(float(v), 1) for v in b] for b in (tr.box_at(i) for tr in tracks) if b is not None]
+                            for i in range(T)]
     info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)  # plain + scan
     info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,

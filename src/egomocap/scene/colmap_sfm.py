@@ -29,7 +29,21 @@ from ..progress import bar
 
 log = logging.getLogger(__name__)
 CAMERA_MODEL = "SIMPLE_RADIAL"
-SEQUENTIAL_OVERLAP = 10  # neighbours each frame is matched with
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One way of running COLMAP on the frames (``scene.stage.attempts`` orders them)."""
+
+    name: str
+    matcher: str = "sequential"
+    masks: bool = True
+    relaxed: bool = False  # smaller initial triangulation angle and fewer inliers (low parallax)
+    overlap: int = 10  # sequential matching: neighbours per frame
+
+
+RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
+           "abs_pose_min_inlier_ratio": 0.15}
 
 
 @dataclass
@@ -40,15 +54,16 @@ class SfmOutput:
     timings: dict[str, float]
 
 
-def write_masks(mask_dir: Path, names: list[str], boxes: list[np.ndarray | None], size) -> None:
-    """One mask PNG per image: white everywhere except the partner's (grown) box."""
+def write_masks(mask_dir: Path, names: list[str], boxes: list, size) -> None:
+    """One mask PNG per image: white everywhere except the given boxes (a box, None, or a list
+    of boxes per image: every person in view)."""
     import cv2
 
     w, h = size
     mask_dir.mkdir(parents=True, exist_ok=True)
-    for name, box in zip(names, boxes):
+    for name, fb in zip(names, boxes):
         m = np.full((h, w), 255, np.uint8)
-        if box is not None:
+        for box in ([] if fb is None else [fb] if isinstance(fb, np.ndarray) else fb):
             x0, y0, x1, y1 = box
             m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
         cv2.imwrite(str(mask_dir / f"{name}.png"), m)
@@ -56,7 +71,7 @@ def write_masks(mask_dir: Path, names: list[str], boxes: list[np.ndarray | None]
 
 def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                         mask_dir: Path | None = None, per_image_cameras: bool = False,
-                        log_path: Path | None = None) -> SfmOutput:
+                        log_path: Path | None = None, attempt: Attempt | None = None) -> SfmOutput:
     """:func:`run_colmap` in a child process (:mod:`egomocap.isolate`): a native crash of
     pycolmap becomes an error of the sfm stage. The child writes the kept model to
     ``work/best_model``, read back here."""
@@ -65,19 +80,19 @@ def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmC
     from ..isolate import run_in_child
 
     num_models, sizes, timings = run_in_child(
-        _colmap_child, image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path,
+        _colmap_child, image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path, attempt,
         what=f"COLMAP on the {len(names)} frames in {image_dir}",
         hint=f"see {log_path or work / 'colmap.log'}; try --matcher exhaustive, sfm.mapper: global, or --colmap-model")
     return SfmOutput(pycolmap.Reconstruction(work / "best_model"), num_models, sizes, timings)
 
 
-def _colmap_child(image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path):
+def _colmap_child(image_dir, names, work, cfg, mask_dir, per_image_cameras, log_path, attempt):
     import contextlib
 
     from .colmap_log import colmap_log_to
 
     with colmap_log_to(log_path) if log_path is not None else contextlib.nullcontext():
-        out = run_colmap(image_dir, names, work, cfg, mask_dir, per_image_cameras)
+        out = run_colmap(image_dir, names, work, cfg, mask_dir, per_image_cameras, attempt)
     best = Path(work) / "best_model"
     if best.exists():
         shutil.rmtree(best)
@@ -87,7 +102,8 @@ def _colmap_child(image_dir, names, work, cfg, mask_dir, per_image_cameras, log_
 
 
 def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
-               mask_dir: Path | None = None, per_image_cameras: bool = False) -> SfmOutput:
+               mask_dir: Path | None = None, per_image_cameras: bool = False,
+               attempt: Attempt | None = None) -> SfmOutput:
     """Features, matching and mapping into ``work``; the largest model and what it took.
 
     ``per_image_cameras``: one camera per image (photos of different sizes) instead of the one
@@ -95,6 +111,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     """
     import pycolmap
 
+    attempt = attempt or Attempt("as configured", matcher=cfg.matcher)
     work.mkdir(parents=True, exist_ok=True)
     db = work / "database.db"
     if db.exists():
@@ -116,6 +133,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.use_gpu = False
     extraction.num_threads = -1
+    extraction.sift.max_num_features = cfg.max_features
 
     steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
     steps.set_postfix_str(f"features on {len(names)} frames")
@@ -128,27 +146,28 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     timings["features_s"] = time.perf_counter() - t
 
     steps.update()
-    steps.set_postfix_str(f"{cfg.matcher} matching")
+    matcher = attempt.matcher
+    steps.set_postfix_str(f"{matcher} matching")
     t = time.perf_counter()
-    log.info("sfm: %s matching", cfg.matcher)
+    log.info("sfm: %s matching", matcher)
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
     verification = pycolmap.TwoViewGeometryOptions()
-    if cfg.matcher == "sequential":
+    if matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
-        pairing.overlap = SEQUENTIAL_OVERLAP
+        pairing.overlap = attempt.overlap
         pairing.quadratic_overlap = True
         pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
                                   verification_options=verification, device=pycolmap.Device.cpu)
-    elif cfg.matcher == "exhaustive":
+    elif matcher == "exhaustive":
         pycolmap.match_exhaustive(db, matching_options=matching, verification_options=verification,
                                   device=pycolmap.Device.cpu)
-    elif cfg.matcher == "vocabtree":
+    elif matcher == "vocabtree":
         if not cfg.vocab_tree:
             raise InputError("--matcher vocabtree needs a vocabulary tree file (sfm.vocab_tree); "
                              "none ships with pycolmap and nothing is downloaded")
         pairing = pycolmap.SequentialPairingOptions()
-        pairing.overlap = SEQUENTIAL_OVERLAP
+        pairing.overlap = attempt.overlap
         pairing.loop_detection = True
         pairing.vocab_tree_path = str(cfg.vocab_tree)
         pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
@@ -168,6 +187,11 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     if cfg.mapper == "incremental":
         opts = pycolmap.IncrementalPipelineOptions()
         opts.random_seed = 0
+        opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
+        opts.triangulation.random_seed = 0
+        if attempt.relaxed:
+            for k, v in RELAXED.items():
+                setattr(opts.mapper, k, v)
         if cfg.intrinsics is not None:
             opts.ba_refine_focal_length = False
             opts.ba_refine_principal_point = False

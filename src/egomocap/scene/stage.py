@@ -27,6 +27,7 @@ from .mesh import height_field
 log = logging.getLogger(__name__)
 MASK_GROW = 0.15  # the partner's keypoint box grows by this much per side for the feature mask
 MIN_TRACK_LENGTH = 3  # sparse points seen in fewer images are too noisy for the ground and mesh
+EXHAUSTIVE_MAX = 60  # frames up to which a retry matches every pair (1770 pairs; beyond, sequential x3)
 
 
 def read_model(path: Path):
@@ -87,6 +88,100 @@ def model_points(rec) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(xyz, float).reshape(-1, 3), np.asarray(rgb, np.uint8).reshape(-1, 3)
 
 
+def people_boxes(ws, T: int) -> list[list[np.ndarray]]:
+    """Every tracked person's box per frame from the detect stage (none for other sources)."""
+    import json
+
+    path = ws.root / "keypoints_tracks.json"
+    try:
+        boxes = json.loads(path.read_text()).get("people_boxes") if path.exists() else None
+    except (OSError, ValueError):
+        boxes = None
+    if not boxes or len(boxes) != T:
+        return [[] for _ in range(T)]
+    return [[np.asarray(b, float) for b in fb] for fb in boxes]
+
+
+def masks_for(ws, frames: Frames) -> list[list[np.ndarray]]:
+    """Boxes to mask per frame: the partner's keypoints and everyone the tracker saw, grown."""
+    T = len(frames)
+    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
+    partner = partner_boxes(kps, T, frames.image_size)
+    w, h = frames.image_size
+    out = []
+    for pb, others in zip(partner, people_boxes(ws, T)):
+        fb = [] if pb is None else [pb]
+        for b in others:
+            g = MASK_GROW * (b[2:] - b[:2]) + 0.02 * np.array([w, h])
+            fb.append(np.concatenate([b[:2] - g, b[2:] + g]))
+        out.append(fb)
+    return out
+
+
+def attempts(cfg: SfmConfig, T: int) -> list:
+    """The ways COLMAP is tried, in order, until one registers every frame.
+
+    1. as configured (sequential matching, people masked);
+    2. wider matching (exhaustive up to ``EXHAUSTIVE_MAX`` frames, else 3x the sequential overlap)
+       with a relaxed initialisation, for a wearer who stands and turns (little parallax);
+    3. plain COLMAP's own settings, no masks: so the product never registers fewer frames than
+       the raw tool (measured by ``benchmarks/camera_real.py``).
+    """
+    from .colmap_sfm import Attempt
+
+    first = Attempt("as configured", matcher=cfg.matcher, masks=cfg.mask_person)
+    if not cfg.retry:
+        return [first]
+    wide = "exhaustive" if T <= EXHAUSTIVE_MAX else "sequential"
+    return [first, Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
+            Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30)]
+
+
+def _rank(a: dict) -> tuple:
+    return (a.get("registered", -1), a.get("points3D", 0) > 0, -a.get("index", 0))
+
+
+def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
+    """Run the attempts (:func:`attempts`) and keep the one that registered most frames."""
+    import shutil
+
+    from .colmap_sfm import run_colmap_isolated, write_masks
+
+    sfm = ws.sfm_dir
+    mask_dir = None
+    if cfg.mask_person:
+        mask_dir = sfm / "masks"
+        write_masks(mask_dir, names, masks_for(ws, frames), frames.image_size)
+    records: list[dict[str, Any]] = []
+    best, best_rank, timings = None, None, {}
+    last_error: EgomocapError | None = None
+    for k, a in enumerate(attempts(cfg, len(names))):
+        work = sfm / f"attempt{k}"
+        log.info("sfm: attempt %d, %s", k, a.name)
+        try:
+            out = run_colmap_isolated(ws.frames_dir, names, work, cfg, mask_dir if a.masks else None,
+                                      log_path=sfm / "colmap.log", attempt=a)
+        except EgomocapError as e:
+            records.append({"index": k, "name": a.name, "error": str(e)})
+            last_error = e
+            continue
+        rec = out.reconstruction
+        r = {"index": k, "name": a.name, "registered": int(rec.num_reg_images()), "points3D": int(rec.num_points3D()),
+             "models": out.num_models, "model_sizes": out.model_sizes,
+             **{key: round(v, 2) for key, v in out.timings.items()}}
+        records.append(r)
+        if best is None or _rank(r) > best_rank:
+            best, best_rank, timings = rec, _rank(r), out.timings
+        if r["registered"] == len(names) and r["points3D"] > 0:
+            break
+        shutil.rmtree(work / "models", ignore_errors=True)
+    write_json(sfm / "report.json", {"frames": len(names), "attempts": records})
+    if best is None:
+        assert last_error is not None
+        raise EgomocapError(f"{last_error} (all {len(records)} attempts failed; see {sfm / 'report.json'})")
+    return best, timings, records
+
+
 def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Path | None = None) -> dict[str, Any]:
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
     names = [str(p) for p in frames.paths]
@@ -96,18 +191,25 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     sfm.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     report: dict[str, Any] = {"frames": len(frames)}
-    if rec is None:
-        from .colmap_sfm import run_colmap_isolated, write_masks
+    if rec is None and cfg.rotation_fallback:
+        import time
 
-        mask_dir = None
-        if cfg.mask_person and ws.keypoints_npz.exists():
-            kps = Keypoints2D.load(ws.keypoints_npz)
-            mask_dir = sfm / "masks"
-            write_masks(mask_dir, names, partner_boxes(kps, len(frames), frames.image_size), frames.image_size)
-        out = run_colmap_isolated(ws.frames_dir, names, sfm, cfg, mask_dir, log_path=sfm / "colmap.log")
-        rec = out.reconstruction
-        timings = out.timings
-        report.update({"models": out.num_models, "model_sizes": out.model_sizes})
+        from .rotation import ROTATION_DOMINANT, rotation_dominance
+
+        t0 = time.perf_counter()
+        ratio, pairs = rotation_dominance(*_images_and_masks(ws, frames))
+        report.update({"h_over_f": round(ratio, 3), "h_over_f_pairs": pairs,
+                       "motion_test_s": round(time.perf_counter() - t0, 2)})
+        if ratio >= ROTATION_DOMINANT:
+            why = (f"one homography explains the frame pairs as well as epipolar geometry (H/F inlier ratio "
+                   f"{ratio:.2f} >= {ROTATION_DOMINANT}): the camera turns without travelling")
+            log.warning("sfm: %s; no SfM", why)
+            return rotation_world(ws, frames, cfg, report, why)
+    if rec is None:
+        rec, timings, attempts_report = reconstruct(ws, frames, names, cfg)
+        best = max((a for a in attempts_report if "registered" in a), key=_rank)
+        report.update({"attempts": attempts_report, "kept_attempt": best["name"], "models": best["models"],
+                       "model_sizes": best["model_sizes"]})
     else:
         report.update({"models": 1, "model_sizes": [rec.num_reg_images()], "source": str(colmap_model)})
     (sfm / "model").mkdir(exist_ok=True)
@@ -124,7 +226,12 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                    "mean_reprojection_error_px": float(rec.compute_mean_reprojection_error()),
                    "points3D": int(rec.num_points3D()), "mean_track_length": float(rec.compute_mean_track_length()),
                    "K": poses.K.tolist(), "distortion": poses.dist.tolist(), **timings})
+    report["parallax"] = parallax_ratio(rec)
     write_json(sfm / "report.json", report)
+    why = why_not_sfm(report, cfg, len(frames)) if colmap_model is None else None
+    if why is not None and cfg.rotation_fallback:
+        log.warning("sfm: %s; posing the frames as a camera that turns without travelling", why)
+        return rotation_world(ws, frames, cfg, report, why)
     if rate < cfg.min_registered:
         raise EgomocapError(f"{sfm / 'report.json'}: only {report['registered']} of {len(frames)} frames "
                             f"registered ({rate:.0%} < sfm.min_registered {cfg.min_registered:.0%}); stopping "
@@ -151,7 +258,9 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     else:
         raise EgomocapError(f"{sfm}: no ground plane among {len(points)} SfM points, so no scene mesh; "
                             "give one with --scene-mesh FILE")
-    cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered,
+    warn_focal(poses.K, frames.image_size)
+    source = np.where(poses.registered, "sfm" if colmap_model is None else "given", "interpolated")
+    cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered, pose_source=source,
                        frame_indices=frames.frame_indices, image_size=frames.image_size, dist=poses.dist)
     cams.save(ws.cameras_npz)
     SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
@@ -165,9 +274,122 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         plot_scene(verts, faces, world_from_cam, points, sfm / "scene.png")
     except Exception as e:  # a picture is not worth failing the stage for
         log.warning("scene picture not written: %s", e)
-    return {"registered": report["registered"], "registration_rate": rate,
+    return {"registered": report["registered"], "registration_rate": rate, "mode": "sfm",
             "reprojection_error_px": report["mean_reprojection_error_px"], "models": report["models"],
             "ground": ground is not None, "mesh_vertices": len(verts), **timings}
+
+
+# A model whose cameras spread over less than this fraction of the scene's depth has too little
+# parallax for its structure (and so its ground and gravity) to be trusted; docs/decisions.md.
+PARALLAX_MIN = 0.05
+FOV_RANGE_DEG = (40.0, 140.0)
+
+
+def parallax_ratio(rec) -> float:
+    """The registered cameras' spread (largest distance between two centres) over the median
+    distance of the 3D points from the cameras' centroid; 0 without points."""
+    centres = np.array([im.projection_center() for im in rec.images.values() if im.has_pose]).reshape(-1, 3)
+    pts, _ = model_points(rec)
+    if len(centres) < 2 or len(pts) == 0:
+        return 0.0
+    spread = float(np.max(np.linalg.norm(centres[:, None] - centres[None], axis=-1)))
+    depth = float(np.median(np.linalg.norm(pts - centres.mean(0), axis=1)))
+    return spread / depth if depth > 0 else 0.0
+
+
+def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
+    """Why the SfM model cannot give this clip's world, or None when it can."""
+    if report["registration_rate"] < cfg.min_registered:
+        return (f"COLMAP registered {report['registered']} of {T} frames (under sfm.min_registered "
+                f"{cfg.min_registered:.0%})")
+    if report["points3D"] == 0:
+        return "COLMAP kept no 3D points"
+    if report["parallax"] < PARALLAX_MIN:
+        return (f"the registered cameras spread over {report['parallax']:.3f} of the scene's depth (under "
+                f"{PARALLAX_MIN}): too little parallax for SfM's structure, ground and gravity")
+    return None
+
+
+def warn_focal(K: np.ndarray, size) -> None:
+    fov = float(np.degrees(2 * np.arctan(size[0] / (2 * K[0, 0]))))
+    lo, hi = FOV_RANGE_DEG
+    if not lo <= fov <= hi:
+        log.warning("sfm: the focal length %.0f px gives a %.0f deg horizontal field of view (outside %g-%g); "
+                    "give --intrinsics if you know the camera", K[0, 0], fov, lo, hi)
+
+
+def _images_and_masks(ws, frames: Frames) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The kept frames (BGR) and their feature masks (0 on every tracked person)."""
+    import cv2
+
+    w, h = frames.image_size
+    images = [cv2.imread(str(ws.frames_dir / p)) for p in frames.paths]
+    masks = []
+    for fb in masks_for(ws, frames):
+        m = np.full((h, w), 255, np.uint8)
+        for x0, y0, x1, y1 in fb:
+            m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
+        masks.append(m)
+    return images, masks
+
+
+def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str) -> dict[str, Any]:
+    """The world of a camera that turns without travelling (``scene.rotation``), its gravity and
+    ground from the partner (``scene.partner_ground``), metric as far as the partner is an
+    average adult."""
+    from .partner_ground import flat_ground_mesh, partner_ground
+    from .rotation import rotation_track
+
+    sfm = ws.sfm_dir
+    w, h = frames.image_size
+    images, masks = _images_and_masks(ws, frames)
+    K_given = None
+    if cfg.intrinsics is not None:
+        fx, fy, cx, cy = cfg.intrinsics
+        K_given = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    import time
+
+    t0 = time.perf_counter()
+    rt = rotation_track(images, masks, K_given)
+    K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
+    warn_focal(K, frames.image_size)
+    world_from_cam = interpolate_poses(rt.world_from_cam, rt.posed)
+    if rt.posed.mean() < cfg.min_registered:
+        raise EgomocapError(f"{sfm / 'report.json'}: {why}, and only {int(rt.posed.sum())} of {len(frames)} frames "
+                            "could be related by rotations either; stopping before the fit. Try --fps 5, "
+                            "more texture in view, or --colmap-model")
+    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
+    xyc, joint_set = (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((len(frames), 33, 3)), "mediapipe33")
+    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, rt.posed)
+    A = gravity_alignment(plane, world_from_cam)
+    world_from_cam = A @ world_from_cam
+    ground = transform_plane(plane, A)
+    verts, faces = flat_ground_mesh()
+    verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
+    mode = "static" if rt.static else "rotation"
+    source = np.where(rt.posed, mode, "interpolated")
+    cams = CameraTrack(world_from_cam=world_from_cam, K=K, registered=rt.posed, pose_source=source,
+                       frame_indices=frames.frame_indices, image_size=frames.image_size, dist=np.zeros(0))
+    cams.save(ws.cameras_npz)
+    SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
+    _write_ply(ws.scene_ply, verts, faces)
+    heights = world_from_cam[:, 2, 3]
+    report.update({"mode": mode, "why_not_sfm": why, "posed": int(rt.posed.sum()),
+                   "focal_px": float(K[0, 0]), "focal_source": rt.focal_source,
+                   "max_rotation_deg": round(rt.max_angle_deg, 2), "ground_from": ground_from,
+                   "ground_frames": n_frames, "camera_height_m": round(float(np.median(heights)), 3),
+                   "rotation_s": round(time.perf_counter() - t0, 2), "K": K.tolist()})
+    write_json(sfm / "report.json", report)
+    write_json(sfm / "aligned_from_sfm.json", {"aligned_from_sfm": A.tolist(), "mode": mode})
+    try:
+        from ..viz.scene_plot import plot_scene
+
+        plot_scene(verts, faces, world_from_cam, np.zeros((0, 3)), sfm / "scene.png")
+    except Exception as e:  # a picture is not worth failing the stage for
+        log.warning("scene picture not written: %s", e)
+    return {"registered": int(report.get("registered", 0)), "posed": int(rt.posed.sum()), "mode": mode,
+            "registration_rate": float(rt.posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
+            "why_not_sfm": why, "mesh_vertices": len(verts)}
 
 
 def _write_ply(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:

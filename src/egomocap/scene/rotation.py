@@ -1,0 +1,166 @@
+"""Cameras for a head that turns but does not travel: rotations from homographies, no SfM.
+
+A wearer who stands and looks around, a handheld pan, or a camera on a tripod gives SfM too
+little parallax: COLMAP registers a few frames, none, or (worse) a wrong structure. Between two
+frames of a camera that only rotates, image points map by a homography ``H = K R K^-1``; OpenCV's
+stitching module estimates exactly this model: features and pairwise homographies
+(``cv2.detail.BestOf2NearestRangeMatcher``), rotations and the focal length from them
+(``HomographyBasedEstimator``), refined jointly by a bundle adjustment over rotations and focal
+length (``BundleAdjusterRay``). People are masked out of the features.
+
+The camera centre is not held still: a turning head swings the eyes about the neck, which sits
+``PIVOT_IN_CAMERA`` behind and below them, so ``c_t = -R_t @ PIVOT_IN_CAMERA`` about a pivot at
+the origin (metres). A camera whose rotation stays within ``STATIC_DEG`` of its first frame is
+labelled static.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import EgomocapError
+
+log = logging.getLogger(__name__)
+PIVOT_IN_CAMERA = np.array([0.0, 0.07, -0.10])  # the neck's pivot: 7 cm below, 10 cm behind the eyes
+STATIC_DEG = 1.0
+MATCH_RANGE = 6  # each frame's homographies to its next MATCH_RANGE frames
+CONF_THRESH = 0.5  # pairwise confidence below which a pair does not connect frames
+FOCAL_GUESS = 0.8  # of the long side (a 64 deg field of view), where nothing measures the focal length
+FOCAL_MIN_ROTATION_DEG = 30.0  # turns below this leave the homographies' focal length unreliable
+FOV_RANGE = (40.0, 140.0)
+
+
+@dataclass
+class RotationTrack:
+    world_from_cam: np.ndarray  # [T, 4, 4], metres, first frame's axes, pivot at the origin
+    posed: np.ndarray  # [T] bool: in the largest connected set of frames
+    focal: float
+    focal_source: str  # "homographies" or "given"
+    static: bool
+    max_angle_deg: float
+
+
+def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: np.ndarray | None = None,
+                   ) -> RotationTrack:
+    """Rotations (and the focal length unless ``K`` is given) of a camera that only turns.
+
+    ``images`` BGR, ``masks`` uint8 (255 where features may be taken) or None per image.
+    """
+    T = len(images)
+    h, w = images[0].shape[:2]
+    finder = cv2.SIFT_create(nfeatures=2000)
+    features = []
+    for i, (img, m) in enumerate(zip(images, masks)):
+        f = cv2.detail.computeImageFeatures2(finder, img, m)
+        f.img_idx = i
+        features.append(f)
+    if T == 1:
+        f0 = float(K[0, 0]) if K is not None else FOCAL_GUESS * max(w, h)
+        return RotationTrack(np.eye(4)[None], np.ones(1, bool), f0, "given" if K is not None else "guess", True, 0.0)
+    matcher = cv2.detail_BestOf2NearestRangeMatcher(range_width=MATCH_RANGE, try_use_gpu=False, match_conf=0.3)
+    pairwise = _keep_close_pairs(matcher.apply2(features))
+    matcher.collectGarbage()
+    keep = np.asarray(cv2.detail.leaveBiggestComponent(features, pairwise, CONF_THRESH)).ravel().astype(int)
+    if len(keep) < 2:
+        raise EgomocapError(f"no two of the {T} frames overlap enough to relate them by a rotation "
+                            "(blank, dark or unmatchable frames)")
+    sub_features = [features[i] for i in keep]
+    for k, f in enumerate(sub_features):
+        f.img_idx = k
+    sub_pairs = _keep_close_pairs(matcher.apply2(sub_features))
+    estimator = cv2.detail_HomographyBasedEstimator()
+    ok, cameras = estimator.apply(sub_features, sub_pairs, None)
+    if not ok:
+        raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
+    if K is not None:
+        for c in cameras:
+            c.focal, c.ppx, c.ppy, c.aspect = float(K[0, 0]), float(K[0, 2]), float(K[1, 2]), float(K[1, 1] / K[0, 0])
+    for c in cameras:
+        c.R = c.R.astype(np.float32)
+    adjuster = cv2.detail_BundleAdjusterRay()
+    adjuster.setConfThresh(CONF_THRESH)
+    mask = np.zeros((3, 3), np.uint8)
+    if K is None:
+        mask[0, 0] = 1  # refine the focal length (ray adjuster: fx and the rotations)
+    adjuster.setRefinementMask(mask)
+    ok, refined = adjuster.apply(sub_features, sub_pairs, cameras)
+    if ok:
+        cameras = refined
+    else:
+        log.warning("rotation bundle adjustment did not converge; keeping the homography estimate")
+    focal = float(np.median([c.focal for c in cameras])) if K is None else float(K[0, 0])
+    focal_source = "given" if K is not None else "homographies"
+    R = np.stack([np.asarray(c.R, np.float64) for c in cameras])  # OpenCV stitching: R maps camera to world
+    R = np.einsum("ij,tjk->tik", R[0].T, R)  # the first kept frame's axes are the world's
+    U, _, Vt = np.linalg.svd(R)
+    R = U @ Vt  # exactly orthonormal
+    out = np.tile(np.eye(4), (T, 1, 1))
+    posed = np.zeros(T, bool)
+    posed[keep] = True
+    for k, t in enumerate(keep):
+        out[t, :3, :3] = R[k]
+        out[t, :3, 3] = -R[k] @ PIVOT_IN_CAMERA
+    angles = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    static = bool(angles.max() < STATIC_DEG)
+    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal)))
+    if K is None and (angles.max() < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
+        # homographies of small turns hardly constrain the focal length (measured on davis-lucia's
+        # 16 deg pan: 1390-3450 px by the range of pairs used, where SfM says 587 px)
+        why = "a still camera" if static else f"turns of {angles.max():.0f} deg do not measure it"
+        focal, focal_source = FOCAL_GUESS * max(w, h), f"guess ({why}; homographies said {focal:.0f} px)"
+    return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def _keep_close_pairs(pairwise):
+    """OpenCV's stitching drops pairs that match too well ("too close images", confidence > 3):
+    a camera that holds still is such a pair, and is kept here at the highest confidence."""
+    for m in pairwise:
+        if m.confidence == 0 and m.num_inliers >= 50 and m.H is not None and np.size(m.H) == 9:
+            m.confidence = 2.99
+    return pairwise
+
+
+ROTATION_DOMINANT = 0.9  # median H/F inlier ratio at or above which the head only turns (docs/decisions.md)
+PAIR_STEP = 3  # frames between the two images of a test pair
+MAX_PAIRS = 40
+
+
+def rotation_dominance(images: list[np.ndarray], masks: list[np.ndarray | None]) -> tuple[float, int]:
+    """Median over frame pairs (t, t + PAIR_STEP) of the homography's RANSAC inliers over the
+    fundamental matrix's (model selection as ORB-SLAM's initialisation does): near 1 where one
+    homography explains the matches as well as epipolar geometry, i.e. the camera only turned
+    (or the scene is one plane); walking gives 0.8 and below. Returns the ratio and the pairs."""
+    T = len(images)
+    starts = list(range(0, max(T - PAIR_STEP, 0)))
+    if len(starts) > MAX_PAIRS:
+        starts = [starts[i] for i in np.linspace(0, len(starts) - 1, MAX_PAIRS).round().astype(int)]
+    sift = cv2.SIFT_create(nfeatures=2000)
+    bf = cv2.BFMatcher()
+    cache: dict[int, tuple] = {}
+
+    def feats(t):
+        if t not in cache:
+            g = cv2.cvtColor(images[t], cv2.COLOR_BGR2GRAY) if images[t].ndim == 3 else images[t]
+            cache[t] = sift.detectAndCompute(g, masks[t])
+        return cache[t]
+
+    ratios = []
+    for t in starts:
+        (k1, d1), (k2, d2) = feats(t), feats(t + PAIR_STEP)
+        if d1 is None or d2 is None or len(k1) < 2 or len(k2) < 2:
+            continue
+        m = [p[0] for p in bf.knnMatch(d1, d2, k=2) if len(p) == 2 and p[0].distance < 0.75 * p[1].distance]
+        if len(m) < 30:
+            continue
+        p1 = np.float32([k1[a.queryIdx].pt for a in m])
+        p2 = np.float32([k2[a.trainIdx].pt for a in m])
+        _, mh = cv2.findHomography(p1, p2, cv2.RANSAC, 2.0)
+        _, mf = cv2.findFundamentalMat(p1, p2, cv2.FM_RANSAC, 1.0, 0.999)
+        if mh is None or mf is None or mf.sum() == 0:
+            continue
+        ratios.append(float(mh.sum()) / float(mf.sum()))
+    return (float(np.median(ratios)) if ratios else float("nan")), len(ratios)

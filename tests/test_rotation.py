@@ -1,0 +1,94 @@
+"""Cameras of a head that turns without travelling: rotations and focal length from homographies,
+the turning-versus-walking test, and gravity and the ground from the partner."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from egomocap.body import joint_sets
+from egomocap.scene.partner_ground import partner_ground
+from egomocap.scene.rotation import PIVOT_IN_CAMERA, ROTATION_DOMINANT, rotation_dominance, rotation_track
+from egomocap.synth.textured_scene import default_scene, render, walk_cameras
+
+K = np.array([[300.0, 0, 240], [0, 300.0, 135], [0, 0, 1]])
+LEVEL = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])  # an OpenCV camera looking along +y, image up +z
+
+
+def turning_head(T=16, eye=1.6):
+    """A standing wearer who turns the head 40 deg and nods, about the neck's pivot."""
+    out = []
+    for t in range(T):
+        R = Rotation.from_euler("zx", [40 * np.sin(t / T * np.pi), 8 * np.sin(t / 5)], degrees=True).as_matrix() @ LEVEL
+        M = np.eye(4)
+        M[:3, :3] = R
+        M[:3, 3] = np.array([0, 0, eye]) - R @ PIVOT_IN_CAMERA
+        out.append(M)
+    return np.stack(out)
+
+
+@pytest.fixture(scope="module")
+def turning_frames():
+    truth = turning_head()
+    scene = default_scene(0)
+    return truth, [render(scene, M, K, (480, 270)) for M in truth]
+
+
+def test_rotations_and_focal_length_of_a_turning_head(turning_frames):
+    truth, images = turning_frames
+    r = rotation_track(images, [None] * len(images))
+    assert r.posed.all() and not r.static and 35 < r.max_angle_deg < 45
+    assert abs(r.focal / 300.0 - 1) < 0.03 and r.focal_source == "homographies"
+    rel = np.einsum("ij,tjk->tik", truth[0, :3, :3].T, truth[:, :3, :3])
+    err = [np.degrees(Rotation.from_matrix(a @ b.T).magnitude()) for a, b in zip(r.world_from_cam[:, :3, :3], rel)]
+    assert np.median(err) < 1.0 and max(err) < 2.0
+    # the eyes swing about the neck: the centres move like the truth's, relative to the first frame
+    c_true = np.einsum("ij,tj->ti", truth[0, :3, :3].T, truth[:, :3, 3] - truth[0, :3, 3])
+    c_est = r.world_from_cam[:, :3, 3] - r.world_from_cam[0, :3, 3]
+    assert np.abs(c_est - c_true).max() < 0.01 and np.linalg.norm(c_true, axis=1).max() > 0.05
+    # given intrinsics are kept
+    assert rotation_track(images, [None] * len(images), K).focal == 300.0
+
+
+def test_a_camera_that_does_not_move_is_static(turning_frames):
+    _, images = turning_frames
+    r = rotation_track([images[0]] * 5, [None] * 5)
+    assert r.static and r.max_angle_deg < 1.0
+
+
+def test_turning_is_told_from_walking(turning_frames):
+    _, images = turning_frames
+    turning, n = rotation_dominance(images, [None] * len(images))
+    assert n >= 8 and turning >= ROTATION_DOMINANT
+    scene = default_scene(0)
+    walk = [render(scene, M, K, (480, 270)) for M in walk_cameras(16, step=0.3)]
+    walking, n = rotation_dominance(walk, [None] * len(walk))
+    assert n >= 8 and walking < ROTATION_DOMINANT
+
+
+def test_gravity_and_ground_from_the_partner():
+    """A 1.69 m partner standing 3 m in front of a camera 1.6 m up, seen through rotations that
+    do not know where up is: up and the ground come back from the partner's image height."""
+    T = 12
+    names = joint_sets.names("mediapipe33")
+    cams = turning_head(T)
+    tilt = Rotation.from_euler("x", 25, degrees=True).as_matrix()  # the rotation track's unknown frame
+    world = np.einsum("ij,tjk->tik", np.block([[tilt, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]), cams)
+    xyc = np.zeros((T, 33, 3))
+    for t in range(T):
+        # the partner, in front of this frame's camera, at 3 m, feet on z = 0
+        fwd = cams[t, :3, 2] * [1, 1, 0]
+        base = cams[t, :3, 3] * [1, 1, 0] + 3.0 * fwd / np.linalg.norm(fwd)
+        for name, z in (("nose", 0.93 * 1.69), ("left_ankle", 0.06 * 1.69), ("right_ankle", 0.06 * 1.69)):
+            p_cam = np.linalg.inv(cams[t])[:3] @ np.r_[base + [0, 0, z], 1.0]
+            uv = K @ p_cam
+            xyc[t, names.index(name)] = [uv[0] / uv[2], uv[1] / uv[2], 0.9]
+    plane, how, n = partner_ground(xyc, "mediapipe33", K, world, np.ones(T, bool))
+    assert how == "partner" and n == T
+    up_true = tilt @ [0, 0, 1.0]
+    assert np.degrees(np.arccos(min(1.0, plane[:3] @ up_true))) < 2
+    height = np.median(world[:, :3, 3] @ plane[:3] + plane[3])  # the cameras above that ground
+    assert abs(height - np.median(cams[:, 2, 3])) < 0.05  # the eyes ride 7 cm above the pivot at 1.6 m
+    # nobody seen: the cameras' up, and the ground an eye height below them
+    plane, how, n = partner_ground(np.zeros((T, 33, 3)), "mediapipe33", K, cams, np.ones(T, bool))
+    assert how == "camera at eye height" and n == 0
+    assert abs(np.median(cams[:, :3, 3] @ plane[:3] + plane[3]) - 1.58) < 0.05
