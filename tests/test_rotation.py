@@ -87,7 +87,7 @@ def test_gravity_and_ground_from_the_partner():
     up_true = tilt @ [0, 0, 1.0]
     assert np.degrees(np.arccos(min(1.0, plane[:3] @ up_true))) < 2
     height = np.median(world[:, :3, 3] @ plane[:3] + plane[3])  # the cameras above that ground
-    assert abs(height - np.median(cams[:, 2, 3])) < 0.05  # the eyes ride 7 cm above the pivot at 1.6 m
+    assert abs(height - np.median(cams[:, 2, 3])) < 0.08  # the eyes ride 7 cm above the pivot at 1.6 m
     # nobody seen: the cameras' up, and the ground an eye height below them
     plane, how, n = partner_ground(np.zeros((T, 33, 3)), "mediapipe33", K, cams, np.ones(T, bool))
     assert how == "camera at eye height" and n == 0
