@@ -69,3 +69,20 @@ def test_shape_checks():
     with pytest.raises(ValueError, match="world_from_cam"):
         CameraTrack(world_from_cam=np.zeros((2, 3, 4)), K=np.eye(3), registered=[1, 1],
                     frame_indices=[0, 1], image_size=(1, 1))
+
+
+def test_the_metric_world_divides_sfm_units_by_s_once():
+    T = 2
+    w = np.tile(np.eye(4), (T, 1, 1))
+    w[:, :3, :3] = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]  # a quarter turn about z
+    w[:, :3, 3] = [[4.0, 0, 2], [6.0, 0, 2]]
+    b = BodySequence(model="anny", params={}, joints_world=np.zeros((T, 1, 3)), joints_cam=np.zeros((T, 1, 3)),
+                     keypoints_world=np.zeros((T, 1, 3)), joint_set="coco17", scale=2.0, frame_indices=np.arange(T),
+                     world_from_cam=w)
+    m = b.metric_world_from_cam()
+    np.testing.assert_allclose(m[:, :3, 3], [[2, 0, 1], [3, 0, 1]])
+    np.testing.assert_allclose(m[:, :3, :3], w[:, :3, :3])
+    assert b.world_from_cam[0, 0, 3] == 4.0  # the stored cameras are not changed
+    np.testing.assert_allclose(b.to_metric(np.array([[2.0, 4, 6]])), [[1, 2, 3]])
+    p = b.cam_to_metric_world(np.array([[[1.0, 0, 0]], [[0, 0, 1.0]]]))
+    np.testing.assert_allclose(p, [[[2, 1, 1]], [[3, 0, 2]]])

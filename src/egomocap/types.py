@@ -257,3 +257,23 @@ class BodySequence(NpzContainer):
 
     def __len__(self) -> int:
         return len(self.frame_indices)
+
+    # -- the metric world: the one place that divides SfM units by S --------------------------
+    def metric_world_from_cam(self, world_from_cam: np.ndarray | None = None) -> np.ndarray:
+        """[T, 4, 4] cameras in the metric world (the fit's corrected cameras, or the given
+        SfM-unit ones), translations divided by ``scale``."""
+        w = self.world_from_cam if world_from_cam is None else world_from_cam
+        if w is None:
+            raise ValueError("no cameras: this BodySequence has no world_from_cam; pass the run's")
+        m = np.array(w, dtype=np.float64, copy=True)
+        m[:, :3, 3] /= self.scale
+        return m
+
+    def to_metric(self, points_sfm: np.ndarray) -> np.ndarray:
+        """Points of the SfM world (the scene mesh, SfM points) in the metric world."""
+        return np.asarray(points_sfm, dtype=np.float64) / self.scale
+
+    def cam_to_metric_world(self, points_cam: np.ndarray, world_from_cam: np.ndarray | None = None) -> np.ndarray:
+        """[T, N, 3] points of each frame's camera (metric) in the metric world."""
+        m = self.metric_world_from_cam(world_from_cam)
+        return np.einsum("tij,tnj->tni", m[:, :3, :3], points_cam) + m[:, None, :3, 3]

@@ -77,7 +77,7 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
 
     from ..atomic import write_json
     from ..errors import InputError
-    from ..types import BodySequence, Keypoints2D
+    from ..types import Keypoints2D
 
     run_dir, gt_path = Path(run_dir), Path(gt_path)
     from ..workspace import Workspace
@@ -89,7 +89,6 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
         truth = {k: z[k] for k in z.files}
     if len(truth["keypoints_world"]) != len(bodies):
         raise InputError(f"{gt_path}: {len(truth['keypoints_world'])} frames, but the run has {len(bodies)}")
-    R, t = bodies.world_from_cam[:, :3, :3], bodies.world_from_cam[:, :3, 3]
     if (run_dir / "sfm" / "report.json").exists():
         # the run made its own SfM world, whose scale is not the sequence's: the true S is the
         # similarity between the run's cameras and the true ones (SfM units per metre)
@@ -112,10 +111,11 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
         with torch.no_grad():
             kcam = body(BodyParams(p["global_orient"], p["transl"], p["body_pose"], p["shape"]), js
                         ).keypoints.double().numpy()
-        kworld = np.einsum("tij,tnj->tni", R, kcam) + (t / bodies.scale)[:, None]
+        kworld = bodies.cam_to_metric_world(kcam)
     else:
         kworld = bodies.keypoints_world
-        kcam = np.einsum("tji,tnj->tni", R, kworld - t[:, None] / bodies.scale)
+        metric = bodies.metric_world_from_cam()
+        kcam = np.einsum("tji,tnj->tni", metric[:, :3, :3], kworld - metric[:, None, :3, 3])
     kp = Keypoints2D.load(run_dir / "keypoints.npz")
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
                   "scale": bodies.scale}, truth, kp.image_size)

@@ -24,7 +24,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_path, write_npz
-from ..errors import EgomocapError
 from ..types import BodySequence, CameraTrack, Frames, SceneMesh
 
 
@@ -35,10 +34,7 @@ def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, n
     verts_cam, faces = body_vertices(bodies)
     w2c = bodies.world_from_cam if bodies.world_from_cam is not None else \
         CameraTrack.load(run / "cameras.npz").world_from_cam
-    metric = w2c.copy()
-    metric[:, :3, 3] /= bodies.scale
-    verts = np.einsum("tij,tvj->tvi", metric[:, :3, :3], verts_cam) + metric[:, None, :3, 3]
-    return verts, faces, metric
+    return bodies.cam_to_metric_world(verts_cam, w2c), faces, bodies.metric_world_from_cam(w2c)
 
 
 def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: float,
@@ -176,7 +172,7 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     out = run / "export"
     out.mkdir(exist_ok=True)
     verts, faces, metric = metric_body_vertices(run, bodies)
-    scene_m = (scene.vertices / bodies.scale, scene.faces) if scene is not None and len(scene.faces) else None
+    scene_m = (bodies.to_metric(scene.vertices), scene.faces) if scene is not None and len(scene.faces) else None
     write_glb(out / "motion.glb", verts, faces, fps, scene_m)
     if scene_m is not None:
         with atomic_path(out / "scene.ply") as tmp:

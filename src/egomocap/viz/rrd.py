@@ -30,7 +30,7 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
     rec.save(str(path))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     if scene is not None and len(scene.faces):
-        rec.log("world/scene", rr.Mesh3D(vertex_positions=scene.vertices / bodies.scale,
+        rec.log("world/scene", rr.Mesh3D(vertex_positions=bodies.to_metric(scene.vertices),
                                          triangle_indices=scene.faces,
                                          vertex_colors=np.tile([160, 155, 140], (len(scene.vertices), 1))),
                 static=True)

@@ -107,15 +107,13 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     vw.release()
     r.release()
 
-    # world: metric world = SfM world / S
-    S = bodies.scale
+    # the metric world (types.BodySequence)
     w2c = bodies.world_from_cam if bodies.world_from_cam is not None else cams.world_from_cam
-    metric = w2c.copy()
-    metric[:, :3, 3] /= S
-    verts_world = np.einsum("tij,tvj->tvi", metric[:, :3, :3], verts_cam) + metric[:, None, :3, 3]
+    metric = bodies.metric_world_from_cam(w2c)
+    verts_world = bodies.cam_to_metric_world(verts_cam, w2c)
     scene_mesh = None
     if scene is not None and len(scene.faces):
-        scene_mesh = (scene.vertices / S, scene.faces)
+        scene_mesh = (bodies.to_metric(scene.vertices), scene.faces)
     root = verts_world.mean(1)
     rw = Renderer(*WORLD_SIZE)
     Kw = np.array([[500.0, 0, WORLD_SIZE[0] / 2], [0, 500.0, WORLD_SIZE[1] / 2], [0, 0, 1]])
@@ -166,13 +164,12 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
 
         b = Workspace(run).bodies(d)
         v, faces = body_vertices(b)
-        m = b.world_from_cam.copy()
-        m[:, :3, 3] /= b.scale
-        vw_ = np.einsum("tij,tvj->tvi", m[:, :3, :3], v) + m[:, None, :3, 3]
+        m = b.metric_world_from_cam()
+        vw_ = b.cam_to_metric_world(v)
         summary = run / d / "summary.json"
         label = json.loads(summary.read_text()).get("method", d) if summary.exists() else d
         scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
-        seqs.append((label, vw_, faces, m, scene, b.scale))
+        seqs.append((label, vw_, faces, m, scene, b))
     T = min(len(s[1]) for s in seqs)
     rw = Renderer(*WORLD_SIZE)
     Kw = np.array([[500.0, 0, WORLD_SIZE[0] / 2], [0, 500.0, WORLD_SIZE[1] / 2], [0, 0, 1]])
@@ -182,10 +179,10 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
         # one chase camera for all panels (the first fit's), so differences are the bodies'
         cam_from_world = chase_camera(ref[3][t, :3, 3], ref[1][t].mean(0))
         panels = []
-        for label, verts, faces, m, scene, S in seqs:
+        for label, verts, faces, m, scene, b in seqs:
             meshes = [Mesh(_transform(verts[t], cam_from_world), faces, BODY_COLOUR)]
             if scene is not None and len(scene.faces):
-                meshes.append(Mesh(_transform(scene.vertices / S, cam_from_world), scene.faces, SCENE_COLOUR))
+                meshes.append(Mesh(_transform(b.to_metric(scene.vertices), cam_from_world), scene.faces, SCENE_COLOUR))
             img = np.ascontiguousarray(rw.draw(meshes, Kw, background=(0.12, 0.12, 0.14, 1.0))[..., 2::-1])
             cv2.putText(img, label, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA)
             panels.append(img)
