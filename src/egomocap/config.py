@@ -129,18 +129,14 @@ class FitConfig:
     border_px: float = 0.0
     """A detection within this many pixels of the image edge only says the joint is there or
     beyond the edge: the reprojection residual toward the outside is not penalised. Off by
-    default: on the full bench 25 px lowered full's MPJPE (159 -> 143 mm) but raised PJE-P
-    (12.1 -> 15.0 px) and W-MPJPE (337 -> 365 mm) and left S as it was."""
+    default: it traded 2D and world error for MPJPE (docs/decisions.md)."""
     fill_undetected: bool = True
     """Methods with the temporal term (``em+et``, ``full``) place frames where the partner was not
     detected between their detected neighbours in the world before each stage; False leaves
     them where they fall. The per-frame methods never fill."""
     sigma_contact: float = 0.05
-    """Geman-McClure sigma of the contact term, metres (body units). Measured (bench suite, full,
-    partner height given, mean |S error|): 0.02: 2.5%, 0.05: 2.8%, 0.1: 3.3%. 0.02 is better on
-    all eight sequences but by little, and its basin is narrow (a vertex 20 cm off feels almost
-    no pull), which real SfM grounds, noisy by centimetres, would test; 0.05 stays. (Measured
-    before the synthetic gait's knee was corrected.)"""
+    """Geman-McClure sigma of the contact term, metres (body units); 0.05 keeps a basin wide enough
+    for grounds noisy by centimetres (docs/decisions.md)."""
     contact: str = "nearest"
     """``nearest``: per frame, only the contact group (a sole, the buttocks, the back, a palm)
     nearest the scene is pulled onto it; ``all``: every contact vertex, as the paper sums."""
@@ -164,18 +160,12 @@ class FitConfig:
     """True: S is solved before the contact stage in closed form (where the data stage's bodies
     stand on the SfM ground, fused with the eye-height cue; ``fitting.scale_prior``) and held
     through the later stages; False: the stages marked ``optimise_scale`` move it from there with
-    Adam, as the paper does. Without a ground plane the stages solve S either way. Measured
-    (``python benchmarks/scale_cues.py``, bench suite and 8 more sequences, mean |S error|,
-    knowing nothing / the partner's height / the wearer's height): held 2.4% / 1.4% / 0.4%;
-    moved by the stages from the same start 4.5% / 3.8% / 3.1%, too large on 46 of 48 runs
-    (the contact term pulls the raised vertices of a rolling stance foot onto the ground)."""
+    Adam, as the paper does (biased S up on the benchmark: docs/decisions.md). Without a ground
+    plane the stages solve S either way."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
-    shape shared by all frames from the start. Measured (``egomocap bench``, full suite, with
-    ``shape_per_frame: true`` in a config and without): every column equal within 3% (full
-    W-MPJPE 267 vs 267 mm, scale error 0.135 vs 0.134, PJE-U 6.6 vs 6.6 px), while a data-stage
-    iteration at 300 frames costs 370 ms per-frame against ~60 ms shared (the shape-dependent
-    kinematics run once instead of once per frame): the speed target decides."""
+    shape shared by all frames from the start: equal accuracy, ~6x faster per iteration
+    (docs/decisions.md)."""
     stages: list[FitStage] = field(default_factory=_default_stages)
 
 

@@ -17,6 +17,7 @@ labelled static.
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -27,11 +28,12 @@ from ..errors import EgomocapError
 log = logging.getLogger(__name__)
 PIVOT_IN_CAMERA = np.array([0.0, 0.07, -0.10])  # the neck's pivot: 7 cm below, 10 cm behind the eyes
 STATIC_DEG = 1.0
-MATCH_RANGE = 6  # each frame's homographies to its next MATCH_RANGE frames
+MATCH_RANGE = 3  # each frame's homographies to its next MATCH_RANGE frames
 CONF_THRESH = 0.5  # pairwise confidence below which a pair does not connect frames
 FOCAL_GUESS = 0.8  # of the long side (a 64 deg field of view), where nothing measures the focal length
 FOCAL_MIN_ROTATION_DEG = 30.0  # turns below this leave the homographies' focal length unreliable
 FOV_RANGE = (40.0, 140.0)
+BA_ITERATIONS = 30  # an ill-conditioned adjustment (a nearly still camera) ran 0.6 s an iteration
 
 
 @dataclass
@@ -52,7 +54,7 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     """
     T = len(images)
     h, w = images[0].shape[:2]
-    finder = cv2.SIFT_create(nfeatures=2000)
+    finder = cv2.SIFT_create(nfeatures=800)
     features = []
     for i, (img, m) in enumerate(zip(images, masks)):
         f = cv2.detail.computeImageFeatures2(finder, img, m)
@@ -69,31 +71,49 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         raise EgomocapError(f"no two of the {T} frames overlap enough to relate them by a rotation "
                             "(blank, dark or unmatchable frames)")
     sub_features = [features[i] for i in keep]
-    for k, f in enumerate(sub_features):
-        f.img_idx = k
-    sub_pairs = _keep_close_pairs(matcher.apply2(sub_features))
+    sub_pairs = pairwise
+    if len(keep) < T:  # matched again among the kept frames, indexed 0..len(keep)-1
+        for k, f in enumerate(sub_features):
+            f.img_idx = k
+        sub_pairs = _keep_close_pairs(matcher.apply2(sub_features))
     estimator = cv2.detail_HomographyBasedEstimator()
     ok, cameras = estimator.apply(sub_features, sub_pairs, None)
     if not ok:
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
-    if K is not None:
-        for c in cameras:
-            c.focal, c.ppx, c.ppy, c.aspect = float(K[0, 0]), float(K[0, 2]), float(K[1, 2]), float(K[1, 1] / K[0, 0])
+    if not all(np.isfinite(c.R).all() and np.isfinite(c.focal) and c.focal > 0 for c in cameras):
+        raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
+    turned = max(_angle_deg(np.asarray(c.R, np.float64), np.asarray(cameras[0].R, np.float64)) for c in cameras)
+    focal = float(K[0, 0]) if K is not None else float(np.median([c.focal for c in cameras]))
+    focal_source = "given" if K is not None else "homographies"
+    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal)))
+    if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
+        # homographies of small turns hardly constrain the focal length (measured on davis-lucia's
+        # 16 deg pan: 1390-3450 px by the range of pairs used, where SfM says 587 px)
+        why = "a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
+        focal_source = f"guess ({why}; homographies said {focal:.0f} px)"
+        focal = FOCAL_GUESS * max(w, h)
+    refine_focal = focal_source == "homographies"
     for c in cameras:
         c.R = c.R.astype(np.float32)
+        if not refine_focal:
+            c.focal = focal
+        if K is not None:
+            c.ppx, c.ppy, c.aspect = float(K[0, 2]), float(K[1, 2]), float(K[1, 1] / K[0, 0])
     adjuster = cv2.detail_BundleAdjusterRay()
     adjuster.setConfThresh(CONF_THRESH)
+    adjuster.setTermCriteria((cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, BA_ITERATIONS, 1e-3))
     mask = np.zeros((3, 3), np.uint8)
-    if K is None:
-        mask[0, 0] = 1  # refine the focal length (ray adjuster: fx and the rotations)
+    mask[0, 0] = int(refine_focal)  # the ray adjuster refines fx (when measured) and the rotations
     adjuster.setRefinementMask(mask)
+    t0 = time.perf_counter()
     ok, refined = adjuster.apply(sub_features, sub_pairs, cameras)
-    if ok:
+    log.info("rotation bundle adjustment: %.1f s", time.perf_counter() - t0)
+    if ok and all(np.isfinite(c.R).all() and c.focal > 0 for c in refined):
         cameras = refined
+        if refine_focal:
+            focal = float(np.median([c.focal for c in cameras]))
     else:
         log.warning("rotation bundle adjustment did not converge; keeping the homography estimate")
-    focal = float(np.median([c.focal for c in cameras])) if K is None else float(K[0, 0])
-    focal_source = "given" if K is not None else "homographies"
     R = np.stack([np.asarray(c.R, np.float64) for c in cameras])  # OpenCV stitching: R maps camera to world
     R = np.einsum("ij,tjk->tik", R[0].T, R)  # the first kept frame's axes are the world's
     U, _, Vt = np.linalg.svd(R)
@@ -106,13 +126,11 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         out[t, :3, 3] = -R[k] @ PIVOT_IN_CAMERA
     angles = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     static = bool(angles.max() < STATIC_DEG)
-    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal)))
-    if K is None and (angles.max() < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
-        # homographies of small turns hardly constrain the focal length (measured on davis-lucia's
-        # 16 deg pan: 1390-3450 px by the range of pairs used, where SfM says 587 px)
-        why = "a still camera" if static else f"turns of {angles.max():.0f} deg do not measure it"
-        focal, focal_source = FOCAL_GUESS * max(w, h), f"guess ({why}; homographies said {focal:.0f} px)"
     return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1, 1))))
 
 
 def _keep_close_pairs(pairwise):
