@@ -33,6 +33,7 @@ CONF_THRESH = 0.5  # pairwise confidence below which a pair does not connect fra
 FOCAL_GUESS = 0.8  # of the long side (a 64 deg field of view), where nothing measures the focal length
 FOCAL_MIN_ROTATION_DEG = 30.0  # turns below this leave the homographies' focal length unreliable
 FOV_RANGE = (40.0, 140.0)
+STILL_PX = 2.0  # a camera whose frames all map onto each other within this is still
 BA_ITERATIONS = 30  # an ill-conditioned adjustment (a nearly still camera) ran 0.6 s an iteration
 
 
@@ -70,6 +71,13 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     if len(keep) < 2:
         raise EgomocapError(f"no two of the {T} frames overlap enough to relate them by a rotation "
                             "(blank, dark or unmatchable frames)")
+    if _still(pairwise, w, h):
+        f0 = float(K[0, 0]) if K is not None else FOCAL_GUESS * max(w, h)
+        posed = np.zeros(T, bool)
+        posed[keep] = True
+        out = np.tile(np.eye(4), (T, 1, 1))
+        out[:, :3, 3] = -PIVOT_IN_CAMERA
+        return RotationTrack(out, posed, f0, "given" if K is not None else "guess (a still camera)", True, 0.0)
     sub_features = [features[i] for i in keep]
     sub_pairs = pairwise
     if len(keep) < T:  # matched again among the kept frames, indexed 0..len(keep)-1
@@ -80,12 +88,13 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     ok, cameras = estimator.apply(sub_features, sub_pairs, None)
     if not ok:
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
-    if not all(np.isfinite(c.R).all() and np.isfinite(c.focal) and c.focal > 0 for c in cameras):
+    if not all(np.isfinite(c.R).all() for c in cameras):
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
     turned = max(_angle_deg(np.asarray(c.R, np.float64), np.asarray(cameras[0].R, np.float64)) for c in cameras)
-    focal = float(K[0, 0]) if K is not None else float(np.median([c.focal for c in cameras]))
+    focals = [c.focal for c in cameras if np.isfinite(c.focal) and c.focal > 0]
+    focal = float(K[0, 0]) if K is not None else float(np.median(focals)) if focals else float("nan")
     focal_source = "given" if K is not None else "homographies"
-    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal)))
+    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal))) if np.isfinite(focal) else float("nan")
     if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
         # homographies of small turns hardly constrain the focal length (measured on davis-lucia's
         # 16 deg pan: 1390-3450 px by the range of pairs used, where SfM says 587 px)
@@ -127,6 +136,19 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     angles = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1)))
     static = bool(angles.max() < STATIC_DEG)
     return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def _still(pairwise, w: int, h: int) -> bool:
+    """Whether every matched pair's homography moves the image corners by under ``STILL_PX``
+    (the matcher's homographies act on points centred on the image)."""
+    corners = np.array([[-w / 2, -h / 2, 1], [w / 2, -h / 2, 1], [w / 2, h / 2, 1], [-w / 2, h / 2, 1.0]]).T
+    moved = []
+    for m in pairwise:
+        if m.confidence <= 0 or m.H is None or np.size(m.H) != 9:
+            continue
+        p = np.asarray(m.H, float) @ corners
+        moved.append(np.abs(p[:2] / p[2] - corners[:2]).max())
+    return bool(moved) and max(moved) < STILL_PX
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
