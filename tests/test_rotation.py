@@ -92,3 +92,38 @@ def test_gravity_and_ground_from_the_partner():
     plane, how, n = partner_ground(np.zeros((T, 33, 3)), "mediapipe33", K, cams, np.ones(T, bool))
     assert how == "camera at eye height" and n == 0
     assert abs(np.median(cams[:, :3, 3] @ plane[:3] + plane[3]) - 1.58) < 0.05
+
+
+def test_gravity_from_vertical_lines_fixes_a_pitch_the_partner_cannot():
+    """Poles seen by a camera pitched 12 deg down that turns: up comes back within a degree."""
+    import cv2
+
+    from egomocap.scene.vertical import vertical_direction
+
+    T = 8
+    poles = [np.array([x, y]) for x, y in ((-2.0, 4), (-1, 6), (0.5, 5), (2, 7), (3, 4.5), (-3, 8), (1.5, 9))]
+    images, cams = [], []
+    for t in range(T):
+        R = Rotation.from_euler("zx", [10 * t - 35, -12], degrees=True).as_matrix() @ LEVEL
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = R, [0, 0, 1.6]
+        img = np.zeros((270, 480, 3), np.uint8)
+        for p in poles:
+            ends = [np.linalg.inv(M)[:3] @ np.r_[p, z, 1.0] for z in (0.0, 3.0)]
+            if min(e[2] for e in ends) <= 0.1:
+                continue
+            uv = [K @ e for e in ends]
+            cv2.line(img, tuple(int(v) for v in uv[0][:2] / uv[0][2]), tuple(int(v) for v in uv[1][:2] / uv[1][2]),
+                     (255, 255, 255), 3)
+        images.append(img)
+        cams.append(M)
+    cams = np.stack(cams)
+    tilt = Rotation.from_euler("y", 20, degrees=True).as_matrix()  # the rotation track's own frame
+    world = np.einsum("ij,tjk->tik", np.block([[tilt, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]), cams)
+    from egomocap.scene.ground import camera_up
+
+    up, n, frames = vertical_direction(images, [None] * T, K, world, camera_up(world))
+    assert up is not None and frames >= 3 and n >= 20
+    assert np.degrees(np.arccos(min(1.0, up @ (tilt @ [0, 0, 1.0])))) < 1.0
+    # the cameras' mean up-vector is 12 deg off: the prior the partner alone would lean on
+    assert np.degrees(np.arccos(camera_up(world) @ (tilt @ [0, 0, 1.0]))) > 10

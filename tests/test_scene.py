@@ -197,3 +197,78 @@ def test_sacre_coeur_photos_all_register(tmp_path):
     names = sorted(p.name for p in folder.iterdir())
     out = run_colmap(folder, names, tmp_path, SfmConfig(matcher="exhaustive"), per_image_cameras=True)
     assert out.reconstruction.num_reg_images() == 10
+
+
+@pytest.mark.slow
+def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_path):
+    """Seeded mapper and triangulation (COLMAP's own default draws a new seed every run)."""
+    from egomocap.scene.colmap_sfm import run_colmap_isolated
+
+    ws, _, _ = synthetic_sfm
+    frames = ws.root.parent / "frames_in"
+    names = sorted(p.name for p in frames.iterdir())[:12]
+    from egomocap.scene.cameras import poses_from_model
+
+    def cameras(threads, k):
+        out = run_colmap_isolated(frames, names, tmp_path / f"t{threads}_{k}", SfmConfig(mask_person=False, threads=threads))
+        p = poses_from_model(out.reconstruction, names, list(range(12)), (480, 270))
+        assert p.registered.all()
+        return p.world_from_cam
+
+    one = [cameras(1, k) for k in range(2)]  # one thread: bit-identical
+    np.testing.assert_array_equal(one[0], one[1])
+    # all cores: every frame again, and the same cameras up to the gauge (SfM's similarity)
+    every = [cameras(-1, k) for k in range(2)]
+    s, R, t = similarity_through_cameras(every[0], every[1])
+    c0, c1 = s * every[0][:, :3, 3] @ R.T + t, every[1][:, :3, 3]
+    assert np.linalg.norm(c0 - c1, axis=1).max() < 0.01 * np.ptp(c1, axis=0).max()
+
+
+def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_on_the_ground(tmp_path):
+    """The whole sfm stage on a rendered turning head with a partner's keypoints: no COLMAP, every
+    frame posed by rotation, the world gravity-aligned (+Z up) with the camera at its height."""
+    from egomocap.scene.rotation import PIVOT_IN_CAMERA
+    from egomocap.scene.stage import run_sfm
+    from egomocap.body import joint_sets
+
+    T = 12
+    K = np.array([[300.0, 0, 240], [0, 300.0, 135], [0, 0, 1]])
+    level = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]])
+    truth = []
+    for t in range(T):
+        R = Rotation.from_euler("zx", [35 * np.sin(t / T * np.pi), 8 * np.sin(t / 2)], degrees=True).as_matrix() @ level
+        M = np.eye(4)
+        M[:3, :3], M[:3, 3] = R, np.array([0, 0, 1.6]) - R @ PIVOT_IN_CAMERA
+        truth.append(M)
+    scene = default_scene(0)
+    frames = tmp_path / "frames_in"
+    frames.mkdir()
+    for i, M in enumerate(truth):
+        cv2.imwrite(str(frames / f"{i:04d}.png"), render(scene, M, K, (480, 270)))
+    cfg = RunConfig()
+    cfg.video.fps = None
+    ws = Workspace(tmp_path / "run")
+    run_stages(ws, cfg, Inputs(video=frames), until="frames")
+    names = joint_sets.names("mediapipe33")
+    xyc = np.zeros((T, 33, 3))
+    for t, M in enumerate(truth):  # a 1.69 m partner 3 m ahead of the first view, standing still
+        for name, z in (("nose", 0.93 * 1.69), ("left_ankle", 0.1), ("right_ankle", 0.1)):
+            p = np.linalg.inv(M)[:3] @ np.array([0.0, 3.0, z, 1.0])
+            uv = K @ p
+            xyc[t, names.index(name)] = [uv[0] / uv[2], uv[1] / uv[2], 0.9]
+    from egomocap.types import Keypoints2D
+
+    Keypoints2D(xyc=xyc, joint_set="mediapipe33", frame_indices=np.arange(T), image_size=(480, 270)).save(ws.keypoints_npz)
+    info = run_sfm(ws, cfg.sfm)
+    assert info["mode"] == "rotation" and info["posed"] == T and info["ground_from"] == "partner"
+    report = json.loads((ws.sfm_dir / "report.json").read_text())
+    assert report["h_over_f"] >= 0.9 and "attempts" not in report  # COLMAP never ran
+    cams = CameraTrack.load(ws.cameras_npz)
+    assert (cams.pose_source == "rotation").all()
+    heights = cams.world_from_cam[:, 2, 3]
+    assert abs(np.median(heights) - 1.67) < 0.1  # the eyes, 7 cm above the neck's pivot at 1.6 m
+    # gravity: the world's +Z is the truth's up, so each camera's pitch comes back. (This scene
+    # has no long vertical lines; the partner's stance gives up, held near the cameras' mean
+    # up-vector, which is level here: a constant pitch is not observable from the partner alone.)
+    pitch = np.degrees(np.arcsin(cams.world_from_cam[:, 2, 2]))
+    np.testing.assert_allclose(pitch, np.degrees(np.arcsin(np.stack(truth)[:, 2, 2])), atol=2.0)

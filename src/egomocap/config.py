@@ -70,6 +70,11 @@ class SfmConfig:
     """Where SfM cannot give the world (too few frames registered, no points, too little
     parallax), pose the frames as a camera that turns without travelling (``scene.rotation``),
     with gravity and the ground from the partner; False stops with an error instead."""
+    threads: int = -1
+    """Threads for COLMAP's extraction, matching and mapping (-1: all cores). With 1 the same
+    frames give bit-identical cameras; with several, the bundle adjustment's sums run in another
+    order each time and may start from another pair (tests/test_scene.py: the same frames registered,
+    the same cameras up to SfM's similarity within 1% of the path)."""
     retry: bool = True
     """When the first attempt leaves frames unregistered, try again: wider matching with a relaxed
     initialisation, then plain COLMAP's own settings (no masks), and keep the attempt that

@@ -44,9 +44,11 @@ MIN_CONF = 0.5
 
 
 def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_cam: np.ndarray,
-                   posed: np.ndarray) -> tuple[np.ndarray, str, int]:
+                   posed: np.ndarray, up: np.ndarray | None = None) -> tuple[np.ndarray, str, int]:
     """The ground plane (n, d) in the world of ``world_from_cam`` (metres), how it was found
-    (``partner`` or ``camera at eye height``), and the number of frames it rests on."""
+    (``partner`` or ``camera at eye height``), and the number of frames it rests on. ``up``,
+    when known (the scene's vertical lines, ``scene.vertical``), is kept, and only the partner's
+    depths are solved."""
     names = joint_sets.names(joint_sets.body_set(joint_set))
     nose = names.index("nose") if "nose" in names else None
     ankles = [names.index(n) for n in ("left_ankle", "right_ankle", "LAnkle", "RAnkle") if n in names]
@@ -71,17 +73,18 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
             obs.append((t, ankle, kp[nose, :2]))
             depths.append(z)
     if len(feet) >= MIN_FRAMES:
-        up0 = np.median(np.asarray(ups), axis=0)
-        up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam)
+        up0 = np.median(np.asarray(ups), axis=0) if up is None else up
+        up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam,
+                               fixed=up is not None)
         d = -float(np.median(feet_w @ up)) + ANKLE_ABOVE_SOLE_M
         return np.r_[up, d], "partner", len(feet)
-    up = camera_up(world_from_cam[posed])
+    up = camera_up(world_from_cam[posed]) if up is None else up
     d = -float(np.median(world_from_cam[posed, :3, 3] @ up)) + EYE_HEIGHT_M
     return np.r_[up, d], "camera at eye height", 0
 
 
-def _solve_up(obs, up0: np.ndarray, depth0: np.ndarray, K: np.ndarray, world_from_cam: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _solve_up(obs, up0: np.ndarray, depth0: np.ndarray, K: np.ndarray, world_from_cam: np.ndarray,
+              fixed: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Up and the ankles' world points: each frame's ankle at depth d_t on its pixel's ray, the
     nose ``H`` along up from it, fitted to the nose pixels (robust, 5 px)."""
     from scipy.optimize import least_squares
@@ -114,6 +117,9 @@ def _solve_up(obs, up0: np.ndarray, depth0: np.ndarray, K: np.ndarray, world_fro
         tilt = np.arccos(np.clip(up_of(x[0], x[1]) @ cam_up, -1, 1))
         return np.r_[residual(x), w_prior * tilt]
 
+    if fixed:
+        sol = least_squares(lambda d: residual(np.r_[0.0, 0.0, d]), depth0, loss="soft_l1", f_scale=5.0)
+        return up0, c + sol.x[:, None] * rays
     sol = least_squares(with_prior, np.r_[0.0, 0.0, depth0], loss="soft_l1", f_scale=5.0)
     return up_of(sol.x[0], sol.x[1]), c + sol.x[2:, None] * rays
 

@@ -360,7 +360,13 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
                             "more texture in view, or --colmap-model")
     kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
     xyc, joint_set = (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((len(frames), 33, 3)), "mediapipe33")
-    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, rt.posed)
+    from .ground import camera_up
+    from .vertical import vertical_direction
+
+    up, n_lines, n_line_frames = vertical_direction(images, masks, K, world_from_cam, camera_up(world_from_cam[rt.posed]))
+    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, rt.posed, up)
+    gravity_from = f"vertical lines ({n_lines} segments in {n_line_frames} frames)" if up is not None else (
+        "the partner's stance" if ground_from == "partner" else "the cameras' mean up-vector")
     A = gravity_alignment(plane, world_from_cam)
     world_from_cam = A @ world_from_cam
     ground = transform_plane(plane, A)
@@ -377,6 +383,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     report.update({"mode": mode, "why_not_sfm": why, "posed": int(rt.posed.sum()),
                    "focal_px": float(K[0, 0]), "focal_source": rt.focal_source,
                    "max_rotation_deg": round(rt.max_angle_deg, 2), "ground_from": ground_from,
+                   "gravity_from": gravity_from,
                    "ground_frames": n_frames, "camera_height_m": round(float(np.median(heights)), 3),
                    "rotation_s": round(time.perf_counter() - t0, 2), "K": K.tolist()})
     write_json(sfm / "report.json", report)
@@ -389,6 +396,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
         log.warning("scene picture not written: %s", e)
     return {"registered": int(report.get("registered", 0)), "posed": int(rt.posed.sum()), "mode": mode,
             "registration_rate": float(rt.posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
+            "gravity_from": gravity_from,
             "why_not_sfm": why, "mesh_vertices": len(verts)}
 
 
