@@ -324,3 +324,16 @@ def test_the_partner_is_the_person_plain_mediapipe_followed_unless_it_wandered()
     assert partner is centre and "largest" in rule
     # --person wins over both
     assert choose_partner_by_plain(tracks, followed, (640, 480), person=centre.id)[0] is centre
+
+
+def test_a_partner_who_jumps_half_a_box_in_one_frame_stays_one_track():
+    """A head turn at 10 fps moved the demo's partner half a box height in one frame."""
+    from egomocap.keypoints.tracking import build_tracks
+
+    boxes = [[np.array([250.0 + 2 * t, 90, 380 + 2 * t, 330])] for t in range(10)]
+    boxes += [[np.array([440.0 + 3 * t, 100, 545 + 3 * t, 350])] for t in range(5)]
+    tracks = build_tracks(boxes)
+    assert len(tracks) == 1 and len(tracks[0].frames) == 15
+    # two people side by side in the same frames are never joined
+    two = [[np.array([50.0, 90, 180, 330]), np.array([200.0, 90, 330, 330])] for _ in range(6)]
+    assert len(build_tracks(two)) == 2

@@ -58,3 +58,12 @@ def test_only_detected_frames_count_and_a_ground_that_is_not_z_is_used():
     # the same world with the ground plane tilted 90 deg: the trunk lies along the ground
     w = check_world(kw, "mediapipe33", detected, np.array([1.0, 0, 0, 0]), cams)
     assert not w["ok"] and 80 < w["tilt_deg"] < 100
+
+
+def test_a_method_without_a_scale_is_checked_for_upright_only():
+    T = 10
+    kw = _standing(T)
+    kw[..., 2] += 3.0  # S = 1: the body floats in SfM units, as em's does
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 6.0)]
+    assert check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams, metric=False)["ok"]
+    assert not check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)["ok"]

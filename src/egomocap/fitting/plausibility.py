@@ -37,13 +37,17 @@ def _index(joint_set: str, part: str) -> list[int]:
 
 
 def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarray,
-                ground: np.ndarray | None, camera_centres: np.ndarray) -> dict[str, Any]:
+                ground: np.ndarray | None, camera_centres: np.ndarray, metric: bool = True) -> dict[str, Any]:
     """The three checks on a metric world; ``ground`` is the plane (n, d) in that world.
 
     ``keypoints_world`` [T, K, 3] and ``camera_centres`` [T, 3] are metric; ``detected`` [T]
-    marks the frames whose body rests on keypoints (filled frames are not evidence).
+    marks the frames whose body rests on keypoints (filled frames are not evidence). A method
+    that does not solve the scale (``em``, ``em+et``: S = 1) has no metric world: only the
+    upright check applies (``metric=False``).
     """
     out: dict[str, Any] = {"problems": []}
+    if not metric:
+        ground = None
     frames = np.flatnonzero(detected)
     if len(frames) == 0:
         out["problems"].append("no detected frame to check")
@@ -77,7 +81,7 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
         if not lo <= h <= hi:
             out["problems"].append(f"the camera is {h:.2f} m {'above' if h >= 0 else 'under'} the ground "
                                    f"(a person holds it {lo}-{hi} m up)")
-    else:
+    elif metric:
         out["problems"].append("no ground plane: feet and camera height not checked")
     out["ok"] = not out["problems"]
     return out

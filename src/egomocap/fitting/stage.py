@@ -105,7 +105,8 @@ def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dic
         ground = None
         if scene is not None and scene.ground is not None:
             ground = np.r_[scene.ground[:3], scene.ground[3] / r.scale]  # the plane in the metric world
-        world = check_world(r.keypoints_world, kps.joint_set, detected, ground, r.world_from_cam[:, :3, 3] / r.scale)
+        world = check_world(r.keypoints_world, kps.joint_set, detected, ground, r.world_from_cam[:, :3, 3] / r.scale,
+                            metric=cfg.method in ("em+ec", "full"))
         if not world["ok"]:
             log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "
                         "likely wrong (see %s and the report's world check)", out / "bodies.npz",

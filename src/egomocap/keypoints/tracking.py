@@ -24,6 +24,11 @@ MAX_GAP = 5  # frames (of the kept sequence)
 # for a while (BlazePose in image mode misses a small person seen from behind for many frames).
 MAX_LINK_GAP = 30
 LINK_IOU = 0.1
+# ... or, within MAX_GAP frames, boxes of about one size (heights within LINK_SIZE_RATIO) whose
+# centres are within LINK_DISTANCE box heights: a head turn at 10 fps moved the demo's partner
+# 114 px (half a box height) in one frame, overlapping the last box by 11 px (IoU 0.05).
+LINK_SIZE_RATIO = 1.5
+LINK_DISTANCE = 0.75
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
 # (a head or a pair of legs fitted as a whole person) and are dropped.
 MIN_TRACK_FRAMES = 3
@@ -64,6 +69,15 @@ def box_of(xyc: np.ndarray, min_conf: float = 0.1) -> np.ndarray | None:
     return np.concatenate([p.min(0), p.max(0)])
 
 
+def near(a: np.ndarray, b: np.ndarray) -> bool:
+    """Boxes of about one size whose centres are close (see ``LINK_DISTANCE``)."""
+    ha, hb = a[3] - a[1], b[3] - b[1]
+    if min(ha, hb) <= 0 or max(ha, hb) > LINK_SIZE_RATIO * min(ha, hb):
+        return False
+    ca, cb = (a[:2] + a[2:]) / 2, (b[:2] + b[2:]) / 2
+    return bool(np.linalg.norm(ca - cb) <= LINK_DISTANCE * 0.5 * (ha + hb))
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
     iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
@@ -94,7 +108,8 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
-                if v >= LINK_IOU and (best is None or (gap, -v) < best[0]):
+                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and near(a.boxes[-1], b.boxes[0]))) and \
+                        (best is None or (gap, -v) < best[0]):
                     best = ((gap, -v), a, b)
         if best is not None:
             _, a, b = best
