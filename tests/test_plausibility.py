@@ -67,3 +67,16 @@ def test_a_method_without_a_scale_is_checked_for_upright_only():
     cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 6.0)]
     assert check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams, metric=False)["ok"]
     assert not check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)["ok"]
+
+
+def test_a_crouching_partner_who_leans_on_purpose_is_not_called_tilted():
+    T = 10
+    kw = _standing(T)
+    for side in ("left", "right"):  # knees forward: 90 deg at the knee; the trunk leans 40 deg
+        kw[:, NAMES.index(f"{side}_knee")] += [0.4, 0, -0.1]
+        kw[:, NAMES.index(f"{side}_hip")] += [0.0, 0, -0.3]
+        kw[:, NAMES.index(f"{side}_shoulder")] = kw[:, NAMES.index(f"{side}_hip")] + [0.32, 0, 0.38]
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    w = check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)
+    assert w["ok"] and w["standing_frames"] == 0 and "never stands straight" in w["upright"]
+    assert "tilt_deg" not in w

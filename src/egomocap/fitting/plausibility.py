@@ -6,7 +6,8 @@ the partner upside down in the air above the camera. The fit's own numbers canno
 world can. In the metric, gravity-aligned world (+Z up) of a finished fit:
 
 * **upright**: the partner's trunk (mid-hip to mid-shoulder) within ``MAX_TILT_DEG`` of +Z, median
-  over the frames where they were detected (people stand, walk, talk: the paper's interactions);
+  over the detected frames where they stand or walk (both knees straighter than
+  ``STRAIGHT_KNEE_DEG``: a dribbling player or a sitter leans on purpose);
 * **on the ground**: the lower ankle's height above the ground plane, minus an ankle's height
   over the sole, within ``MAX_FOOT_OFFSET_M`` (median over frames), neither under the ground nor
   floating;
@@ -25,6 +26,8 @@ import numpy as np
 from ..body import joint_sets
 
 MAX_TILT_DEG = 20.0
+STRAIGHT_KNEE_DEG = 150.0  # hip-knee-ankle angle above which a leg is straight (standing, walking)
+MIN_STANDING_FRAMES = 3
 MAX_FOOT_OFFSET_M = 0.10
 ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL-X: 7-9 cm)
 CAMERA_HEIGHT_M = (0.3, 2.5)
@@ -56,10 +59,20 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
     kw = keypoints_world[frames]
     body = joint_sets.body_set(joint_set)
     hips, shoulders, ankles = _index(body, "hip"), _index(body, "shoulder"), _index(body, "ankle")
+    knees = _index(body, "knee")
     up = np.array([0.0, 0.0, 1.0]) if ground is None else np.asarray(ground[:3], float)
     up = up / np.linalg.norm(up)
-    if hips and shoulders:
-        trunk = kw[:, shoulders].mean(1) - kw[:, hips].mean(1)
+    standing = np.ones(len(kw), bool)
+    if len(hips) == len(knees) == len(ankles) == 2:
+        for h, k, a in zip(hips, knees, ankles):
+            u, v = kw[:, h] - kw[:, k], kw[:, a] - kw[:, k]
+            cosk = (u * v).sum(1) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-9)
+            standing &= np.degrees(np.arccos(np.clip(cosk, -1, 1))) > STRAIGHT_KNEE_DEG
+    out["standing_frames"] = int(standing.sum())
+    if hips and shoulders and standing.sum() < MIN_STANDING_FRAMES:
+        out["upright"] = "not checked: the partner never stands straight (bent knees in every frame)"
+    elif hips and shoulders:
+        trunk = kw[standing][:, shoulders].mean(1) - kw[standing][:, hips].mean(1)
         cos = trunk @ up / np.maximum(np.linalg.norm(trunk, axis=1), 1e-9)
         tilt = float(np.degrees(np.arccos(np.clip(np.median(cos), -1, 1))))
         out["tilt_deg"] = round(tilt, 1)
