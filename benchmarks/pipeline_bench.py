@@ -53,6 +53,15 @@ def main() -> None:
             s, R, t = similarity_through_cameras(cams.world_from_cam, gt)
             c = s * cams.world_from_cam[:, :3, 3] @ R.T + t
             row["cam_cm"] = 100 * float(np.linalg.norm(c - gt[:, :3, 3], axis=1).mean())
+            from scipy.spatial.transform import Rotation
+
+            rel = [Rotation.from_matrix(R @ e[:3, :3] @ g[:3, :3].T).magnitude() for e, g in zip(cams.world_from_cam, gt)]
+            row["rot_deg"] = float(np.degrees(np.median(rel)))
+            row["mode"] = rep["sfm"]["info"].get("mode", "sfm")
+            import json
+
+            w = json.loads((ws.fit_dir / "summary.json").read_text()).get("plausibility") or {}
+            row["world"] = "plausible" if w.get("ok") else "; ".join(w.get("problems", []))
             row.update(evaluate_run(ws.root, syn_ws.root / "gt.npz"))
         except EgomocapError as e:
             info = ws.stage_status("detect").get("info", {})
@@ -61,14 +70,16 @@ def main() -> None:
         rows.append(row)
         print(row, flush=True)
     print(f"\nrendered synthetic sequences, {args.frames} frames at 10 fps, whole pipeline (full method); {root}")
-    print("| sequence | detected | registered | camera err cm | W-MPJPE mm | MPJPE mm | PA-MPJPE mm | PJE-U px | scale err | wall s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| sequence | detected | posed | cameras by | camera err cm | rotation err deg | W-MPJPE mm | MPJPE mm | "
+          "PA-MPJPE mm | PJE-U px | scale err | world check | wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "failed" in r:
-            print(f"| {r['sequence']} | {r['det']:.0%} | failed: {r['failed']} | | | | | | | {r['wall_s']:.0f} |")
+            print(f"| {r['sequence']} | {r['det']:.0%} | failed: {r['failed']} | | | | | | | | | | {r['wall_s']:.0f} |")
             continue
-        print(f"| {r['sequence']} | {r['det']:.0%} | {r['reg']:.0%} | {r['cam_cm']:.1f} | {r['W-MPJPE']:.0f} | "
-              f"{r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['PJE-U']:.1f} | {r['scale_error']:.3f} | {r['wall_s']:.0f} |")
+        print(f"| {r['sequence']} | {r['det']:.0%} | {r['reg']:.0%} | {r['mode']} | {r['cam_cm']:.1f} | {r['rot_deg']:.2f} | "
+              f"{r['W-MPJPE']:.0f} | {r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['PJE-U']:.1f} | {r['scale_error']:.3f} | "
+              f"{r['world']} | {r['wall_s']:.0f} |")
 
 
 if __name__ == "__main__":

@@ -59,14 +59,18 @@ def write_masks(mask_dir: Path, names: list[str], boxes: list, size) -> None:
     of boxes per image: every person in view)."""
     import cv2
 
-    w, h = size
     mask_dir.mkdir(parents=True, exist_ok=True)
     for name, fb in zip(names, boxes):
-        m = np.full((h, w), 255, np.uint8)
-        for box in ([] if fb is None else [fb] if isinstance(fb, np.ndarray) else fb):
-            x0, y0, x1, y1 = box
-            m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
-        cv2.imwrite(str(mask_dir / f"{name}.png"), m)
+        cv2.imwrite(str(mask_dir / f"{name}.png"), box_mask([] if fb is None else [fb] if isinstance(fb, np.ndarray) else fb, size))
+
+
+def box_mask(boxes, size) -> np.ndarray:
+    """uint8 [h, w]: 255 where features may be taken, 0 inside each box (x0, y0, x1, y1)."""
+    w, h = size
+    m = np.full((h, w), 255, np.uint8)
+    for x0, y0, x1, y1 in boxes:
+        m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
+    return m
 
 
 def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,

@@ -322,15 +322,10 @@ def _images_and_masks(ws, frames: Frames) -> tuple[list[np.ndarray], list[np.nda
     """The kept frames (BGR) and their feature masks (0 on every tracked person)."""
     import cv2
 
-    w, h = frames.image_size
+    from .colmap_sfm import box_mask
+
     images = [cv2.imread(str(ws.frames_dir / p)) for p in frames.paths]
-    masks = []
-    for fb in masks_for(ws, frames):
-        m = np.full((h, w), 255, np.uint8)
-        for x0, y0, x1, y1 in fb:
-            m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
-        masks.append(m)
-    return images, masks
+    return images, [box_mask(fb, frames.image_size) for fb in masks_for(ws, frames)]
 
 
 def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str) -> dict[str, Any]:
