@@ -31,7 +31,7 @@ STATIC_DEG = 1.0
 MATCH_RANGE = 3  # each frame's homographies to its next MATCH_RANGE frames
 CONF_THRESH = 0.5  # pairwise confidence below which a pair does not connect frames
 FOCAL_GUESS = 0.8  # of the long side (a 64 deg field of view), where nothing measures the focal length
-FOCAL_MIN_ROTATION_DEG = 30.0  # turns below this leave the homographies' focal length unreliable
+FOCAL_MIN_ROTATION_DEG = 10.0  # turns below this leave the homographies' focal length unmeasured
 FOV_RANGE = (40.0, 140.0)
 STILL_PX = 2.0  # a camera whose frames all map onto each other within this is still
 BA_ITERATIONS = 30  # an ill-conditioned adjustment (a nearly still camera) ran 0.6 s an iteration
@@ -96,9 +96,12 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     focal_source = "given" if K is not None else "homographies"
     fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal))) if np.isfinite(focal) else float("nan")
     if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
-        # homographies of small turns hardly constrain the focal length (measured on davis-lucia's
-        # 16 deg pan: 1390-3450 px by the range of pairs used, where SfM says 587 px)
-        why = "a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
+        # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
+        # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
+        # (26 deg) where SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420
+        # (docs/decisions.md)
+        why = ("a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
+               if turned < FOCAL_MIN_ROTATION_DEG else f"a {fov:.0f} deg field of view is implausible")
         focal_source = f"guess ({why}; homographies said {focal:.0f} px)"
         focal = FOCAL_GUESS * max(w, h)
     refine_focal = focal_source == "homographies"
