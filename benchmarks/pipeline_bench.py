@@ -77,8 +77,11 @@ def main() -> None:
         if "failed" in r:
             print(f"| {r['sequence']} | {r['det']:.0%} | failed: {r['failed']} | | | | | | | | | | {r['wall_s']:.0f} |")
             continue
+        # in a rotation-only world the cameras hardly move, so no camera similarity fixes the
+        # truth's scale: the world error says how metric it is
+        scale = f"{r['scale_error']:.3f}" if r["mode"] == "sfm" else "n/a (no baseline)"
         print(f"| {r['sequence']} | {r['det']:.0%} | {r['reg']:.0%} | {r['mode']} | {r['cam_cm']:.1f} | {r['rot_deg']:.2f} | "
-              f"{r['W-MPJPE']:.0f} | {r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['PJE-U']:.1f} | {r['scale_error']:.3f} | "
+              f"{r['W-MPJPE']:.0f} | {r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['PJE-U']:.1f} | {scale} | "
               f"{r['world']} | {r['wall_s']:.0f} |")
 
 
