@@ -32,7 +32,7 @@ MATCH_RANGE = 3  # each frame's homographies to its next MATCH_RANGE frames
 CONF_THRESH = 0.5  # pairwise confidence below which a pair does not connect frames
 FOCAL_GUESS = 0.8  # of the long side (a 64 deg field of view), where nothing measures the focal length
 FOCAL_MIN_ROTATION_DEG = 10.0  # turns below this leave the homographies' focal length unmeasured
-FOV_RANGE = (40.0, 140.0)
+FOV_RANGE = (40.0, 120.0)  # a field of view outside is taken as unmeasured (wider: fisheye, not this model)
 STILL_PX = 2.0  # a camera whose frames all map onto each other within this is still
 BA_ITERATIONS = 30  # an ill-conditioned adjustment (a nearly still camera) ran 0.6 s an iteration
 
