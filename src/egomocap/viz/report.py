@@ -42,9 +42,22 @@ def collect(run: Path) -> dict[str, Any]:
                             "joint_set": k.joint_set}
     sfm = _load(run / "sfm" / "report.json")
     if sfm:
-        out["sfm"] = {k: sfm.get(k) for k in ("frames", "registered", "registration_rate", "models",
-                                               "mean_reprojection_error_px", "points3D", "features_s",
-                                               "matching_s", "mapping_s")}
+        keys = ("frames", "mode", "why_not_sfm", "h_over_f", "kept_attempt", "registered", "registration_rate",
+                "posed", "models", "mean_reprojection_error_px", "points3D", "parallax", "focal_px", "focal_source",
+                "gravity_from", "ground_from", "camera_height_m", "features_s", "matching_s", "mapping_s", "rotation_s")
+        out["sfm"] = {k: sfm[k] for k in keys if sfm.get(k) is not None}
+        if sfm.get("attempts"):
+            out["sfm"]["attempts"] = "; ".join(f"{a['name']}: {a.get('registered', 'failed')}" for a in sfm["attempts"])
+    if (run / "cameras.npz").exists():
+        from ..types import CameraTrack
+
+        src = CameraTrack.load(run / "cameras.npz").pose_source
+        if src is not None:
+            kinds, counts = np.unique(src.astype(str), return_counts=True)
+            out.setdefault("sfm", {})["poses by source"] = ", ".join(f"{k} {c}" for k, c in zip(kinds, counts))
+            # one letter a frame: s sfm, r rotation, t static, i interpolated, g given
+            letter = {"sfm": "s", "rotation": "r", "static": "t", "interpolated": "i", "given": "g"}
+            out["sfm"]["pose timeline"] = "".join(letter.get(str(x), "?") for x in src)
     fit = _load(run / "fit" / "summary.json")
     if fit:
         out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
@@ -77,7 +90,7 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
                                 ("partial frames", _fmt(d["partial"])), ("joint set", d["joint_set"])]))
     if "sfm" in info:
         s = info["sfm"]
-        t.append(("Registration", [(k.replace("_", " "), _fmt(v)) for k, v in s.items()]))
+        t.append(("Cameras", [(k.replace("_", " "), _fmt(v)) for k, v in s.items()]))
     if "fit" in info:
         f = info["fit"]
         rows = [("method", _fmt(f["method"])), ("scale S", _fmt(f["scale"]))]
