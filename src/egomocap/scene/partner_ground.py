@@ -27,13 +27,14 @@ from __future__ import annotations
 import numpy as np
 
 from ..body import joint_sets
-from ..fitting.plausibility import ANKLE_ABOVE_SOLE_M
+from ..fitting.plausibility import ANKLE_ABOVE_SOLE_M, CAMERA_HEIGHT_M
 from .ground import camera_up
 
 STATURE_M = 1.69  # the adult population's mean stature (the shape prior's, anny)
 NOSE_ABOVE_ANKLE = 0.87  # of stature: nose at 0.93, ankle joint at 0.06 (Pheasant's tables)
 EYE_HEIGHT_M = 1.58  # the population's eye height (fitting.scale_prior)
 MIN_FRAMES = 3
+MIN_DEPTH_M, MAX_DEPTH_M = 0.3, 100.0
 # The nose's depth behind the ankle (what tells a tilt of up towards the camera's axis) changes
 # the nose's pixel by little at a few metres, so up is held near the cameras' mean up-vector: a
 # tilt of PITCH_PRIOR_DEG costs as much as PITCH_PRIOR_PX on every frame (the camera's pitch).
@@ -77,7 +78,13 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
         up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam,
                                fixed=up is not None)
         d = -float(np.median(feet_w @ up)) + ANKLE_ABOVE_SOLE_M
-        return np.r_[up, d], "partner", len(feet)
+        height = float(np.median(world_from_cam[posed, :3, 3] @ up)) + d
+        if CAMERA_HEIGHT_M[0] <= height <= CAMERA_HEIGHT_M[1]:
+            return np.r_[up, d], "partner", len(feet)
+        # a partner cut by the frame (hallucinated ankles) or far from an average adult: the
+        # ground it gives puts the camera where no person holds one
+        d = -float(np.median(world_from_cam[posed, :3, 3] @ up)) + EYE_HEIGHT_M
+        return np.r_[up, d], f"camera at eye height (the partner's feet put it {height:.2f} m up)", len(feet)
     up = camera_up(world_from_cam[posed]) if up is None else up
     d = -float(np.median(world_from_cam[posed, :3, 3] @ up)) + EYE_HEIGHT_M
     return np.r_[up, d], "camera at eye height", 0
@@ -117,10 +124,14 @@ def _solve_up(obs, up0: np.ndarray, depth0: np.ndarray, K: np.ndarray, world_fro
         tilt = np.arccos(np.clip(up_of(x[0], x[1]) @ cam_up, -1, 1))
         return np.r_[residual(x), w_prior * tilt]
 
+    lo, hi = MIN_DEPTH_M, MAX_DEPTH_M  # the partner is in front of the camera
+    d0 = np.clip(depth0, lo * 1.01, hi * 0.99)
     if fixed:
-        sol = least_squares(lambda d: residual(np.r_[0.0, 0.0, d]), depth0, loss="soft_l1", f_scale=5.0)
+        sol = least_squares(lambda d: residual(np.r_[0.0, 0.0, d]), d0, loss="soft_l1", f_scale=5.0,
+                            bounds=(np.full(len(d0), lo), np.full(len(d0), hi)))
         return up0, c + sol.x[:, None] * rays
-    sol = least_squares(with_prior, np.r_[0.0, 0.0, depth0], loss="soft_l1", f_scale=5.0)
+    sol = least_squares(with_prior, np.r_[0.0, 0.0, d0], loss="soft_l1", f_scale=5.0,
+                        bounds=(np.r_[-np.inf, -np.inf, np.full(len(d0), lo)], np.r_[np.inf, np.inf, np.full(len(d0), hi)]))
     return up_of(sol.x[0], sol.x[1]), c + sol.x[2:, None] * rays
 
 
