@@ -1,5 +1,4 @@
 """anny adapter: keypoints where named, fast path equals full mesh, gradients, contact set, priors."""
-import numpy as np
 import pytest
 import torch
 

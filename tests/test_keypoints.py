@@ -1,7 +1,6 @@
 """Detection: pixel convention, OpenPose JSON in and out, tracking, cleaning, bad inputs."""
 
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
 import cv2

@@ -76,7 +76,7 @@ def run_demo(out: Path) -> dict:
     export_run(ws.root)
     rows = keypoint_level_table(body, seq)
     det, sfm = report["detect"]["info"], report["sfm"]["info"]
-    summary = (f"| | em (per frame) | full (contact + temporal) |\n|---|---|---|\n"
+    summary = ("| | em (per frame) | full (contact + temporal) |\n|---|---|---|\n"
                + "".join(f"| {k} | {em[k]:.3g} | {full[k]:.3g} |\n" for k in ("W-MPJPE", "MPJPE", "PA-MPJPE",
                                                                        "PJE-U", "smoothness", "scale_error")))
     text = (f"Synthetic {DEMO_SPEC.interaction} at {DEMO_SPEC.distance} m, {DEMO_SPEC.frames} rendered frames "

@@ -7,7 +7,6 @@ same computation), which runs once per sequence.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict
 from pathlib import Path
