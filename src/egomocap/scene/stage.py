@@ -23,6 +23,7 @@ from ..types import CameraTrack, Frames, Keypoints2D, SceneMesh
 from .cameras import interpolate_poses, poses_from_model
 from .ground import fit_ground, gravity_alignment, transform_plane
 from .mesh import height_field
+from .rotation import FOV_RANGE
 
 log = logging.getLogger(__name__)
 MASK_GROW = 0.15  # the partner's keypoint box grows by this much per side for the feature mask
@@ -227,6 +228,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                    "points3D": int(rec.num_points3D()), "mean_track_length": float(rec.compute_mean_track_length()),
                    "K": poses.K.tolist(), "distortion": poses.dist.tolist(), **timings})
     report["parallax"] = parallax_ratio(rec)
+    report["image_width"] = int(frames.image_size[0])
     write_json(sfm / "report.json", report)
     why = why_not_sfm(report, cfg, len(frames)) if colmap_model is None else None
     if why is not None and cfg.rotation_fallback:
@@ -282,7 +284,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
 # A model whose cameras spread over less than this fraction of the scene's depth has too little
 # parallax for its structure (and so its ground and gravity) to be trusted; docs/decisions.md.
 PARALLAX_MIN = 0.05
-FOV_RANGE_DEG = (40.0, 140.0)
+FOV_RANGE_DEG = FOV_RANGE  # a field of view outside is not a body or head camera's
 
 
 def parallax_ratio(rec) -> float:
@@ -304,6 +306,12 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
                 f"{cfg.min_registered:.0%})")
     if report["points3D"] == 0:
         return "COLMAP kept no 3D points"
+    fov = float(np.degrees(2 * np.arctan(report["image_width"] / (2 * report["K"][0][0]))))
+    if not FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1]:
+        # seen on 30 frames of the pexels walk: 30/30 registered with a 107 px focal length (155
+        # deg), the partner upside down in that world
+        return (f"COLMAP's focal length {report['K'][0][0]:.0f} px gives a {fov:.0f} deg field of view (outside "
+                f"{FOV_RANGE_DEG[0]:.0f}-{FOV_RANGE_DEG[1]:.0f}): a degenerate reconstruction")
     if report["parallax"] < PARALLAX_MIN:
         return (f"the registered cameras spread over {report['parallax']:.3f} of the scene's depth (under "
                 f"{PARALLAX_MIN}): too little parallax for SfM's structure, ground and gravity")
