@@ -228,7 +228,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                    "points3D": int(rec.num_points3D()), "mean_track_length": float(rec.compute_mean_track_length()),
                    "K": poses.K.tolist(), "distortion": poses.dist.tolist(), **timings})
     report["parallax"] = parallax_ratio(rec)
-    report["image_width"] = int(frames.image_size[0])
+    report["image_long_side"] = int(max(frames.image_size))
     write_json(sfm / "report.json", report)
     why = why_not_sfm(report, cfg, len(frames)) if colmap_model is None else None
     if why is not None and cfg.rotation_fallback:
@@ -306,7 +306,7 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
                 f"{cfg.min_registered:.0%})")
     if report["points3D"] == 0:
         return "COLMAP kept no 3D points"
-    fov = float(np.degrees(2 * np.arctan(report["image_width"] / (2 * report["K"][0][0]))))
+    fov = float(np.degrees(2 * np.arctan(report["image_long_side"] / (2 * report["K"][0][0]))))
     if not FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1]:
         # seen on 30 frames of the pexels walk: 30/30 registered with a 107 px focal length (155
         # deg), the partner upside down in that world
@@ -319,10 +319,10 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
 
 
 def warn_focal(K: np.ndarray, size) -> None:
-    fov = float(np.degrees(2 * np.arctan(size[0] / (2 * K[0, 0]))))
+    fov = float(np.degrees(2 * np.arctan(max(size) / (2 * K[0, 0]))))
     lo, hi = FOV_RANGE_DEG
     if not lo <= fov <= hi:
-        log.warning("sfm: the focal length %.0f px gives a %.0f deg horizontal field of view (outside %g-%g); "
+        log.warning("sfm: the focal length %.0f px gives a %.0f deg field of view along the long side (outside %g-%g); "
                     "give --intrinsics if you know the camera", K[0, 0], fov, lo, hi)
 
 
