@@ -95,6 +95,7 @@ def test_detection_below_the_floor_stops_and_above_it_only_warns(tmp_path, caplo
 
 # -- 2. one process per run folder ------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_second_process_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):
     ws, video = _frames_only(tmp_path)
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
@@ -184,6 +185,7 @@ def test_a_colmap_model_of_another_size_is_refused_and_the_source_size_is_rescal
 
 # -- 5. a truncated video ---------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_truncated_video_is_an_error_not_a_short_success(tmp_path):
     path = tmp_path / "clip.avi"
     vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (160, 120))

@@ -33,6 +33,7 @@ def turning_frames():
     return truth, [render(scene, M, K, (480, 270)) for M in truth]
 
 
+@pytest.mark.slow
 def test_rotations_and_focal_length_of_a_turning_head(turning_frames):
     truth, images = turning_frames
     r = rotation_track(images, [None] * len(images))
@@ -49,12 +50,14 @@ def test_rotations_and_focal_length_of_a_turning_head(turning_frames):
     assert rotation_track(images, [None] * len(images), K).focal == 300.0
 
 
+@pytest.mark.slow
 def test_a_camera_that_does_not_move_is_static(turning_frames):
     _, images = turning_frames
     r = rotation_track([images[0]] * 5, [None] * 5)
     assert r.static and r.max_angle_deg < 1.0
 
 
+@pytest.mark.slow
 def test_turning_is_told_from_walking(turning_frames):
     _, images = turning_frames
     turning, n = rotation_dominance(images, [None] * len(images))

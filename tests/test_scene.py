@@ -224,6 +224,7 @@ def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_
     assert np.linalg.norm(c0 - c1, axis=1).max() < 0.01 * np.ptp(c1, axis=0).max()
 
 
+@pytest.mark.slow
 def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_on_the_ground(tmp_path):
     """The whole sfm stage on a rendered turning head with a partner's keypoints: no COLMAP, every
     frame posed by rotation, the world gravity-aligned (+Z up) with the camera at its height."""
