@@ -39,14 +39,13 @@ def body_named(model: str, model_path: str | None = None):
     return make_body(FitConfig(body=model, body_model_path=model_path))
 
 
-def usable_keypoints(kps: Keypoints2D, path, min_frames: int = 1) -> Keypoints2D:
-    """``kps`` if it can be fitted: finite, and someone observed in at least ``min_frames`` frames."""
+def usable_keypoints(kps: Keypoints2D, path) -> Keypoints2D:
+    """``kps`` if it can be fitted: finite, and someone observed in some frame."""
     if not np.isfinite(kps.xyc).all():
         bad = np.flatnonzero(~np.isfinite(kps.xyc).all(axis=(1, 2)))
         raise InputError(f"{path}: keypoints hold NaN or infinite values (frames {bad[:5].tolist()}"
                          f"{'...' if len(bad) > 5 else ''}); fix or re-detect them")
-    seen = int((kps.xyc[..., 2] > 0).any(1).sum())
-    if seen < min_frames:
+    if not (kps.xyc[..., 2] > 0).any():
         raise InputError(f"{path}: no joint has a confidence above 0 in any of the {len(kps)} frames: "
                          "nobody to fit")
     return kps
@@ -87,8 +86,6 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
 
 
 def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
-    from pathlib import Path
-
     from .optimise import MIN_FOUND
     from .plausibility import check_world
 

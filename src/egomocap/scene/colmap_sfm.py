@@ -54,14 +54,13 @@ class SfmOutput:
     timings: dict[str, float]
 
 
-def write_masks(mask_dir: Path, names: list[str], boxes: list, size) -> None:
-    """One mask PNG per image: white everywhere except the given boxes (a box, None, or a list
-    of boxes per image: every person in view)."""
+def write_masks(mask_dir: Path, names: list[str], boxes: list[list[np.ndarray]], size) -> None:
+    """One mask PNG per image: white everywhere except that image's boxes (every person in view)."""
     import cv2
 
     mask_dir.mkdir(parents=True, exist_ok=True)
     for name, fb in zip(names, boxes):
-        cv2.imwrite(str(mask_dir / f"{name}.png"), box_mask([] if fb is None else [fb] if isinstance(fb, np.ndarray) else fb, size))
+        cv2.imwrite(str(mask_dir / f"{name}.png"), box_mask(fb, size))
 
 
 def box_mask(boxes, size) -> np.ndarray:

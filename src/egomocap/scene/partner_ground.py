@@ -54,7 +54,7 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
     nose = names.index("nose") if "nose" in names else None
     ankles = [names.index(n) for n in ("left_ankle", "right_ankle", "LAnkle", "RAnkle") if n in names]
     Kinv = np.linalg.inv(K)
-    feet, ups, obs, depths = [], [], [], []
+    ups, obs, depths = [], [], []
     if nose is not None and ankles:
         for t in np.flatnonzero(posed):
             kp = xyc[t]
@@ -69,25 +69,28 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
             R, c = world_from_cam[t, :3, :3], world_from_cam[t, :3, 3]
             a_w = R @ (z * Kinv @ np.r_[ankle, 1.0]) + c
             n_w = R @ (z * Kinv @ np.r_[kp[nose, :2], 1.0]) + c
-            feet.append(a_w)
             ups.append((n_w - a_w) / np.linalg.norm(n_w - a_w))
             obs.append((t, ankle, kp[nose, :2]))
             depths.append(z)
-    if len(feet) >= MIN_FRAMES:
-        up0 = np.median(np.asarray(ups), axis=0) if up is None else up
-        up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam,
-                               fixed=up is not None)
-        d = -float(np.median(feet_w @ up)) + ANKLE_ABOVE_SOLE_M
-        height = float(np.median(world_from_cam[posed, :3, 3] @ up)) + d
-        if CAMERA_HEIGHT_M[0] <= height <= CAMERA_HEIGHT_M[1]:
-            return np.r_[up, d], "partner", len(feet)
-        # a partner cut by the frame (hallucinated ankles) or far from an average adult: the
-        # ground it gives puts the camera where no person holds one
-        d = -float(np.median(world_from_cam[posed, :3, 3] @ up)) + EYE_HEIGHT_M
-        return np.r_[up, d], f"camera at eye height (the partner's feet put it {height:.2f} m up)", len(feet)
-    up = camera_up(world_from_cam[posed]) if up is None else up
-    d = -float(np.median(world_from_cam[posed, :3, 3] @ up)) + EYE_HEIGHT_M
-    return np.r_[up, d], "camera at eye height", 0
+    if len(obs) < MIN_FRAMES:
+        up = camera_up(world_from_cam[posed]) if up is None else up
+        return _eye_height_ground(up, world_from_cam[posed]), "camera at eye height", 0
+    up0 = np.median(np.asarray(ups), axis=0) if up is None else up
+    up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam,
+                           fixed=up is not None)
+    d = -float(np.median(feet_w @ up)) + ANKLE_ABOVE_SOLE_M
+    height = float(np.median(world_from_cam[posed, :3, 3] @ up)) + d
+    if CAMERA_HEIGHT_M[0] <= height <= CAMERA_HEIGHT_M[1]:
+        return np.r_[up, d], "partner", len(obs)
+    # a partner cut by the frame (hallucinated ankles) or far from an average adult: the ground
+    # it gives puts the camera where no person holds one
+    return (_eye_height_ground(up, world_from_cam[posed]),
+            f"camera at eye height (the partner's feet put it {height:.2f} m up)", len(obs))
+
+
+def _eye_height_ground(up: np.ndarray, world_from_cam: np.ndarray) -> np.ndarray:
+    """The plane normal to ``up`` an adult's eye height below the cameras' median height."""
+    return np.r_[up, -float(np.median(world_from_cam[:, :3, 3] @ up)) + EYE_HEIGHT_M]
 
 
 def _solve_up(obs, up0: np.ndarray, depth0: np.ndarray, K: np.ndarray, world_from_cam: np.ndarray,

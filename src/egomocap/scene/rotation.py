@@ -62,8 +62,7 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         f.img_idx = i
         features.append(f)
     if T == 1:
-        f0 = float(K[0, 0]) if K is not None else FOCAL_GUESS * max(w, h)
-        return RotationTrack(np.eye(4)[None], np.ones(1, bool), f0, "given" if K is not None else "guess", True, 0.0)
+        return _still_track(1, np.zeros(1, int), K, w, h)
     matcher = cv2.detail_BestOf2NearestRangeMatcher(range_width=MATCH_RANGE, try_use_gpu=False, match_conf=0.3)
     pairwise = _keep_close_pairs(matcher.apply2(features))
     matcher.collectGarbage()
@@ -72,12 +71,7 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         raise EgomocapError(f"no two of the {T} frames overlap enough to relate them by a rotation "
                             "(blank, dark or unmatchable frames)")
     if _still(pairwise, w, h):
-        f0 = float(K[0, 0]) if K is not None else FOCAL_GUESS * max(w, h)
-        posed = np.zeros(T, bool)
-        posed[keep] = True
-        out = np.tile(np.eye(4), (T, 1, 1))
-        out[:, :3, 3] = -PIVOT_IN_CAMERA
-        return RotationTrack(out, posed, f0, "given" if K is not None else "guess (a still camera)", True, 0.0)
+        return _still_track(T, keep, K, w, h)
     sub_features = [features[i] for i in keep]
     sub_pairs = pairwise
     if len(keep) < T:  # matched again among the kept frames, indexed 0..len(keep)-1
@@ -86,15 +80,13 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         sub_pairs = _keep_close_pairs(matcher.apply2(sub_features))
     estimator = cv2.detail_HomographyBasedEstimator()
     ok, cameras = estimator.apply(sub_features, sub_pairs, None)
-    if not ok:
-        raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
-    if not all(np.isfinite(c.R).all() for c in cameras):
+    if not ok or not all(np.isfinite(c.R).all() for c in cameras):
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
     turned = max(_angle_deg(np.asarray(c.R, np.float64), np.asarray(cameras[0].R, np.float64)) for c in cameras)
     focals = [c.focal for c in cameras if np.isfinite(c.focal) and c.focal > 0]
     focal = float(K[0, 0]) if K is not None else float(np.median(focals)) if focals else float("nan")
     focal_source = "given" if K is not None else "homographies"
-    fov = np.degrees(2 * np.arctan(max(w, h) / (2 * focal))) if np.isfinite(focal) else float("nan")
+    fov = field_of_view_deg(focal, (w, h)) if np.isfinite(focal) else float("nan")
     if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
         # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
         # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
@@ -136,9 +128,26 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     for k, t in enumerate(keep):
         out[t, :3, :3] = R[k]
         out[t, :3, 3] = -R[k] @ PIVOT_IN_CAMERA
-    angles = np.degrees(np.arccos(np.clip((np.trace(R, axis1=1, axis2=2) - 1) / 2, -1, 1)))
+    angles = np.array([_angle_deg(np.eye(3), r) for r in R])  # from the first kept frame
     static = bool(angles.max() < STATIC_DEG)
     return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def field_of_view_deg(focal: float, size) -> float:
+    """The field of view along the image's long side, degrees."""
+    return float(np.degrees(2 * np.arctan(max(size) / (2 * focal))))
+
+
+def _still_track(T: int, keep: np.ndarray, K: np.ndarray | None, w: int, h: int) -> RotationTrack:
+    """A camera that holds still: every kept frame at the first one's pose, eyes ahead of the pivot;
+    its focal length the given one, or a guess (its images cannot measure it)."""
+    posed = np.zeros(T, bool)
+    posed[keep] = True
+    out = np.tile(np.eye(4), (T, 1, 1))
+    out[:, :3, 3] = -PIVOT_IN_CAMERA
+    if K is not None:
+        return RotationTrack(out, posed, float(K[0, 0]), "given", True, 0.0)
+    return RotationTrack(out, posed, FOCAL_GUESS * max(w, h), "guess (a still camera)", True, 0.0)
 
 
 def _still(pairwise, w: int, h: int) -> bool:

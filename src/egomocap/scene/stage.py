@@ -23,7 +23,7 @@ from ..types import CameraTrack, Frames, Keypoints2D, SceneMesh
 from .cameras import interpolate_poses, poses_from_model
 from .ground import fit_ground, gravity_alignment, transform_plane
 from .mesh import height_field
-from .rotation import FOV_RANGE
+from .rotation import FOV_RANGE, field_of_view_deg
 
 log = logging.getLogger(__name__)
 MASK_GROW = 0.15  # the partner's keypoint box grows by this much per side for the feature mask
@@ -61,19 +61,19 @@ def read_mesh(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(m.vertices, float), np.asarray(m.faces, int)
 
 
+def grown(lo: np.ndarray, hi: np.ndarray, size) -> np.ndarray:
+    """The box (lo, hi) grown by ``MASK_GROW`` of its size and 2% of the image per side."""
+    g = MASK_GROW * (hi - lo) + 0.02 * np.asarray(size, float)
+    return np.concatenate([lo - g, hi + g])
+
+
 def partner_boxes(kps: Keypoints2D | None, T: int, size) -> list[np.ndarray | None]:
     if kps is None:
         return [None] * T
     out = []
-    w, h = size
     for xyc in kps.xyc:
         ok = xyc[:, 2] > 0
-        if ok.sum() < 2:
-            out.append(None)
-            continue
-        lo, hi = xyc[ok, :2].min(0), xyc[ok, :2].max(0)
-        g = MASK_GROW * (hi - lo) + 0.02 * np.array([w, h])
-        out.append(np.concatenate([lo - g, hi + g]))
+        out.append(grown(xyc[ok, :2].min(0), xyc[ok, :2].max(0), size) if ok.sum() >= 2 else None)
     return out
 
 
@@ -108,15 +108,8 @@ def masks_for(ws, frames: Frames) -> list[list[np.ndarray]]:
     T = len(frames)
     kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
     partner = partner_boxes(kps, T, frames.image_size)
-    w, h = frames.image_size
-    out = []
-    for pb, others in zip(partner, people_boxes(ws, T)):
-        fb = [] if pb is None else [pb]
-        for b in others:
-            g = MASK_GROW * (b[2:] - b[:2]) + 0.02 * np.array([w, h])
-            fb.append(np.concatenate([b[:2] - g, b[2:] + g]))
-        out.append(fb)
-    return out
+    return [([] if pb is None else [pb]) + [grown(b[:2], b[2:], frames.image_size) for b in others]
+            for pb, others in zip(partner, people_boxes(ws, T))]
 
 
 def attempts(cfg: SfmConfig, T: int) -> list:
@@ -143,7 +136,8 @@ def _rank(a: dict) -> tuple:
 
 
 def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
-    """Run the attempts (:func:`attempts`) and keep the one that registered most frames."""
+    """Run the attempts (:func:`attempts`) and keep the one that registered most frames: that
+    model, its record, its step times, and every attempt's record."""
     import shutil
 
     from .colmap_sfm import run_colmap_isolated, write_masks
@@ -154,7 +148,7 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
         mask_dir = sfm / "masks"
         write_masks(mask_dir, names, masks_for(ws, frames), frames.image_size)
     records: list[dict[str, Any]] = []
-    best, best_rank, timings = None, None, {}
+    best, best_record, timings = None, None, {}
     last_error: EgomocapError | None = None
     for k, a in enumerate(attempts(cfg, len(names))):
         work = sfm / f"attempt{k}"
@@ -171,8 +165,8 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
              "models": out.num_models, "model_sizes": out.model_sizes,
              **{key: round(v, 2) for key, v in out.timings.items()}}
         records.append(r)
-        if best is None or _rank(r) > best_rank:
-            best, best_rank, timings = rec, _rank(r), out.timings
+        if best is None or _rank(r) > _rank(best_record):
+            best, best_record, timings = rec, r, out.timings
         if r["registered"] == len(names) and r["points3D"] > 0:
             break
         shutil.rmtree(work / "models", ignore_errors=True)
@@ -180,7 +174,7 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     if best is None:
         assert last_error is not None
         raise EgomocapError(f"{last_error} (all {len(records)} attempts failed; see {sfm / 'report.json'})")
-    return best, timings, records
+    return best, best_record, timings, records
 
 
 def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Path | None = None) -> dict[str, Any]:
@@ -192,23 +186,24 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     sfm.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     report: dict[str, Any] = {"frames": len(frames)}
+    images_masks = None  # read once, for the motion test and the rotation world
     if rec is None and cfg.rotation_fallback:
         import time
 
         from .rotation import ROTATION_DOMINANT, rotation_dominance
 
         t0 = time.perf_counter()
-        ratio, pairs = rotation_dominance(*_images_and_masks(ws, frames))
+        images_masks = _images_and_masks(ws, frames)
+        ratio, pairs = rotation_dominance(*images_masks)
         report.update({"h_over_f": round(ratio, 3), "h_over_f_pairs": pairs,
                        "motion_test_s": round(time.perf_counter() - t0, 2)})
         if ratio >= ROTATION_DOMINANT:
             why = (f"one homography explains the frame pairs as well as epipolar geometry (H/F inlier ratio "
                    f"{ratio:.2f} >= {ROTATION_DOMINANT}): the camera turns without travelling")
             log.warning("sfm: %s; no SfM", why)
-            return rotation_world(ws, frames, cfg, report, why)
+            return rotation_world(ws, frames, cfg, report, why, images_masks)
     if rec is None:
-        rec, timings, attempts_report = reconstruct(ws, frames, names, cfg)
-        best = max((a for a in attempts_report if "registered" in a), key=_rank)
+        rec, best, timings, attempts_report = reconstruct(ws, frames, names, cfg)
         report.update({"attempts": attempts_report, "kept_attempt": best["name"], "models": best["models"],
                        "model_sizes": best["model_sizes"]})
     else:
@@ -228,12 +223,11 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                    "points3D": int(rec.num_points3D()), "mean_track_length": float(rec.compute_mean_track_length()),
                    "K": poses.K.tolist(), "distortion": poses.dist.tolist(), **timings})
     report["parallax"] = parallax_ratio(rec)
-    report["image_long_side"] = int(max(frames.image_size))
     write_json(sfm / "report.json", report)
-    why = why_not_sfm(report, cfg, len(frames)) if colmap_model is None else None
+    why = why_not_sfm(report, cfg, frames.image_size) if colmap_model is None else None
     if why is not None and cfg.rotation_fallback:
         log.warning("sfm: %s; posing the frames as a camera that turns without travelling", why)
-        return rotation_world(ws, frames, cfg, report, why)
+        return rotation_world(ws, frames, cfg, report, why, images_masks)
     if rate < cfg.min_registered:
         raise EgomocapError(f"{sfm / 'report.json'}: only {report['registered']} of {len(frames)} frames "
                             f"registered ({rate:.0%} < sfm.min_registered {cfg.min_registered:.0%}); stopping "
@@ -284,7 +278,6 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
 # A model whose cameras spread over less than this fraction of the scene's depth has too little
 # parallax for its structure (and so its ground and gravity) to be trusted; docs/decisions.md.
 PARALLAX_MIN = 0.05
-FOV_RANGE_DEG = FOV_RANGE  # a field of view outside is not a body or head camera's
 
 
 def parallax_ratio(rec) -> float:
@@ -299,19 +292,19 @@ def parallax_ratio(rec) -> float:
     return spread / depth if depth > 0 else 0.0
 
 
-def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
+def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size) -> str | None:
     """Why the SfM model cannot give this clip's world, or None when it can."""
     if report["registration_rate"] < cfg.min_registered:
-        return (f"COLMAP registered {report['registered']} of {T} frames (under sfm.min_registered "
+        return (f"COLMAP registered {report['registered']} of {report['frames']} frames (under sfm.min_registered "
                 f"{cfg.min_registered:.0%})")
     if report["points3D"] == 0:
         return "COLMAP kept no 3D points"
-    fov = float(np.degrees(2 * np.arctan(report["image_long_side"] / (2 * report["K"][0][0]))))
-    if not FOV_RANGE_DEG[0] <= fov <= FOV_RANGE_DEG[1]:
+    fov = field_of_view_deg(report["K"][0][0], size)
+    if not FOV_RANGE[0] <= fov <= FOV_RANGE[1]:
         # seen on 30 frames of the pexels walk: 30/30 registered with a 107 px focal length (155
         # deg), the partner upside down in that world
         return (f"COLMAP's focal length {report['K'][0][0]:.0f} px gives a {fov:.0f} deg field of view (outside "
-                f"{FOV_RANGE_DEG[0]:.0f}-{FOV_RANGE_DEG[1]:.0f}): a degenerate reconstruction")
+                f"{FOV_RANGE[0]:.0f}-{FOV_RANGE[1]:.0f}): a degenerate reconstruction")
     if report["parallax"] < PARALLAX_MIN:
         return (f"the registered cameras spread over {report['parallax']:.3f} of the scene's depth (under "
                 f"{PARALLAX_MIN}): too little parallax for SfM's structure, ground and gravity")
@@ -319,8 +312,8 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, T: int) -> str | None:
 
 
 def warn_focal(K: np.ndarray, size) -> None:
-    fov = float(np.degrees(2 * np.arctan(max(size) / (2 * K[0, 0]))))
-    lo, hi = FOV_RANGE_DEG
+    fov = field_of_view_deg(K[0, 0], size)
+    lo, hi = FOV_RANGE
     if not lo <= fov <= hi:
         log.warning("sfm: the focal length %.0f px gives a %.0f deg field of view along the long side (outside %g-%g); "
                     "give --intrinsics if you know the camera", K[0, 0], fov, lo, hi)
@@ -336,16 +329,17 @@ def _images_and_masks(ws, frames: Frames) -> tuple[list[np.ndarray], list[np.nda
     return images, [box_mask(fb, frames.image_size) for fb in masks_for(ws, frames)]
 
 
-def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str) -> dict[str, Any]:
+def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str,
+                   images_masks: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> dict[str, Any]:
     """The world of a camera that turns without travelling (``scene.rotation``), its gravity and
     ground from the partner (``scene.partner_ground``), metric as far as the partner is an
-    average adult."""
+    average adult. ``images_masks``: the frames and feature masks, when already read."""
     from .partner_ground import flat_ground_mesh, partner_ground
     from .rotation import rotation_track
 
     sfm = ws.sfm_dir
     w, h = frames.image_size
-    images, masks = _images_and_masks(ws, frames)
+    images, masks = images_masks if images_masks is not None else _images_and_masks(ws, frames)
     K_given = None
     if cfg.intrinsics is not None:
         fx, fy, cx, cy = cfg.intrinsics
