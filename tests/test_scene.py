@@ -92,20 +92,27 @@ def test_height_field_follows_a_step_and_covers_the_camera_path():
 K_SYN = np.array([[300.0, 0, 240], [0, 300.0, 135], [0, 0, 1]])
 
 
+def _rendered_run(root, truth, K):
+    """Frames rendered from the default scene through cameras ``truth`` into ``root/frames_in``,
+    and a run folder ``root/run`` with its frames stage done (every frame kept)."""
+    scene = default_scene(0)
+    frames = root / "frames_in"
+    frames.mkdir()
+    for i, M in enumerate(truth):
+        cv2.imwrite(str(frames / f"{i:04d}.png"), render(scene, M, K, (480, 270)))
+    cfg = RunConfig()
+    cfg.video.fps = None
+    ws = Workspace(root / "run")
+    run_stages(ws, cfg, Inputs(video=frames), until="frames")
+    return ws, cfg
+
+
 @pytest.fixture(scope="module")
 def synthetic_sfm(tmp_path_factory):
     root = tmp_path_factory.mktemp("synsfm")
-    scene = default_scene(0)
     truth = walk_cameras(24, step=0.3)  # see walk_cameras on why 0.3 m per frame
-    frames = root / "frames_in"
-    frames.mkdir()
-    for i, T in enumerate(truth):
-        cv2.imwrite(str(frames / f"{i:04d}.png"), render(scene, T, K_SYN, (480, 270)))
-    cfg = RunConfig()
-    cfg.video.fps = None
+    ws, cfg = _rendered_run(root, truth, K_SYN)
     cfg.sfm.mask_person = False
-    ws = Workspace(root / "run")
-    run_stages(ws, cfg, Inputs(video=frames), until="frames")
     ws.mark_done("detect", "none", 0.0)  # no person in these frames: detection is not needed
     from egomocap.scene.stage import run_sfm
 
@@ -241,15 +248,7 @@ def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_o
         M = np.eye(4)
         M[:3, :3], M[:3, 3] = R, np.array([0, 0, 1.6]) - R @ PIVOT_IN_CAMERA
         truth.append(M)
-    scene = default_scene(0)
-    frames = tmp_path / "frames_in"
-    frames.mkdir()
-    for i, M in enumerate(truth):
-        cv2.imwrite(str(frames / f"{i:04d}.png"), render(scene, M, K, (480, 270)))
-    cfg = RunConfig()
-    cfg.video.fps = None
-    ws = Workspace(tmp_path / "run")
-    run_stages(ws, cfg, Inputs(video=frames), until="frames")
+    ws, cfg = _rendered_run(tmp_path, truth, K)
     names = joint_sets.names("mediapipe33")
     xyc = np.zeros((T, 33, 3))
     for t, M in enumerate(truth):  # a 1.69 m partner 3 m ahead of the first view, standing still
