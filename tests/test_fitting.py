@@ -310,8 +310,8 @@ def test_a_partner_height_that_is_not_a_standing_height_is_refused_by_name(body)
         Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(partner_height=172.0))  # cm, not m
     with pytest.raises(InputError, match="fit.wearer_height 5.8"):
         Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(wearer_height=5.8))  # feet, not m
-    from egomocap.cli import _build_config
+    from egomocap.run_options import build_config
 
     with pytest.raises(InputError, match="--wearer-height 170"):
-        _build_config(None, wearer_height=170.0)
-    assert _build_config(None, wearer_height=1.8).fit.wearer_height == 1.8
+        build_config(None, wearer_height=170.0)
+    assert build_config(None, wearer_height=1.8).fit.wearer_height == 1.8

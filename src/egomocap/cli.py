@@ -16,13 +16,26 @@ from typing import Optional
 
 import typer
 
-from .config import RunConfig, check_height
-from .errors import EgomocapError, InputError
+from . import threads as threads_
+
+threads_.passive_waits()  # before anything loads torch: two egomocap processes must not spin on one core
+
+from .config import RunConfig, check_height  # noqa: E402
+from .errors import EgomocapError, InputError  # noqa: E402
+from .run_options import build_config  # noqa: E402
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Capture the 3D motion of the person an egocentric camera is looking at, "
                        "and place it in the scene reconstructed from the same video.")
 log = logging.getLogger("egomocap")
+
+
+@app.callback()
+def _global_options(threads: Optional[int] = typer.Option(
+        None, "--threads", min=1,
+        help="Threads for torch, OpenCV and COLMAP in this run (default: all cores; "
+             "set 1 or 2 when running several egomocap processes side by side).")) -> None:
+    threads_.use_threads(threads if threads is not None else threads_.budget())
 
 # -- shared options --------------------------------------------------------------------------
 OutOpt = typer.Option(None, "--out", "-o", help="Run folder to write (created if missing).")
@@ -58,64 +71,6 @@ def _setup_logging(verbose: bool) -> None:
         h.setLevel(logging.INFO if verbose else logging.WARNING)
 
 
-# the config key each flag sets (validation messages name the flag the user typed)
-FLAG_KEYS = {"fps": "video.fps", "max_size": "video.max_size", "max_frames": "video.max_frames",
-             "person": "detect.person", "detect_mode": "detect.mode", "matcher": "sfm.matcher",
-             "body": "fit.body", "body_model_path": "fit.body_model_path", "method": "fit.method",
-             "partner_height": "fit.partner_height", "wearer_height": "fit.wearer_height"}
-
-
-def _build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,
-                  **overrides) -> RunConfig:
-    """The run's config: a file (or a run folder's saved one, or the defaults), then the flags
-    given on the command line, checked together (``config.validate``)."""
-    from .config import validate
-
-    if config is not None:
-        cfg = RunConfig.load(config)
-    elif base is not None:
-        cfg = RunConfig.from_dict(base, source="run.json")
-    else:
-        cfg = RunConfig()
-    flags = {}
-    for name, value in overrides.items():
-        if value is None:
-            continue
-        key = FLAG_KEYS[name]
-        sec, field = key.split(".")
-        setattr(getattr(cfg, sec), field, str(value) if isinstance(value, Path) else value)
-        flags[key] = "--" + name.replace("_", "-")
-    if all_frames:
-        cfg.video.fps = None
-    if intrinsics is not None:
-        cfg.sfm.intrinsics = _parse_intrinsics(intrinsics)
-    validate(cfg, str(config) if config is not None else "run.json" if base is not None else "config", flags)
-    return cfg
-
-
-def _parse_intrinsics(value: str) -> tuple[float, float, float, float]:
-    """``fx,fy,cx,cy``, or a JSON/YAML calibration file with fx, fy, cx, cy or a 3x3 ``K``."""
-    import yaml
-
-    path = Path(value)
-    if path.is_file():
-        try:
-            d = yaml.safe_load(path.read_text())  # YAML is a superset of JSON
-            if "K" in d:
-                K = [[float(v) for v in row] for row in d["K"]]
-                return K[0][0], K[1][1], K[0][2], K[1][2]
-            return tuple(float(d[k]) for k in ("fx", "fy", "cx", "cy"))  # type: ignore[return-value]
-        except (yaml.YAMLError, TypeError, KeyError, IndexError, ValueError) as e:
-            raise InputError(f"{path}: calibration file needs fx, fy, cx, cy or a 3x3 K ({e})") from None
-    try:
-        vals = tuple(float(v) for v in value.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 4:
-        raise InputError(f"--intrinsics {value}: expected four numbers fx,fy,cx,cy or a calibration file")
-    return vals  # type: ignore[return-value]
-
-
 _RUN_DIR: Path | None = None  # the run folder of this command, for run.log and crash reports
 
 
@@ -126,16 +81,7 @@ def _open_run(root: Path):
 
     ws = Workspace(root)
     _RUN_DIR = ws.root
-    logger = logging.getLogger("egomocap")
-    for h in [h for h in logger.handlers if getattr(h, "egomocap_run_log", False)]:
-        logger.removeHandler(h)
-        h.close()
-    handler = logging.FileHandler(ws.log_file)
-    handler.egomocap_run_log = True  # type: ignore[attr-defined]
-    handler.setLevel(logging.INFO)
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
+    ws.log_to_file()
     return ws
 
 
@@ -152,14 +98,14 @@ def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optiona
         if ws.saved_inputs is None:
             raise InputError(f"{source / 'run.json'}: no saved inputs; run 'egomocap run VIDEO --out DIR'")
         inputs = Inputs.from_dict(ws.saved_inputs)
-        cfg = _build_config(config, base=ws.saved_config, **overrides)
+        cfg = build_config(config, base=ws.saved_config, **overrides)
     else:
         if out is None:
             raise InputError(f"{source}: give --out DIR for the run folder")
         from .io.video import probe
 
         probe(source)  # fail on a bad video, and on bad options, before anything is written
-        cfg = _build_config(config, **overrides)
+        cfg = build_config(config, **overrides)
         ws = _open_run(out)
         inputs = Inputs(video=source, keypoints=keypoints, colmap_model=colmap_model,
                         scene_mesh=scene_mesh, source_fps=source_fps)
@@ -259,10 +205,10 @@ def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], **overrides) -
     if fit_dir is not None:
         if "/" in fit_dir or fit_dir in ("fit", "", ".", ".."):
             raise InputError(f"--fit-dir {fit_dir}: give a new folder name inside the run, such as fit_em")
-            from .fitting.stage import run_fit
+        from .fitting.stage import run_fit
 
         saved = ws.saved_config if (ws.saved_config or {}).get("fit") else None
-        cfg = _build_config(config, base=saved, **overrides)
+        cfg = build_config(config, base=saved, **overrides)
         info = run_fit(ws, cfg.fit, out_dir=ws.root / fit_dir)
         typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
         return
@@ -273,7 +219,7 @@ def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], **overrides) -
     from .fitting.stage import run_fit
     from .workspace import fingerprint
 
-    cfg = _build_config(config, **overrides)
+    cfg = build_config(config, **overrides)
     fp = fingerprint("fit-only", cfg.to_dict()["fit"])
     ws.mark_running("fit", fp)
     t0 = time.perf_counter()
@@ -412,6 +358,36 @@ def export(run_dir: Path = typer.Argument(..., help="A run folder with fit/bodie
 
 
 EXIT_OK, EXIT_BUG, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+@app.command()
+def batch(inputs: list[str] = typer.Argument(..., help="Videos, folders of videos, globs, or manifests (CSV or YAML, one row per clip with its own options)."),
+          out: Path = typer.Option(..., "--out", "-o", help="Folder for the run folders (OUT/<clip>/), batch.csv and batch.html."),
+          config: Optional[Path] = typer.Option(None, "--config", "-c", help="Config for every clip (a manifest row's own config replaces it)."),
+          jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Clips at once (default: cores / cpus-per-clip)."),
+          cpus_per_clip: Optional[int] = typer.Option(None, "--cpus-per-clip", help="CPUs, and so threads, of each clip (default: cores / jobs, at least 1)."),
+          memory_per_clip: Optional[float] = typer.Option(None, "--memory-per-clip", help="GiB reserved for each clip on Ray (default: none reserved)."),
+          address: Optional[str] = typer.Option(None, "--address", help="Join a Ray cluster: auto, or ray://HOST:PORT (default: start Ray on this machine)."),
+          retry_failed: bool = typer.Option(False, "--retry-failed", help="Run again the clips that failed on bad input (they are kept as failed otherwise)."),
+          verbose: bool = VerboseOpt) -> None:
+    """Run many clips, each into its own run folder, on local Ray or a cluster; resumable."""
+    _setup_logging(verbose)
+    from .batch.clips import collect
+    from .batch.runner import Plan, run_batch
+    from .batch.summary import table
+
+    clips = collect(inputs)
+    if config is not None:
+        if not config.is_file():
+            raise InputError(f"--config {config}: no such file")
+        for c in clips:
+            c.options.setdefault("config", str(config))
+    p = Plan(jobs, cpus_per_clip, address, memory_per_clip, retry_failed)
+    rows = run_batch(clips, out, p, echo=typer.echo)
+    typer.echo(table(rows))
+    typer.echo(f"wrote {out / 'batch.csv'} and {out / 'batch.html'}")
+    if any(r["status"] != "done" for r in rows):
+        raise typer.Exit(EXIT_INPUT)
 
 
 def _click_exceptions():

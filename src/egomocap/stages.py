@@ -114,7 +114,10 @@ def stage_fingerprints(cfg: RunConfig, inputs: Inputs) -> dict[str, str]:
     if kp_src and kp_src.startswith("openpose:"):
         kp_src = "openpose:" + ext(kp_src.split(":", 1)[1])
     fps["detect"] = fingerprint("detect", dataclasses.asdict(cfg.detect), fps["frames"], kp_src)
-    fps["sfm"] = fingerprint("sfm", dataclasses.asdict(cfg.sfm), fps["frames"],
+    # the thread count changes how fast COLMAP runs, not what it is asked to compute: a batch that
+    # gives each clip fewer cores must not redo a finished SfM
+    sfm_cfg = {k: v for k, v in dataclasses.asdict(cfg.sfm).items() if k != "threads"}
+    fps["sfm"] = fingerprint("sfm", sfm_cfg, fps["frames"],
                              fps["detect"],  # people masks, and the partner's ground where SfM has none
                              ext(inputs.colmap_model), ext(inputs.scene_mesh))
     fps["fit"] = fingerprint("fit", dataclasses.asdict(cfg.fit), fps["detect"], fps["sfm"])

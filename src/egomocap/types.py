@@ -258,6 +258,15 @@ class BodySequence(NpzContainer):
     def __len__(self) -> int:
         return len(self.frame_indices)
 
+    def select(self, frames) -> "BodySequence":
+        """The sequence at these frame positions (a slice, indices or a mask)."""
+        per_frame = lambda a: None if a is None else np.asarray(a)[frames]  # noqa: E731
+        return dataclasses.replace(
+            self, params={k: per_frame(v) for k, v in self.params.items()},
+            joints_world=self.joints_world[frames], joints_cam=self.joints_cam[frames],
+            keypoints_world=self.keypoints_world[frames], frame_indices=self.frame_indices[frames],
+            world_from_cam=per_frame(self.world_from_cam), filled=per_frame(self.filled))
+
     # -- the metric world: the one place that divides SfM units by S --------------------------
     def metric_world_from_cam(self, world_from_cam: np.ndarray | None = None) -> np.ndarray:
         """[T, 4, 4] cameras in the metric world (the fit's corrected cameras, or the given

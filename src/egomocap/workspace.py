@@ -136,6 +136,22 @@ class Workspace:
     def log_file(self) -> Path:
         return self.root / "run.log"
 
+    def log_to_file(self) -> None:
+        """Send the ``egomocap`` loggers' lines (every step, INFO and up) to ``run.log`` too,
+        replacing the run log of an earlier run folder in this process."""
+        import logging
+
+        logger = logging.getLogger("egomocap")
+        for h in [h for h in logger.handlers if getattr(h, "egomocap_run_log", False)]:
+            logger.removeHandler(h)
+            h.close()
+        handler = logging.FileHandler(self.log_file)
+        handler.egomocap_run_log = True  # type: ignore[attr-defined]
+        handler.setLevel(logging.INFO)
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
+
     # -- one process at a time ----------------------------------------------------------------
     @contextlib.contextmanager
     def locked(self) -> Iterator["Workspace"]:
@@ -204,9 +220,16 @@ class Workspace:
     def stage_status(self, stage: str) -> dict[str, Any]:
         return dict(self._state["stages"].get(stage, {}))
 
+    def outputs(self, stage: str) -> tuple[Path, ...]:
+        """The files a stage writes that later stages read."""
+        return {"frames": (self.frames_npz,), "detect": (self.keypoints_npz,),
+                "sfm": (self.cameras_npz, self.scene_npz), "fit": (self.bodies_npz,)}[stage]
+
     def is_done(self, stage: str, fp: str) -> bool:
+        """run.json says done with this fingerprint, and the stage's outputs are still there."""
         s = self._state["stages"].get(stage, {})
-        return s.get("status") == "done" and s.get("fingerprint") == fp
+        return (s.get("status") == "done" and s.get("fingerprint") == fp
+                and all(p.exists() for p in self.outputs(stage)))
 
     def set_config(self, config: dict[str, Any], inputs: dict[str, Any]) -> None:
         self._state["config"] = config

@@ -26,6 +26,7 @@ import numpy as np
 from ..config import SfmConfig
 from ..errors import EgomocapError, InputError
 from ..progress import bar
+from ..threads import colmap_threads
 
 log = logging.getLogger(__name__)
 CAMERA_MODEL = "SIMPLE_RADIAL"
@@ -135,7 +136,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         reader.mask_path = mask_dir
     extraction = pycolmap.FeatureExtractionOptions()
     extraction.use_gpu = False
-    extraction.num_threads = cfg.threads
+    extraction.num_threads = colmap_threads(cfg.threads)
     extraction.sift.max_num_features = cfg.max_features
 
     steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
@@ -155,7 +156,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     log.info("sfm: %s matching", matcher)
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
-    matching.num_threads = cfg.threads
+    matching.num_threads = colmap_threads(cfg.threads)
     verification = pycolmap.TwoViewGeometryOptions()
     if matcher == "sequential":
         pairing = pycolmap.SequentialPairingOptions()
@@ -191,7 +192,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     if cfg.mapper == "incremental":
         opts = pycolmap.IncrementalPipelineOptions()
         opts.random_seed = 0
-        opts.num_threads = cfg.threads
+        opts.num_threads = colmap_threads(cfg.threads)
         opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
         opts.triangulation.random_seed = 0
         if attempt.relaxed:

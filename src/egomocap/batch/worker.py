@@ -1,0 +1,137 @@
+"""One clip of a batch, as a worker runs it: ``egomocap run`` into ``OUT/<name>/`` in this process.
+
+:func:`run_clip` is what a Ray task executes (and what ``--jobs 1`` without Ray would). It never
+raises for a clip's own failure: it returns a record with the one-line error, so one bad clip
+cannot stop the others. A worker that dies (killed, out of memory) returns nothing; the driver
+records that, and the stages the clip had finished stay done in its run folder for the next run.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+THUMBNAIL = "thumbnail.jpg"  # RUN/thumbnail.jpg: one overlay frame, for batch.html
+
+
+def prepare(clip: dict[str, Any]):
+    """The clip's config and inputs, checked, exactly as ``egomocap run`` with its options builds
+    them (:func:`egomocap.run_options.build_config`)."""
+    from ..errors import InputError
+    from ..run_options import build_config
+    from ..stages import Inputs
+
+    opts = dict(clip["options"])
+    inputs = Inputs(video=Path(clip["video"]), keypoints=opts.pop("keypoints", None),
+                    colmap_model=_path(opts.pop("colmap_model", None)),
+                    scene_mesh=_path(opts.pop("scene_mesh", None)), source_fps=opts.pop("source_fps", None))
+    if inputs.source_fps is not None and not inputs.source_fps > 0:
+        raise InputError(f"source_fps {inputs.source_fps}: must be positive")
+    config = _path(opts.pop("config", None))
+    cfg = build_config(config, **opts)
+    return cfg, inputs
+
+
+def _path(v):
+    return None if v is None else Path(v)
+
+
+def run_clip(clip: dict[str, Any], run_dir: str, threads: int | None, sentinel: str | None = None) -> dict[str, Any]:
+    """Run (or resume) one clip; a record of how it ended: status ``done`` or ``failed``,
+    the error line, the stage it failed in, wall time, host and pid."""
+    from ..errors import EgomocapError
+    from ..threads import use_threads
+
+    t0 = time.perf_counter()
+    record: dict[str, Any] = {"host": socket.gethostname(), "pid": os.getpid()}
+    run = Path(run_dir)
+    try:
+        if sentinel is not None and not Path(sentinel).exists():
+            raise EgomocapError(f"{run.parent}: not visible from worker {socket.gethostname()}; a batch on a "
+                                "cluster needs its --out folder (and the videos) on storage every node mounts "
+                                "at the same path (docs/batch.md)")
+        use_threads(threads)
+        from ..io.video import probe
+        from ..stages import run_stages
+        from ..workspace import Workspace
+
+        cfg, inputs = prepare(clip)
+        probe(inputs.video)  # a bad video fails here, before its run folder is written
+        ws = Workspace(run)
+        ws.log_to_file()
+        with ws.locked():
+            report = run_stages(ws, cfg, inputs)
+        record.update(status="done", stages={k: v["status"] for k, v in report.items()})
+        try:
+            from ..viz.report import write_report
+
+            write_thumbnail(run)
+            write_report(run)
+        except Exception as e:  # noqa: BLE001 - a picture is not worth failing a clip for
+            log.warning("%s: no thumbnail or report (%s: %s)", run, type(e).__name__, e)
+    except EgomocapError as e:
+        record.update(status="failed", error=str(e), stage=_failed_stage(run))
+    except Exception as e:  # noqa: BLE001 - a bug: one line in the batch, the traceback in run.log
+        where = _crash_log(run, traceback.format_exc())
+        record.update(status="failed", stage=_failed_stage(run),
+                      error=f"internal error: {type(e).__name__}: {e} (a bug; the traceback is in {where})")
+    record["wall_s"] = round(time.perf_counter() - t0, 2)
+    return record
+
+
+def _failed_stage(run: Path) -> str | None:
+    import json
+
+    try:
+        stages = json.loads((run / "run.json").read_text()).get("stages", {})
+    except (OSError, ValueError):
+        return None
+    return next((s for s, st in stages.items() if st.get("status") == "failed"), None)
+
+
+def _crash_log(run: Path, text: str) -> Path:
+    try:
+        run.mkdir(parents=True, exist_ok=True)
+        with open(run / "run.log", "a") as f:
+            f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} internal error\n{text}")
+        return run / "run.log"
+    except OSError:
+        return Path("(unwritable run folder)")
+
+
+def write_thumbnail(run: Path, width: int = 320) -> Path:
+    """``RUN/thumbnail.jpg``: the fitted body over the middle detected frame, ``width`` pixels wide."""
+    import cv2
+    import numpy as np
+
+    from ..types import CameraTrack, Frames
+    from ..viz.render import Mesh, Renderer, composite
+    from ..viz.run_render import BODY_COLOUR, body_vertices
+    from ..workspace import Workspace
+
+    bodies = Workspace(run).bodies()
+    cams = CameraTrack.load(run / "cameras.npz")
+    frames = Frames.load(run / "frames" / "frames.npz")
+    seen = np.flatnonzero(~bodies.filled) if bodies.filled is not None else np.arange(len(bodies))
+    t = int(seen[len(seen) // 2]) if len(seen) else len(bodies) // 2
+    verts, faces = body_vertices(bodies.select(slice(t, t + 1)))
+    W, H = (int(v) for v in cams.image_size)
+    img = cv2.imread(str(run / "frames" / str(frames.paths[t])))
+    if img is None:
+        img = np.full((H, W, 3), 40, np.uint8)
+    r = Renderer(W, H)
+    try:
+        img = composite(img, r.draw([Mesh(verts[0], faces, BODY_COLOUR)], cams.K), 0.7)
+    finally:
+        r.release()
+    img = cv2.resize(img, (width, max(1, round(H * width / W))), interpolation=cv2.INTER_AREA)
+    path = run / THUMBNAIL
+    cv2.imwrite(str(path), img, [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return path

@@ -1,0 +1,71 @@
+"""How many threads this process's libraries use: torch, OpenCV, OpenMP/BLAS, COLMAP.
+
+Each library starts as many threads as the machine has cores. Two such processes side by side
+on the same cores fight: torch's OpenMP threads spin while they wait for each other, and a fit
+ran 8x slower beside one other fit on 2 cores (38x beside three). Two settings stop it
+(docs/batch.md has the measurements):
+
+- :func:`passive_waits`: OpenMP threads that sleep while they wait (``OMP_WAIT_POLICY=PASSIVE``),
+  set by the command line before torch loads unless the user set the variable;
+- :func:`use_threads`: ``egomocap --threads N``, ``EGOMOCAP_THREADS=N`` and ``egomocap batch``
+  (N = the CPUs of each clip's task) cap every library at N, in this process and the COLMAP child
+  it spawns.
+"""
+
+from __future__ import annotations
+
+import os
+
+ENV = "EGOMOCAP_THREADS"
+# read at start-up by the OpenMP and BLAS runtimes of child processes (and of this one, if set
+# before torch is imported)
+_RUNTIME_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def passive_waits() -> None:
+    """OpenMP threads sleep rather than spin while they wait, unless the user chose otherwise.
+
+    Read once, when the OpenMP runtime loads (with torch): call before torch is imported."""
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+def budget() -> int | None:
+    """The cap set for this process (``EGOMOCAP_THREADS``), or None for all cores."""
+    value = os.environ.get(ENV)
+    if not value:
+        return None
+    try:
+        n = int(value)
+    except ValueError:
+        from .errors import InputError
+
+        raise InputError(f"{ENV}={value}: expected a whole number of threads") from None
+    if n < 1:
+        from .errors import InputError
+
+        raise InputError(f"{ENV}={value}: must be at least 1")
+    return n
+
+
+def use_threads(n: int | None) -> None:
+    """Cap this process (torch, OpenCV) and the processes it starts (OpenMP, BLAS, COLMAP) at
+    ``n`` threads; None leaves every library at its default (all cores)."""
+    if n is None:
+        return
+    n = int(n)
+    os.environ[ENV] = str(n)
+    for key in _RUNTIME_ENV:
+        os.environ[key] = str(n)
+    import cv2
+    import torch
+
+    cv2.setNumThreads(n)
+    torch.set_num_threads(n)
+
+
+def colmap_threads(configured: int) -> int:
+    """COLMAP's ``num_threads``: the configured count, or the process's cap where it is -1 (all)."""
+    if configured != -1:
+        return configured
+    cap = budget()
+    return -1 if cap is None else cap
