@@ -55,3 +55,16 @@ def test_synth_takes_the_wearers_eye_height_or_draws_it(tmp_path, capsys):
     assert "--eye-height 170" in capsys.readouterr().err and not (tmp_path / "b").exists()
     assert main(["synth", "-o", str(tmp_path / "c"), "--frames", "4", "--seed", "3"]) == 0
     assert 1.2 < float(np.load(tmp_path / "c" / "gt.npz")["wearer_eye_height"]) < 2.0
+
+
+@pytest.mark.slow
+def test_fit_dir_writes_a_second_fit_beside_the_pipelines(tmp_path, capsys):
+    from egomocap.types import BodySequence
+
+    run = tmp_path / "s"
+    assert main(["synth", "-o", str(run), "--frames", "4", "--seed", "2"]) == 0
+    assert main(["fit", str(run), "--fit-dir", "fit_em", "--method", "em"]) == 0
+    assert f"wrote {run / 'fit_em'}: method em" in capsys.readouterr().out
+    assert len(BodySequence.load(run / "fit_em" / "bodies.npz")) == 4 and not (run / "fit").exists()
+    assert main(["fit", str(run), "--fit-dir", "fit"]) == 2
+    assert "--fit-dir fit: give a new folder name" in capsys.readouterr().err

@@ -19,7 +19,9 @@ def _fake_later_stages(monkeypatch, calls):
     def fake(name):
         def run(ws, cfg, inputs):
             calls.append(name)
-            (ws.root / f"{name}.out").write_text("x")
+            for out in ws.outputs(name):  # what later stages read
+                out.parent.mkdir(parents=True, exist_ok=True)
+                out.write_text("x")
             return {"ok": 1}
         return run
     for name in ("detect", "sfm", "fit"):
@@ -45,6 +47,15 @@ def test_resume_skips_done_stages_and_reruns_changed(tmp_path, video30, monkeypa
     # --force detect re-runs detect and everything after it, not frames
     calls.clear()
     rep = run_stages(Workspace(ws.root), cfg, inputs, force=("detect",))
+    assert calls == ["detect", "sfm", "fit"] and rep["frames"]["status"] == "skipped"
+    # COLMAP's thread count changes its speed, not its task: nothing re-runs
+    calls.clear()
+    cfg.sfm.threads = 1
+    rep = run_stages(Workspace(ws.root), cfg, inputs)
+    assert calls == [] and rep["sfm"]["status"] == "skipped"
+    # a stage whose output file is gone is not done: it and the stages after it run again
+    ws.keypoints_npz.unlink()
+    rep = run_stages(Workspace(ws.root), cfg, inputs)
     assert calls == ["detect", "sfm", "fit"] and rep["frames"]["status"] == "skipped"
     run = json.loads(ws.run_json.read_text())
     assert run["config"]["fit"]["method"] == "em"

@@ -21,9 +21,12 @@ FLAG_KEYS = {"fps": "video.fps", "max_size": "video.max_size", "max_frames": "vi
 
 
 def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,
-                 **overrides) -> RunConfig:
+                 named=None, **overrides) -> RunConfig:
     """The run's config: a file (or a run folder's saved one, or the defaults), then the flags
-    given on the command line, checked together (``config.validate``)."""
+    given on the command line, checked together (``config.validate``). ``named(option)`` is how
+    messages name an option (default: its flag, ``--max-frames``; a batch manifest names its
+    file, row and column)."""
+    named = named or (lambda name: "--" + name.replace("_", "-"))
     from .config import validate
 
     if config is not None:
@@ -39,16 +42,16 @@ def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, b
         key = FLAG_KEYS[name]
         sec, field = key.split(".")
         setattr(getattr(cfg, sec), field, str(value) if isinstance(value, Path) else value)
-        flags[key] = "--" + name.replace("_", "-")
+        flags[key] = named(name)
     if all_frames:
         cfg.video.fps = None
     if intrinsics is not None:
-        cfg.sfm.intrinsics = parse_intrinsics(intrinsics)
+        cfg.sfm.intrinsics = parse_intrinsics(intrinsics, named("intrinsics"))
     validate(cfg, str(config) if config is not None else "run.json" if base is not None else "config", flags)
     return cfg
 
 
-def parse_intrinsics(value: str) -> tuple[float, float, float, float]:
+def parse_intrinsics(value: str, flag: str = "--intrinsics") -> tuple[float, float, float, float]:
     """``fx,fy,cx,cy``, or a JSON/YAML calibration file with fx, fy, cx, cy or a 3x3 ``K``."""
     import yaml
 
@@ -67,5 +70,5 @@ def parse_intrinsics(value: str) -> tuple[float, float, float, float]:
     except ValueError:
         vals = ()
     if len(vals) != 4:
-        raise InputError(f"--intrinsics {value}: expected four numbers fx,fy,cx,cy or a calibration file")
+        raise InputError(f"{flag} {value}: expected four numbers fx,fy,cx,cy or a calibration file")
     return vals  # type: ignore[return-value]

@@ -37,9 +37,10 @@ class Clip:
     name: str
     video: Path
     options: dict[str, Any] = field(default_factory=dict)
+    origin: str = ""  # where its options were given, for messages ("clips.csv: row 3")
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "video": str(self.video), "options": dict(self.options)}
+        return {"name": self.name, "video": str(self.video), "options": dict(self.options), "origin": self.origin}
 
 
 def collect(inputs: list[str]) -> list[Clip]:
@@ -119,7 +120,7 @@ def read_manifest(path: Path) -> list[Clip]:
                 value = str(options[k])
                 prefix = "openpose:" if k == "keypoints" and value.startswith("openpose:") else ""
                 options[k] = prefix + str(_relative(path, value[len(prefix):]))
-        clips.append(Clip(str(row.get("name") or video.stem), video, options))
+        clips.append(Clip(str(row.get("name") or video.stem), video, options, origin=where))
     return clips
 
 

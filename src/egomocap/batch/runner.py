@@ -135,8 +135,9 @@ def run_batch(clips: list[Clip], out: Path, p: Plan, echo: Callable[[str], None]
         echo(f"batch: {len(todo)} of {len(clips)} clips to run into {out}, {sized.jobs} at a time, "
              f"{sized.threads} CPU each" + (f", on Ray at {p.address}" if p.address else ""))
     else:
+        done = sum(records[c.name].get("status") == "done" for c in clips)
         kept = sum(records[c.name].get("action") == "kept" for c in clips)
-        echo(f"batch: nothing to run; {len(clips) - kept} of {len(clips)} clips are done"
+        echo(f"batch: nothing to run; {done} of {len(clips)} clips are done"
              + (f", {kept} kept as failed (--retry-failed runs them again)" if kept else ""))
     if todo:
         _execute(todo, out, p.sized(len(todo)), records, lambda: _save(out, state), echo)

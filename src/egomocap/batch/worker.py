@@ -28,14 +28,16 @@ def prepare(clip: dict[str, Any]):
     from ..run_options import build_config
     from ..stages import Inputs
 
+    origin = clip.get("origin") or ""
+    named = (lambda name: f"{origin}, {name}") if origin else None
     opts = dict(clip["options"])
     inputs = Inputs(video=Path(clip["video"]), keypoints=opts.pop("keypoints", None),
                     colmap_model=_path(opts.pop("colmap_model", None)),
                     scene_mesh=_path(opts.pop("scene_mesh", None)), source_fps=opts.pop("source_fps", None))
     if inputs.source_fps is not None and not inputs.source_fps > 0:
-        raise InputError(f"source_fps {inputs.source_fps}: must be positive")
+        raise InputError(f"{origin + ', ' if origin else ''}source_fps {inputs.source_fps}: must be positive")
     config = _path(opts.pop("config", None))
-    cfg = build_config(config, **opts)
+    cfg = build_config(config, named=named, **opts)
     return cfg, inputs
 
 
