@@ -7,10 +7,10 @@
    ``--clips`` real clips of ``../shared/data/video``, ``--max-frames`` kept frames each, every
    stage (frames, MediaPipe, COLMAP, the fit).
 2. **The fit under load**: the fit stage of a 54-frame synthetic sequence alone, and beside a
-   second fit on the other sequence, with the thread settings a user could have: the defaults
-   with OpenMP's active waiting (torch's own default: the slowdown the issue measured), the
-   command line's passive waiting (``OMP_WAIT_POLICY=PASSIVE``, egomocap's default), and
-   ``--threads 1``. The time is the fit stage's own (``fit/summary.json: wall_s``).
+   second fit on the other sequence, with the thread settings a user could have: libgomp's
+   default waiting (300,000 spins: the slowdown the issue measured), sleeping at once
+   (``OMP_WAIT_POLICY=PASSIVE``), egomocap's default (3,000 spins, ``threads.short_spins``), and
+   ``--threads 1``. The time is the fit's own, its three stages summed (``fit/summary.json: wall_s``).
 """
 import argparse
 import csv
@@ -67,7 +67,7 @@ def throughput(n: int, max_frames: int, work: Path) -> None:
 
 
 def fit_seconds(run: Path, fit_dir: str) -> float:
-    return json.loads((run / fit_dir / "summary.json").read_text())["wall_s"]
+    return sum(json.loads((run / fit_dir / "summary.json").read_text())["wall_s"].values())  # per stage
 
 
 def under_load(work: Path) -> None:
@@ -79,7 +79,7 @@ def under_load(work: Path) -> None:
         seqs.append(s)
 
     def fits(n: int, extra_env: dict, flags: list[str], tag: str) -> list[float]:
-        env = {**os.environ, **extra_env}
+        env = {k: v for k, v in {**os.environ, **extra_env}.items() if v != ""}
         procs = [subprocess.Popen([*EGOMOCAP, *flags, "fit", str(seqs[k]), "--fit-dir", f"fit_{tag}"], env=env,
                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for k in range(n)]
         for p in procs:
@@ -87,12 +87,15 @@ def under_load(work: Path) -> None:
                 sys.exit(f"fit {tag} failed")
         return [fit_seconds(seqs[k], f"fit_{tag}") for k in range(n)]
 
-    cases = [("alone, default threads, passive waits", 1, {"OMP_WAIT_POLICY": "PASSIVE"}, []),
-             ("alone, --threads 1", 1, {"OMP_WAIT_POLICY": "PASSIVE"}, ["--threads", "1"]),
-             ("beside a 2nd fit, default threads, active waits (torch's default)", 2, {"OMP_WAIT_POLICY": "ACTIVE"}, []),
-             ("beside a 2nd fit, default threads, passive waits (egomocap's default)", 2, {"OMP_WAIT_POLICY": "PASSIVE"}, []),
-             ("beside a 2nd fit, --threads 1 each (egomocap batch --jobs 2)", 2, {"OMP_WAIT_POLICY": "PASSIVE"},
-              ["--threads", "1"])]
+    quiet = {"OMP_WAIT_POLICY": "", "GOMP_SPINCOUNT": ""}  # unset: egomocap's default (threads.short_spins)
+    cases = [("alone, default threads, egomocap's default waits", 1, quiet, []),
+             ("alone, default threads, libgomp's default waits (300,000 spins)", 1, {"GOMP_SPINCOUNT": "300000"}, []),
+             ("alone, --threads 1", 1, quiet, ["--threads", "1"]),
+             ("beside a 2nd fit, default threads, libgomp's default waits", 2, {"GOMP_SPINCOUNT": "300000"}, []),
+             ("beside a 2nd fit, default threads, OMP_WAIT_POLICY=PASSIVE", 2, {"OMP_WAIT_POLICY": "PASSIVE"}, []),
+             ("beside a 2nd fit, default threads, egomocap's default waits (3,000 spins)", 2, quiet, []),
+             ("beside a 2nd fit, --threads 1 each (egomocap batch --jobs 2)", 2, quiet, ["--threads", "1"])]
+    fits(1, quiet, [], "warmup")  # first-run costs (caches, page cache) out of the table
     alone = None
     print(f"\n## The fit stage of a 54-frame sequence under load ({os.cpu_count()} cores)\n")
     print("| case | fit stage (s) | x alone |")

@@ -20,14 +20,14 @@ def test_threads_flag_caps_torch_opencv_children_and_colmap():
     assert out.stdout.split() == ["2", "1", "1", "1", "1", "4"], out.stdout + out.stderr
 
 
-def test_the_command_line_makes_openmp_threads_sleep_while_they_wait_unless_the_user_chose():
-    code = "import egomocap.cli, os; print(os.environ['OMP_WAIT_POLICY'])"
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+def test_the_command_line_shortens_openmp_spinning_unless_the_user_chose_a_wait_policy():
+    code = "import egomocap.cli, os; print(os.environ.get('GOMP_SPINCOUNT'))"
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                          timeout=60).stdout.strip() == "PASSIVE"
+                          timeout=60).stdout.strip() == "3000"
     env["OMP_WAIT_POLICY"] = "ACTIVE"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
-                          timeout=60).stdout.strip() == "ACTIVE"
+                          timeout=60).stdout.strip() == "None"
 
 
 def test_colmap_takes_all_cores_without_a_cap_and_a_bad_cap_is_named(monkeypatch):

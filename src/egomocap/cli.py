@@ -18,7 +18,7 @@ import typer
 
 from . import threads as threads_
 
-threads_.passive_waits()  # before anything loads torch: two egomocap processes must not spin on one core
+threads_.short_spins()  # before anything loads torch: two egomocap processes must not spin on one core
 
 from .config import RunConfig, check_height  # noqa: E402
 from .errors import EgomocapError, InputError  # noqa: E402

@@ -5,8 +5,9 @@ on the same cores fight: torch's OpenMP threads spin while they wait for each ot
 ran 8x slower beside one other fit on 2 cores (38x beside three). Two settings stop it
 (docs/batch.md has the measurements):
 
-- :func:`passive_waits`: OpenMP threads that sleep while they wait (``OMP_WAIT_POLICY=PASSIVE``),
-  set by the command line before torch loads unless the user set the variable;
+- :func:`short_spins`: OpenMP threads spin 3,000 times before they sleep while they wait
+  (``GOMP_SPINCOUNT=3000``; libgomp's own is 300,000), set by the command line before torch
+  loads unless the user set the OpenMP wait variables;
 - :func:`use_threads`: ``egomocap --threads N``, ``EGOMOCAP_THREADS=N`` and ``egomocap batch``
   (N = the CPUs of each clip's task) cap every library at N, in this process and the COLMAP child
   it spawns.
@@ -22,11 +23,18 @@ ENV = "EGOMOCAP_THREADS"
 _RUNTIME_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
-def passive_waits() -> None:
-    """OpenMP threads sleep rather than spin while they wait, unless the user chose otherwise.
+# 3,000: alone, a 300-frame fit within 12% of libgomp's default spinning (sleeping at once,
+# OMP_WAIT_POLICY=PASSIVE, cost 43%); beside a second fit 1.2x its time alone (30,000: 4x; the
+# default: 8x); docs/batch.md
+SPIN_COUNT = 3000
+
+
+def short_spins() -> None:
+    """OpenMP threads wait by spinning briefly, then sleeping, unless the user chose a policy.
 
     Read once, when the OpenMP runtime loads (with torch): call before torch is imported."""
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+    if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+        os.environ["GOMP_SPINCOUNT"] = str(SPIN_COUNT)
 
 
 def budget() -> int | None:

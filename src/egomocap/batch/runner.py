@@ -156,9 +156,8 @@ def _execute(todo: list[Clip], out: Path, p: Plan, records: dict[str, dict[str, 
 
     sentinel = out / f".batch-{os.getpid()}-{int(time.time())}"
     sentinel.write_text("egomocap batch: this file shows each worker that it sees the --out folder\n")
-    env = {k: os.environ[k] for k in ("OMP_WAIT_POLICY", "ANNY_CACHE_DIR", "EGOMOCAP_SMPLX_PATH")
+    env = {k: os.environ[k] for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "ANNY_CACHE_DIR", "EGOMOCAP_SMPLX_PATH")
            if k in os.environ}
-    env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     started_ray = not ray.is_initialized()
     if started_ray:
         kwargs: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False,
