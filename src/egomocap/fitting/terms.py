@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..threads import budget
+
 
 def geman_mcclure(e2: torch.Tensor, sigma: float) -> torch.Tensor:
     """rho(e) = e^2 / (sigma^2 + e^2), given the squared residual e^2 (the paper's robust kernel)."""
@@ -187,7 +189,7 @@ class Contact:
         T, C, _ = s.contact_world.shape
         pts_sfm = (s.contact_world * s.scale).reshape(-1, 3)  # the scene lives in SfM units
         if self._idx is None or len(self._idx) != len(pts_sfm) or self._calls % self.REFRESH == 0:
-            _, idx = self.tree.query(pts_sfm.detach().double().cpu().numpy(), workers=-1)
+            _, idx = self.tree.query(pts_sfm.detach().double().cpu().numpy(), workers=budget() or -1)
             self._idx = torch.as_tensor(idx)
         self._calls += 1
         idx = self._idx

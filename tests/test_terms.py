@@ -1,0 +1,111 @@
+"""The reprojection and contact terms against naive per-element references, and their gradients
+against finite differences (torch.autograd.gradcheck, float64)."""
+
+import numpy as np
+import pytest
+import torch
+
+from egomocap.fitting.terms import Contact, FitState, Reprojection, Temporal
+from egomocap.types import SceneMesh
+
+rng = np.random.default_rng(3)
+
+
+def _state(T, **kw):
+    z = torch.zeros(T, 2, 3, dtype=torch.float64)
+    base = dict(keypoints_cam=z, keypoints_world=z, contact_world=z, shape=torch.zeros(1, 6, dtype=torch.float64),
+                body_pose=torch.zeros(T, 19, 3, dtype=torch.float64), scale=torch.tensor(1.0, dtype=torch.float64))
+    base.update(kw)
+    return FitState(**base)
+
+
+def _reprojection_case(T=4, J=6):
+    K = torch.tensor([[500.0, 0, 320], [0, 480.0, 240], [0, 0, 1]], dtype=torch.float64)
+    X = torch.as_tensor(np.c_[rng.uniform(-1, 1, (T * J, 2)), rng.uniform(2, 5, T * J)].reshape(T, J, 3))
+    obs = np.c_[rng.uniform(100, 540, (T * J, 2)), rng.uniform(0, 1, T * J)].reshape(T, J, 3)
+    k = torch.as_tensor(rng.uniform(0.5, 2.0, J))
+    return K, X, torch.as_tensor(obs), k
+
+
+def test_reprojection_equals_a_per_keypoint_loop():
+    K, X, obs, k = _reprojection_case()
+    sigma = 40.0
+    e, per_frame = Reprojection(obs, K, sigma, k)(_state(4, keypoints_cam=X))
+    Kn, Xn, on, kn = K.numpy(), X.numpy(), obs.numpy(), k.numpy()
+    ref = np.zeros(len(Xn))
+    for t in range(len(Xn)):
+        for j in range(Xn.shape[1]):
+            x, y, z = Xn[t, j]
+            u, v = Kn[0, 0] * x / z + Kn[0, 2], Kn[1, 1] * y / z + Kn[1, 2]
+            r2 = (u - on[t, j, 0]) ** 2 + (v - on[t, j, 1]) ** 2
+            ref[t] += kn[j] * on[t, j, 2] * r2 / (sigma ** 2 + r2)
+    np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-10)
+    assert float(e) == pytest.approx(ref.sum(), rel=1e-10)
+
+
+def test_reprojection_gradient_matches_finite_differences():
+    K, X, obs, k = _reprojection_case()
+    term = Reprojection(obs, K, 40.0, k)
+    X = X.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda x: term(_state(4, keypoints_cam=x))[0], (X,), eps=1e-6, atol=1e-5)
+
+
+def _tilted_plane(normal, offset, half=20.0):
+    """Two triangles of the plane n.x + offset = 0 (SfM units), and n, offset."""
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    a = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    c = -offset * n
+    v = np.array([c + half * (sa * a + sb * b) for sa, sb in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+    return SceneMesh(vertices=v, faces=np.array([[0, 1, 2], [0, 2, 3]])), n, offset
+
+
+def test_contact_with_groups_equals_a_per_frame_loop_on_a_tilted_plane():
+    scene, n, off = _tilted_plane([0.2, -0.1, 1.0], 0.3)
+    T, C, S, sigma = 5, 8, 2.5, 0.05
+    groups = torch.tensor([0, 0, 0, 1, 1, 2, 2, 2])
+    pts = torch.as_tensor(rng.uniform(-1, 1, (T, C, 3)) * [1, 1, 0.08])
+    pts = pts - torch.as_tensor(n * off / S)  # near the plane (metric): some groups on it, some up
+    e, per_frame = Contact(scene, sigma, samples=2000, groups=groups)(
+        _state(T, contact_world=pts, scale=torch.tensor(S, dtype=torch.float64)))
+    ref = np.zeros(T)
+    for t in range(T):
+        rho = []
+        for c in range(C):
+            d = (n @ (pts[t, c].numpy() * S) + off) / S  # signed distance to the plane, metres
+            rho.append(d * d / (sigma ** 2 + d * d))
+        rho = np.array(rho)
+        g = groups.numpy()
+        best = min(range(3), key=lambda k: rho[g == k].mean())
+        ref[t] = rho[g == best].sum()
+    np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-8, atol=1e-12)
+    assert float(e) == pytest.approx(ref.sum(), rel=1e-8)
+
+
+def test_contact_gradient_in_the_body_points_and_the_scale_matches_finite_differences():
+    scene, n, off = _tilted_plane([0.1, 0.3, 1.0], -0.2)
+    term = Contact(scene, 0.05, samples=2000)
+    pts = (torch.as_tensor(rng.uniform(-1, 1, (3, 4, 3)) * [1, 1, 0.05]) - torch.as_tensor(n * off / 2.0))
+    pts = pts.clone().requires_grad_(True)
+    S = torch.tensor(2.0, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda p, s: term(_state(3, contact_world=p, scale=s))[0], (pts, S),
+                                    eps=1e-7, atol=1e-5)
+
+
+def test_temporal_equals_a_per_keypoint_loop_and_its_gradient_is_right():
+    T, J, sigma = 6, 3, 0.05
+    x = torch.as_tensor(rng.normal(0, 0.05, (T, J, 3)).cumsum(0))
+    conf = torch.as_tensor(rng.uniform(0, 1, (T, J)))
+    term = Temporal(conf, sigma, floor=0.1)
+    e, _ = term(_state(T, keypoints_world=x))
+    w = 1 - conf.numpy()
+    ref = 0.0
+    for t in range(1, T - 1):
+        for j in range(J):
+            a = x[t + 1, j].numpy() - 2 * x[t, j].numpy() + x[t - 1, j].numpy()
+            a2 = a @ a
+            ref += ((w[t - 1, j] + w[t, j] + w[t + 1, j]) / 3 + 0.1) * a2 / (sigma ** 2 + a2)
+    assert float(e) == pytest.approx(ref, rel=1e-10)
+    xg = x.clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda v: term(_state(T, keypoints_world=v))[0], (xg,), eps=1e-6, atol=1e-5)
