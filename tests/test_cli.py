@@ -26,7 +26,7 @@ def test_corrupt_video_leaves_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("cmd", ["run", "demo", "detect", "sfm", "fit", "synth", "bench", "eval",
-                                 "render", "export"])
+                                 "render", "export", "report", "batch", "train-prior"])
 def test_every_subcommand_has_help(cmd):
     r = _cli(cmd, "--help")
     assert r.returncode == 0, r.stderr

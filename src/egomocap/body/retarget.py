@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ..export.bvh import kabsch, read_bvh
+from ..export.bvh import read_bvh
+from ..rigid import kabsch
 
 # (regex on the lower-cased BVH name without its side, anny skeleton joint without side suffix)
 MATCH = [(r"^(hips|pelvis)$", "root"), (r"^(upperleg|upleg|thigh|hip)$", "upperleg01"),

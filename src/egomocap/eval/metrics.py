@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..rigid import nearest_rotation, similarity
+
 
 def pje(pred_2d: np.ndarray, gt_2d: np.ndarray, visible: np.ndarray, frames: np.ndarray) -> float:
     """Mean 2D joint error (px) over visible ground-truth joints of the selected frames.
@@ -39,15 +41,7 @@ def mpjpe(pred: np.ndarray, gt: np.ndarray, root: list[int] | None = None) -> fl
 
 def procrustes(x: np.ndarray, y: np.ndarray, scale: bool = True) -> tuple[float, np.ndarray, np.ndarray]:
     """Similarity (s, R, t) minimising |s R x + t - y|^2 (Umeyama). x, y: [N, 3]."""
-    mx, my = x.mean(0), y.mean(0)
-    xc, yc = x - mx, y - my
-    U, D, Vt = np.linalg.svd(yc.T @ xc)
-    S = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        S[2, 2] = -1
-    R = U @ S @ Vt
-    s = float((D * np.diag(S)).sum() / max((xc ** 2).sum(), 1e-12)) if scale else 1.0
-    return s, R, my - s * R @ mx
+    return similarity(x, y, scale)
 
 
 def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
@@ -67,10 +61,7 @@ def align_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_gt: np
     Rigid, not similarity: the method's own scale is part of what is measured.
     Inputs [T, 4, 4] with the predicted translations already in metres (SfM / S).
     """
-    M = np.einsum("tij,tkj->ik", world_from_cam_gt[:, :3, :3], world_from_cam_pred[:, :3, :3])
-    U, _, Vt = np.linalg.svd(M)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    R = U @ D @ Vt
+    R = nearest_rotation(np.einsum("tij,tkj->ik", world_from_cam_gt[:, :3, :3], world_from_cam_pred[:, :3, :3]))
     t = (world_from_cam_gt[:, :3, 3] - world_from_cam_pred[:, :3, 3] @ R.T).mean(0)
     return R, t
 

@@ -20,16 +20,10 @@ from scipy.spatial.transform import Rotation
 
 from ..atomic import write_text
 from ..errors import InputError
+from ..rigid import kabsch
 
 CM = 100.0
 Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # (x, y, z) -> (x, z, -y)
-
-
-def kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation R minimising |R a_i - b_i| over rows (no centring: pass centred rows if needed)."""
-    U, _, Vt = np.linalg.svd(b.T @ a)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))])
-    return U @ D @ Vt
 
 
 def _swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:

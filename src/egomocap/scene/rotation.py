@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from ..errors import EgomocapError
+from ..rigid import nearest_rotation
 
 log = logging.getLogger(__name__)
 PIVOT_IN_CAMERA = np.array([0.0, 0.07, -0.10])  # the neck's pivot: 7 cm below, 10 cm behind the eyes
@@ -120,8 +121,7 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         log.warning("rotation bundle adjustment did not converge; keeping the homography estimate")
     R = np.stack([np.asarray(c.R, np.float64) for c in cameras])  # OpenCV stitching: R maps camera to world
     R = np.einsum("ij,tjk->tik", R[0].T, R)  # the first kept frame's axes are the world's
-    U, _, Vt = np.linalg.svd(R)
-    R = U @ Vt  # exactly orthonormal
+    R = nearest_rotation(R)  # exactly orthonormal
     out = np.tile(np.eye(4), (T, 1, 1))
     posed = np.zeros(T, bool)
     posed[keep] = True
