@@ -1,6 +1,10 @@
 """The multi-stage optimisation of the paper (Sec. 3.5), all frames together, batched.
 
-    E = sum_t E_M^t + lambda_C E_C + lambda_T E_T,   E_M = E_J + l_b E_b + l_t E_t
+The pieces: the variables (:class:`FitVariables`), the energy of each stage
+(:mod:`.energy`: one preset of terms per method, a pure weighted sum), the scale's cues
+(:mod:`.scale_prior`), and :class:`Fitter`, which runs the stages with their hooks (before a
+stage: one shared shape, the initial scale, undetected frames placed; during the data stage: the
+limbs' weights annealed and gross detections dropped).
 
 Variables: per-frame camera-frame body pose, orientation and translation (metric, the paper's
 gamma); the shape (per frame in the data stage, then the median of those, shared); the scale
@@ -13,6 +17,8 @@ divided by S, which is where contact and acceleration are measured.
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import logging
 import math
 import time
@@ -26,19 +32,14 @@ from ..body import joint_sets
 from ..config import FitConfig, FitStage, check_height
 from ..errors import EgomocapError
 from ..types import CameraTrack, Keypoints2D, SceneMesh
+from . import energy as energies
 from . import scale_prior
+from .energy import METHODS  # noqa: F401 - the methods' stages, imported from here by callers
 from .init import initial_params
 from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Stature, Temporal
 
 log = logging.getLogger(__name__)
 
-METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
-           "full": ("data", "contact", "temporal")}
-
-# Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
-# not say how far they may move): 0.5 degree and 2 cm of standard deviation.
-CAM_SIGMA_ROT = math.radians(0.5)
-CAM_SIGMA_T = 0.02
 # Torso joints lead the first part of the data stage (SMPLify-X's annealing of per-joint weights):
 # limbs start at this weight and reach 1 after ANNEAL_FRACTION of the iterations.
 LIMB_WEIGHT_START = 0.1
@@ -51,6 +52,34 @@ MIN_FOUND = 3
 EDGE_FRAMES = 5
 TORSO = {"left_shoulder", "right_shoulder", "left_hip", "right_hip", "LShoulder", "RShoulder", "LHip",
          "RHip", "Neck", "MidHip"}
+
+
+@dataclass
+class FitVariables:
+    """What Adam moves. Leading axis T (frames) except ``shape`` (T in the data stage with
+    ``fit.shape_per_frame``, else 1) and ``log_scale`` (a scalar)."""
+
+    global_orient: torch.Tensor  # [T, 3] axis-angle, camera frame
+    transl: torch.Tensor  # [T, 3] metres, camera frame
+    body_pose: torch.Tensor  # [T, P, 3]
+    shape: torch.Tensor  # [T or 1, D]
+    log_scale: torch.Tensor  # log S
+    cam_rot: torch.Tensor  # [T, 3] correction of world_from_cam's rotation (axis-angle)
+    cam_t: torch.Tensor  # [T, 3] correction of its translation, SfM units
+
+    NAMES = ("global_orient", "transl", "body_pose", "shape", "log_scale", "cam_rot", "cam_t")
+
+    def __getitem__(self, name: str) -> torch.Tensor:
+        return getattr(self, name)
+
+    def __setitem__(self, name: str, value: torch.Tensor) -> None:
+        setattr(self, name, value)
+
+    def items(self):
+        return ((n, getattr(self, n)) for n in self.NAMES)
+
+    def detached(self) -> "FitVariables":
+        return FitVariables(**{n: t.detach().clone() for n, t in self.items()})
 
 
 class FitDivergedError(EgomocapError):
@@ -68,19 +97,6 @@ class FitResult:
     joints_cam: np.ndarray
     history: dict[str, list[dict[str, float]]] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
-
-
-def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: float) -> float:
-    """S0 = the cameras' height above the SfM ground divided by the wearer's eye height (m)."""
-    z = cameras.world_from_cam[:, 2, 3]
-    ground = scene.ground if scene is not None and scene.ground is not None else None
-    if ground is not None:
-        h = scale_prior.median_height_above(cameras, ground)
-    elif scene is not None and len(scene.vertices):
-        h = np.median(z) - np.quantile(scene.vertices[:, 2], 0.1)
-    else:
-        return 1.0
-    return float(max(abs(h), 1e-6) / eye_height_m)
 
 
 class Fitter:
@@ -102,15 +118,14 @@ class Fitter:
         init = initial_params(body, keypoints.xyc, self.joint_set, cameras.K,
                               np.transpose(cameras.world_from_cam[:, :3, :3], (0, 2, 1)))
         T, P = self.T, body.num_pose_joints
-        self.v = {
-            "global_orient": torch.tensor(init["global_orient"], dtype=dt),
-            "transl": torch.tensor(init["transl"], dtype=dt),
-            "body_pose": torch.zeros(T, P, 3, dtype=dt),
-            "shape": torch.zeros(T if cfg.shape_per_frame else 1, body.shape_dim, dtype=dt),
-            "log_scale": self._initial_log_scale(cfg.method, cameras),
-            "cam_rot": torch.zeros(T, 3, dtype=dt),
-            "cam_t": torch.zeros(T, 3, dtype=dt),
-        }
+        self.v = FitVariables(
+            global_orient=torch.tensor(init["global_orient"], dtype=dt),
+            transl=torch.tensor(init["transl"], dtype=dt),
+            body_pose=torch.zeros(T, P, 3, dtype=dt),
+            shape=torch.zeros(T if cfg.shape_per_frame else 1, body.shape_dim, dtype=dt),
+            log_scale=self._initial_log_scale(cfg.method, cameras),
+            cam_rot=torch.zeros(T, 3, dtype=dt),
+            cam_t=torch.zeros(T, 3, dtype=dt))
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
                                    keypoints.image_size, cfg.border_px)
         gmm = None
@@ -157,38 +172,22 @@ class Fitter:
                         scale=S)
 
     def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
-        s = self.state()
-        terms = {"reprojection": (1.0, self.reproj), "shape": (self.cfg.w_shape, self.shape_prior),
-                 "pose": (self.cfg.w_pose, self.pose_prior)}
-        if self.stature is not None:
-            terms["stature"] = (1.0, self.stature)
-        if stage.w_contact > 0 and self.solves_scale():  # not in em+et, whose temporal stage it shares
-            terms["contact"] = (stage.w_contact, self.contact)
-        if stage.w_temporal > 0:
-            terms["temporal"] = (stage.w_temporal, self.temporal)
-        total = 0.0
-        logs = {}
-        for name, (w, term) in terms.items():
-            e, _ = term(s)
-            total = total + w * e
-            logs[name] = float(e.detach())
-        if stage.optimise_cameras:
-            cam = (self.v["cam_rot"] / CAM_SIGMA_ROT).square().sum() + \
-                  (self.v["cam_t"] / s.scale / CAM_SIGMA_T).square().sum()
-            total = total + cam
-            logs["camera"] = float(cam.detach())
-        return total, logs
+        """This stage's energy (:mod:`.energy`) at the current variables."""
+        terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
+                 "stature": self.stature, "contact": self.contact, "temporal": self.temporal}
+        weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
+        camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
+        return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items()}, camera)
 
     # -- the schedule -----------------------------------------------------------------------
     def stages(self) -> list[FitStage]:
-        wanted = METHODS[self.cfg.method]
-        return [s for s in self.cfg.stages if s.name in wanted]
+        return energies.stages(self.cfg)
 
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
         # SfM world with S = 1, as the paper's baseline does
         eye = scale_prior.eye_height(self.cfg.wearer_height)[0]
-        S = initial_scale(cameras, self.scene, eye) if self.scene is not None and "contact" in METHODS[method] else 1.0
+        S = scale_prior.initial_scale(cameras, self.scene, eye) if self.scene is not None and "contact" in METHODS[method] else 1.0
         return torch.tensor(math.log(S), dtype=self.body.dtype)
 
     def run(self, progress=None) -> FitResult:
@@ -196,22 +195,29 @@ class Fitter:
         for stage in self.stages():
             if stage.name in self.history:
                 continue
-            if stage.name != "data" and self.v["shape"].shape[0] > 1:
-                # the paper: one consistent shape, the median of the per-frame shapes
-                self.v["shape"] = self.v["shape"].median(0, keepdim=True).values
-            if stage.w_contact > 0 and self.solves_scale() and self.scale_init is None:
-                self.choose_initial_scale()
-            if self.fills():
-                self.fill_undetected()
+            self.before_stage(stage)
             self.run_stage(stage, progress)
         return self.result()
+
+    def before_stage(self, stage: FitStage) -> None:
+        """The hooks between stages: one shared shape after the data stage (the paper: the median
+        of the per-frame shapes); S chosen before the first stage that solves it; undetected
+        frames placed between their neighbours at the current S (methods with the temporal term)."""
+        if stage.name != "data" and self.v.shape.shape[0] > 1:
+            self.v.shape = self.v.shape.median(0, keepdim=True).values
+        if "contact" in energies.stage_weights(self.cfg, stage, self.contact is not None, False) \
+                and self.scale_init is None:
+            self.choose_initial_scale()
+        if self.fills():
+            self.fill_undetected()
 
     def fills(self) -> bool:
         """Whether this method places undetected frames between their neighbours: only one with
         the temporal term. Filling from neighbouring frames is temporal evidence, so the
         per-frame rows (``em``, ``em+ec``) leave such a frame where its own start put it, as a
         per-frame fit (SMPLify-X) would."""
-        return self.cfg.fill_undetected and any(s.w_temporal > 0 for s in self.stages())
+        return self.cfg.fill_undetected and any(
+            "temporal" in energies.stage_weights(self.cfg, s, self.contact is not None, False) for s in self.stages())
 
     def fill_undetected(self) -> None:
         """Place the bodies of frames with fewer than ``MIN_FOUND`` detected joints between their
@@ -268,7 +274,7 @@ class Fitter:
     def solves_scale(self) -> bool:
         """Whether this method solves S: only with the contact term and a scene (em and em+et keep
         S = 1, as the paper's baselines do)."""
-        return self.contact is not None and "contact" in METHODS[self.cfg.method]
+        return self.contact is not None and "contact" in energies.METHOD_TERMS[self.cfg.method]
 
     @property
     def scale_held(self) -> bool:
@@ -276,26 +282,16 @@ class Fitter:
         return bool(self.cfg.hold_scale and self.scale_cues and self.scale_cues["contact"] is not None)
 
     def choose_initial_scale(self) -> None:
-        """S before the first stage with the contact term: the body cue (:meth:`contact_scale`)
-        fused with the wearer's eye height (:mod:`scale_prior`; ``fit.w_eye_height`` 0: the body
-        cue alone), the body rescaled to match and held at that stature. With ``fit.hold_scale``
-        S then stays. Without a ground plane: the eye-height guess (:func:`initial_scale`),
-        which the stages then solve."""
-        S_eye = float(self.v["log_scale"].exp())  # initial_scale: camera height / eye height
+        """S before the first stage with the contact term (:func:`scale_prior.choose`: the body
+        cue fused with the eye cue), the body rescaled to match and held at that stature. With
+        ``fit.hold_scale`` S then stays. Without a ground plane: the eye-height guess
+        (:func:`scale_prior.initial_scale`), which the stages then solve."""
+        S_eye = float(self.v.log_scale.exp())  # initial_scale: camera height / eye height
         S_c = self.contact_scale()
-        S0, p_eye = S_eye, 0.0
+        S0, p_eye = scale_prior.choose(S_eye, S_c, self.camera_height, self.cfg)
         if S_c is not None:
-            S0 = S_c
-            if self.camera_height is not None and self.cfg.w_eye_height > 0:
-                sd_eye = scale_prior.eye_height(self.cfg.wearer_height)[1] / math.sqrt(self.cfg.w_eye_height)
-                S0, p_eye = scale_prior.fuse(S_c, scale_prior.body_cue_log_sd(self.cfg.partner_height),
-                                             S_eye, sd_eye, may_not_be_at_eye=self.cfg.wearer_height is None)
-                if p_eye < 0.5:
-                    log.warning("the camera's height above the ground says S %.3g, the partner's size %.3g: "
-                                "too far apart for a camera at eye height (chance %.2f), so S is mostly the "
-                                "partner's size's: %.3g", S_eye, S_c, p_eye, S0)
             self.rescale_body(S_c / S0)
-        self.v["log_scale"] = torch.tensor(math.log(S0), dtype=self.body.dtype)
+        self.v.log_scale = torch.tensor(math.log(S0), dtype=self.body.dtype)
         self.scale_init, self.scale_cues = S0, {"eye": S_eye, "contact": S_c, "p_at_eye": p_eye}
 
     def rescale_body(self, k: float) -> None:
@@ -309,46 +305,29 @@ class Fitter:
         self.stature = Stature(self.body, k * H)
 
     def contact_scale(self) -> float | None:
-        """The body cue to S: the median over detected frames of the S at which the lowest contact
-        vertex of the current (camera-frame) body touches the ground plane; None without a ground
-        or when no frame has its contact vertices below its camera.
-
-        A world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
-        lowest contact vertex touches the plane n.x + d = 0 at ``S_t = -(n.c_t + d) / (n.R_t v)``.
-        In a walking or standing partner's frame the lowest vertex is the stance foot's, on the
-        ground; the median over frames rides over a jogger's flight phases. Before it, S started
-        from the eye-height guess, which on the pexels clip (camera about 2.1 m up) put the feet
-        0.5 m under the road, where the contact term (sigma 5 cm) is flat: the contact stage pulled
-        the body flat onto the ground (reprojection 0.7 -> 55) instead of solving S. (Using only
-        frames with a detected foot joint, and a larger spread where there were none, changed S
-        by 0.0-0.3% on the 16 sequences of ``benchmarks/scale_cues.py`` and was not kept.)"""
+        """The body cue to S at the current bodies (:func:`scale_prior.body_cue`), over frames with
+        detections; None without a ground plane."""
         if self.scene is None or self.scene.ground is None:
             return None
-        n = torch.as_tensor(self.scene.ground[:3], dtype=self.body.dtype)
-        d = float(self.scene.ground[3])
         with torch.no_grad():
             s = self.state()
-            R, t = self.cameras()
-            rel = s.contact_world - (t / s.scale)[:, None]  # R_t v, metres, world axes
-            low = (rel @ n).min(1).values  # [T] most negative height offset
-            cam_h = t @ n + d  # [T] camera heights, SfM units
-            ok = (low < -0.2) & (cam_h > 0) & ((self.reproj.conf > 0).sum(1) >= MIN_FOUND)
-            if not ok.any():
-                return None
-            return float((-cam_h[ok] / low[ok]).median())
+            _, t = self.cameras()
+            return scale_prior.body_cue(s.contact_world, t, s.scale, self.scene.ground,
+                                        (self.reproj.conf > 0).sum(1) >= MIN_FOUND)
 
     def branch(self, method: str, cameras: CameraTrack) -> "Fitter":
         """A copy that continues from the current state with another method's later stages.
 
-        The four methods share their first stage, so a benchmark runs it once and branches.
+        The four methods share their first stage, so a benchmark runs it once and branches. The
+        copy shares nothing that either changes: variables, config, history, and the terms that
+        hold state (the contact term's cached lookups) are its own; the reprojection term is replaced,
+        never changed, when its weights or dropped detections change.
         """
-        import copy
-
         other = copy.copy(self)
-        other.cfg = copy.deepcopy(self.cfg)
-        other.cfg.method = method
-        other.v = {k: t.detach().clone() for k, t in self.v.items()}
-        other.v["log_scale"] = other._initial_log_scale(method, cameras)
+        other.cfg = dataclasses.replace(copy.deepcopy(self.cfg), method=method)
+        other.v = self.v.detached()
+        other.v.log_scale = other._initial_log_scale(method, cameras)
+        other.contact = copy.copy(self.contact)
         other.history = {k: list(v) for k, v in self.history.items()}
         other.wall = dict(self.wall)
         other.scale_init, other.scale_cues = None, None
@@ -389,7 +368,7 @@ class Fitter:
             obs = c > 0
             med = torch.where(obs, e, torch.nan).nanmedian(dim=1, keepdim=True).values.nan_to_num(0.0)
             bad = obs & (e > self.cfg.outlier_px) & (e > self.cfg.outlier_ratio * med)
-            self.reproj.conf = torch.where(bad, torch.zeros_like(c), c)
+            self.reproj = self.reproj.dropping(bad)
         self.rejected = bad
         return bad
 
@@ -408,11 +387,11 @@ class Fitter:
             if stage.name == "data":
                 a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
                 limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
-                self.reproj.k = self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k)
+                self.reproj = self.reproj.weighted(self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k))
                 if it in reject_its:
                     self.reject_outliers()
-            else:
-                self.reproj.k = self.base_k
+            elif self.reproj.k is not self.base_k:
+                self.reproj = self.reproj.weighted(self.base_k)
             opt.zero_grad()
             total, logs = self.energy(stage)
             val = float(total.detach())

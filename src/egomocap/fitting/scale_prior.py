@@ -11,7 +11,7 @@ S (SfM units per metre) has two independent cues:
 Both heights are adults', each spread over the population by 5.7% (log sd of adult statures), so
 neither alone does better than that. Between the data and contact stages the fit takes the
 body cue S_c (the median over frames of the S at which the data stage's lowest contact vertex
-touches the ground, :meth:`Fitter.contact_scale`) and the eye cue S_e, and fuses them in log
+touches the ground, :func:`body_cue`) and the eye cue S_e, and fuses them in log
 space weighted by their variances (:func:`fuse`). The body is then rescaled about each camera
 by ``k = S_c / S*`` (its image and its place in the SfM world unchanged) and held at that
 stature, and S is held (``fit.hold_scale``) while the later stages place the body.
@@ -38,12 +38,15 @@ against the disagreement and falls back on the body cue as the disagreement grow
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
 import torch
 
 from ..types import CameraTrack, SceneMesh
+
+log = logging.getLogger(__name__)
 
 # Standing eye height over stature, after Pheasant's anthropometric tables (British adults, about
 # 1630 of 1740 mm for men, 1505 of 1610 mm for women: 0.937, 0.935).
@@ -70,9 +73,64 @@ CONTACT_LOG_SD = 0.02
 # beyond 37%; with the partner's height given, half-trusted at 22%. Measured (``benchmarks/scale_cues.py``,
 # bench suite and 8 more sequences, nothing given, mean |S error|): these 2.4%; 0.1 and +-0.5,
 # which hedge from ~15% apart, 2.9% (with a foot-frame selection since dropped, see
-# ``Fitter.contact_scale``); a hard cut at 20% and CONTACT_LOG_SD 0.03, 2.6%.
+# ``body_cue``); a hard cut at 20% and CONTACT_LOG_SD 0.03, 2.6%.
 P_NOT_AT_EYE = 0.05
 NOT_AT_EYE_LOG = 0.7
+
+
+def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: float) -> float:
+    """S0 = the cameras' height above the SfM ground divided by the wearer's eye height (m)."""
+    z = cameras.world_from_cam[:, 2, 3]
+    ground = scene.ground if scene is not None and scene.ground is not None else None
+    if ground is not None:
+        h = median_height_above(cameras, ground)
+    elif scene is not None and len(scene.vertices):
+        h = np.median(z) - np.quantile(scene.vertices[:, 2], 0.1)
+    else:
+        return 1.0
+    return float(max(abs(h), 1e-6) / eye_height_m)
+
+
+def body_cue(contact_world: torch.Tensor, cam_t: torch.Tensor, S: torch.Tensor, ground: np.ndarray,
+             found: torch.Tensor) -> float | None:
+    """S_c, the body cue to S: the median over ``found`` frames of the S at which the lowest
+    contact vertex of the current (camera-frame) body touches the ground plane; None when no
+    frame has its contact vertices below its camera.
+
+    A world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
+    lowest contact vertex touches the plane n.x + d = 0 at ``S_t = -(n.c_t + d) / (n.R_t v)``.
+    In a walking or standing partner's frame the lowest vertex is the stance foot's, on the
+    ground; the median over frames rides over a jogger's flight phases. (Why this start, and
+    what else was measured: docs/decisions.md, *The body cue*.)
+    """
+    n = torch.as_tensor(ground[:3], dtype=contact_world.dtype)
+    d = float(ground[3])
+    with torch.no_grad():
+        rel = contact_world - (cam_t / S)[:, None]  # R_t v, metres, world axes
+        low = (rel @ n).min(1).values  # [T] most negative height offset
+        cam_h = cam_t @ n + d  # [T] camera heights, SfM units
+        ok = (low < -0.2) & (cam_h > 0) & found
+        if not ok.any():
+            return None
+        return float((-cam_h[ok] / low[ok]).median())
+
+
+def choose(S_eye: float, S_body: float | None, camera_h: float | None, cfg) -> tuple[float, float]:
+    """S before the first stage with the contact term, and the chance the camera is at eye
+    height: the body cue fused with the eye cue (``fit.w_eye_height`` 0: the body cue alone);
+    without a body cue, the eye cue."""
+    if S_body is None:
+        return S_eye, 0.0
+    if camera_h is None or cfg.w_eye_height <= 0:
+        return S_body, 0.0
+    sd_eye = eye_height(cfg.wearer_height)[1] / math.sqrt(cfg.w_eye_height)
+    S0, p_eye = fuse(S_body, body_cue_log_sd(cfg.partner_height), S_eye, sd_eye,
+                     may_not_be_at_eye=cfg.wearer_height is None)
+    if p_eye < 0.5:
+        log.warning("the camera's height above the ground says S %.3g, the partner's size %.3g: "
+                    "too far apart for a camera at eye height (chance %.2f), so S is mostly the "
+                    "partner's size's: %.3g", S_eye, S_body, p_eye, S0)
+    return S0, p_eye
 
 
 def median_height_above(cameras: CameraTrack, ground: np.ndarray) -> float:

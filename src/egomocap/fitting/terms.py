@@ -8,6 +8,7 @@ the SfM world divided by the scale S).
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +53,8 @@ class Reprojection:
     def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma_px: float, joint_weights: torch.Tensor,
                  image_size=None, border_px: float = 0.0):
         self.xy = observed[..., :2]
-        self.conf = observed[..., 2]
+        self.observed_conf = observed[..., 2]
+        self.conf = self.observed_conf  # the detections in use (see dropping)
         self.K = K
         self.sigma = sigma_px
         self.k = joint_weights  # [K], annealed by the optimiser
@@ -62,6 +64,19 @@ class Reprojection:
             W, H = float(image_size[0]), float(image_size[1])
             x, y = self.xy[..., 0], self.xy[..., 1]
             self.border = (x < border_px, x > W - border_px, y < border_px, y > H - border_px)
+
+    def weighted(self, joint_weights: torch.Tensor) -> "Reprojection":
+        """The same term with other per-joint weights (the data stage's annealing)."""
+        other = copy.copy(self)
+        other.k = joint_weights
+        return other
+
+    def dropping(self, mask: torch.Tensor) -> "Reprojection":
+        """The same term without the detections in ``mask`` [T, K] (confidence 0), judged from
+        the original detections: one dropped before and not in ``mask`` returns."""
+        other = copy.copy(self)
+        other.conf = torch.where(mask, torch.zeros_like(self.observed_conf), self.observed_conf)
+        return other
 
     def residuals(self, s: FitState) -> torch.Tensor:
         """Model minus detection [T, K, 2] in pixels (zero toward the outside at the border)."""

@@ -1,0 +1,68 @@
+"""The energy of one stage: which terms, at which weights, for each method (one preset each).
+
+    E = sum_t E_M^t + lambda_C E_C + lambda_T E_T,   E_M = E_J + l_b E_b + l_t E_t
+
+:func:`stage_weights` is the one place that decides a term's weight in a stage: the method's
+terms (the paper's ablation rows, :data:`METHOD_TERMS`) at the stage's configured weights. A term
+a method does not have is absent in every stage, whatever its configured weight; a term a stage
+weights 0 is absent from that stage. :func:`energy` is pure: the weighted sum of the terms on one
+:class:`~egomocap.fitting.terms.FitState`, and each term's value for the log.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from ..config import FitConfig, FitStage
+
+METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
+           "full": ("data", "contact", "temporal")}
+# the terms of each method's energy (the data term E_M is reprojection, shape and pose priors)
+METHOD_TERMS = {"em": ("reprojection", "shape", "pose"),
+                "em+ec": ("reprojection", "shape", "pose", "contact"),
+                "em+et": ("reprojection", "shape", "pose", "temporal"),
+                "full": ("reprojection", "shape", "pose", "contact", "temporal")}
+
+# Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
+# not say how far they may move): 0.5 degree and 2 cm of standard deviation.
+CAM_SIGMA_ROT = math.radians(0.5)
+CAM_SIGMA_T = 0.02
+
+
+def stages(cfg: FitConfig) -> list[FitStage]:
+    """The configured stages the method runs, in order."""
+    return [s for s in cfg.stages if s.name in METHODS[cfg.method]]
+
+
+def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature: bool) -> dict[str, float]:
+    """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
+    stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
+    terms = METHOD_TERMS[cfg.method]
+    w = {"reprojection": 1.0, "shape": cfg.w_shape, "pose": cfg.w_pose}
+    if has_stature:
+        w["stature"] = 1.0
+    if "contact" in terms and has_scene and stage.w_contact > 0:
+        w["contact"] = stage.w_contact
+    if "temporal" in terms and stage.w_temporal > 0:
+        w["temporal"] = stage.w_temporal
+    return w
+
+
+def energy(state, terms: dict[str, tuple[float, object]], camera: tuple[torch.Tensor, torch.Tensor] | None = None
+           ) -> tuple[torch.Tensor, dict[str, float]]:
+    """sum of weight x term(state), and each term's own value; ``camera``: the per-frame
+    (rotation vector, translation in SfM units) corrections, under their Gaussian prior."""
+    total = 0.0
+    logs: dict[str, float] = {}
+    for name, (w, term) in terms.items():
+        e, _ = term(state)
+        total = total + w * e
+        logs[name] = float(e.detach())
+    if camera is not None:
+        rot, t = camera
+        cam = (rot / CAM_SIGMA_ROT).square().sum() + (t / state.scale / CAM_SIGMA_T).square().sum()
+        total = total + cam
+        logs["camera"] = float(cam.detach())
+    return total, logs
