@@ -1,4 +1,4 @@
-"""Exports load back with the same counts; the render command writes its videos."""
+"""Exports load back with the bodies where the fit put them; renders draw them where they project."""
 
 import numpy as np
 import pytest
@@ -46,6 +46,12 @@ def test_glb_ply_npz_and_obj_load_back(fitted_run):
     glb = trimesh.load(run / "export" / "motion.glb")
     bodies = [g for k, g in glb.geometry.items() if k.startswith("body_")]
     assert len(bodies) == T and all(len(b.vertices) == V and len(b.faces) == F for b in bodies)
+    # each frame's body where the fit put it: the camera looks along the world's +y, and the
+    # body walks from 3 to 4 m in front of it, so frame t's centre is t / (T - 1) m farther (+y)
+    by_frame = sorted((k, g) for k, g in glb.geometry.items() if k.startswith("body_"))
+    centres = np.array([g.vertices.mean(0) for _, g in by_frame])
+    np.testing.assert_allclose(centres[:, 1] - centres[0, 1], np.linspace(0, 1, T), atol=0.01)
+    np.testing.assert_allclose(centres[:, [0, 2]], centres[[0]][:, [0, 2]].repeat(T, 0), atol=0.01)
     assert len(glb.geometry["scene"].vertices) == 4
     ply = trimesh.load(run / "export" / "scene.ply")
     np.testing.assert_allclose(np.sort(ply.vertices[:, 0]), np.sort([-10, 10, 10, -10.0]))  # metres: SfM / S
@@ -68,7 +74,22 @@ def test_render_writes_overlay_and_world_videos(fitted_run):
             n += 1
         assert n == T, name
     still = cv2.imread(str(run / "render" / "overlay_000000.png"))
-    assert still.shape == (240, 320, 3) and (still != 40).any()  # the body is drawn over the grey
+    assert still.shape == (240, 320, 3)
+    # the body is drawn over the grey frame where its vertices project
+    from egomocap.types import BodySequence
+    from egomocap.viz.run_render import body_vertices
+
+    verts, faces = body_vertices(BodySequence.load(run / "fit" / "bodies.npz").select(slice(0, 1)))
+    K = CameraTrack.load(run / "cameras.npz").K
+    uv = verts[0][:, :2] / verts[0][:, 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
+    expected = np.zeros((240, 320), np.uint8)  # the projected triangles, filled by OpenCV
+    cv2.fillPoly(expected, list(np.round(uv[faces] - 0.5).astype(np.int32)), 1)
+    drawn = np.abs(still.astype(int) - 40).sum(-1) > 30
+    ys, xs = np.nonzero(drawn)
+    ey, ex = np.nonzero(expected)
+    assert len(xs) > 500 and abs(len(xs) / len(ex) - 1) < 0.2  # OpenCV fills edge pixels on both sides
+    assert abs(xs.mean() - ex.mean()) < 1.5 and abs(ys.mean() - ey.mean()) < 1.5
+    assert (drawn & expected.astype(bool)).sum() > 0.9 * len(xs)
     assert "world_top_000000.png" in info["files"]
     # the rerun recording holds the body and the camera on a frame timeline of T steps
     import rerun.dataframe as rd
@@ -126,17 +147,26 @@ def test_report_html_opens_in_headless_chromium(fitted_run, tmp_path):
 
     import json
 
-    run, T, _, _ = fitted_run
+    run = tmp_path / "run"  # a copy: this test writes a summary and a still of its own
+    shutil.copytree(fitted_run[0], run)
     (run / "fit" / "summary.json").write_text(json.dumps(
         {"method": "full", "scale": 0.5, "wall_s": {"data": 1.0},
+         "scale_cues": {"contact": 0.48, "eye": 0.55, "p_at_eye": 0.93},
          "stages": {"data": {"iterations": 3, "final": {"iteration": 2, "total": 1.5, "reprojection": 1.2}}}}))
+    (run / "render").mkdir(exist_ok=True)
+    cv2.imwrite(str(run / "render" / "overlay_000000.png"), np.full((24, 32, 3), 200, np.uint8))
     info = write_report(run, extra_markdown="## Methods\n\n| method | W-MPJPE |\n|---|---|\n| `full` | 167 |\n")
     html = (run / "report.html").read_text()
     assert "<h2>Fit</h2>" in html and "<td>0.5</td>" in html and (run / "report.md").exists()
     # Markdown handed in is a real table, not text
     assert "<th>method</th><th>W-MPJPE</th>" in html and "<td><code>full</code></td><td>167</td>" in html
     assert "|---|" not in html
-    assert any(p.startswith("render/") for p in info["images"]) or not (run / "render").exists()
+    assert "render/overlay_000000.png" in info["images"] and "<img src='render/overlay_000000.png'" in html
+    # the scale's cues drawn on one axis, in their order: the partner's size, S, the camera's height
+    assert "from the partner&#x27;s size 0.48" in html and "from the camera&#x27;s height 0.55" in html
+    svg = html[html.index("<svg class='scale'"):html.index("</svg>")]
+    xs = [float(c.split("cx='")[1].split("'")[0]) for c in svg.split("<circle")[1:]]
+    assert xs[0] < xs[2] < xs[1]  # 0.48 < S 0.5 < 0.55
     chromium = shutil.which("chromium")
     if not chromium:
         pytest.skip("needs Debian's chromium (make test installs it: apt-get install chromium)")

@@ -287,6 +287,45 @@ class Workspace:
             raise EgomocapError(f"{path}: holds non-finite values (a diverged fit); re-run the fit")
         return b
 
+    # -- the stages' outputs, read ------------------------------------------------------------
+    def cameras(self):
+        """The cameras (CameraTrack); an error naming the stage to run when there are none."""
+        from .types import CameraTrack
+
+        return CameraTrack.load(self.require(self.cameras_npz, "sfm"))
+
+    def keypoints(self, required: bool = True):
+        """The partner's keypoints (Keypoints2D), or None when not ``required`` and absent."""
+        from .types import Keypoints2D
+
+        if not required and not self.keypoints_npz.exists():
+            return None
+        return Keypoints2D.load(self.require(self.keypoints_npz, "detect"))
+
+    def scene(self):
+        """The scene mesh (SceneMesh), or None."""
+        from .types import SceneMesh
+
+        return SceneMesh.load(self.scene_npz) if self.scene_npz.exists() else None
+
+    def frames(self):
+        """The kept frames' record (Frames), or None (a folder without a video behind it)."""
+        from .types import Frames
+
+        return Frames.load(self.frames_npz) if self.frames_npz.exists() else None
+
+    def frame_image(self, frames, t: int) -> Path:
+        """The JPEG of kept frame ``t``."""
+        return self.frames_dir / str(frames.paths[t])
+
+    def fit_summary_of(self, fit_dir: str = "fit") -> dict[str, Any]:
+        """``FIT_DIR/summary.json``, or {} when there is none."""
+        path = self.root / fit_dir / "summary.json"
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            return {}
+
     def require(self, path: Path, stage: str) -> Path:
         """The output file of an earlier stage, or an error naming the stage to run first."""
         if not path.exists():

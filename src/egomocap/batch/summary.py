@@ -32,7 +32,7 @@ def _read(path: Path) -> dict[str, Any]:
 
 def row(out: Path, clip: Clip, rec: dict[str, Any]) -> dict[str, Any]:
     run = out / clip.name
-    stages = _read(run / "run.json").get("stages", {})
+    stages = _read(run / "run.json").get("stages", {})  # read, not a Workspace: that would create the folder
     info = lambda s: stages.get(s, {}).get("info") or {}  # noqa: E731
     cues = _read(run / "fit" / "summary.json").get("scale_cues") or {}
     fit_done = stages.get("fit", {}).get("status") == "done"

@@ -113,19 +113,17 @@ def write_thumbnail(run: Path, width: int = 320) -> Path:
     import cv2
     import numpy as np
 
-    from ..types import CameraTrack, Frames
     from ..viz.render import Mesh, Renderer, composite
     from ..viz.run_render import BODY_COLOUR, body_vertices
     from ..workspace import Workspace
 
-    bodies = Workspace(run).bodies()
-    cams = CameraTrack.load(run / "cameras.npz")
-    frames = Frames.load(run / "frames" / "frames.npz")
+    ws = Workspace(run)
+    bodies, cams, frames = ws.bodies(), ws.cameras(), ws.frames()
     seen = np.flatnonzero(~bodies.filled) if bodies.filled is not None else np.arange(len(bodies))
     t = int(seen[len(seen) // 2]) if len(seen) else len(bodies) // 2
     verts, faces = body_vertices(bodies.select(slice(t, t + 1)))
     W, H = (int(v) for v in cams.image_size)
-    img = cv2.imread(str(run / "frames" / str(frames.paths[t])))
+    img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
     if img is None:
         img = np.full((H, W, 3), 40, np.uint8)
     r = Renderer(W, H)

@@ -77,7 +77,6 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
 
     from ..atomic import write_json
     from ..errors import InputError
-    from ..types import Keypoints2D
 
     run_dir, gt_path = Path(run_dir), Path(gt_path)
     from ..workspace import Workspace
@@ -92,9 +91,7 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
     if (run_dir / "sfm" / "report.json").exists():
         # the run made its own SfM world, whose scale is not the sequence's: the true S is the
         # similarity between the run's cameras and the true ones (SfM units per metre)
-        from ..types import CameraTrack
-
-        cams = CameraTrack.load(run_dir / "cameras.npz")
+        cams = Workspace(run_dir).cameras()
         s, _, _ = metrics.similarity_through_cameras(cams.world_from_cam[cams.registered],
                                                      truth["world_from_cam"][cams.registered])
         truth["scene_scale"] = np.array(1.0 / s)
@@ -116,7 +113,7 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
         kworld = bodies.keypoints_world
         metric = bodies.metric_world_from_cam()
         kcam = np.einsum("tji,tnj->tni", metric[:, :3, :3], kworld - metric[:, None, :3, 3])
-    kp = Keypoints2D.load(run_dir / "keypoints.npz")
+    kp = Workspace(run_dir).keypoints()
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
                   "scale": bodies.scale}, truth, kp.image_size)
     if write:

@@ -24,7 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_path, write_npz
-from ..types import BodySequence, CameraTrack, Frames, SceneMesh
+from ..types import BodySequence
 
 
 def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -32,8 +32,9 @@ def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, n
     from ..viz.run_render import body_vertices
 
     verts_cam, faces = body_vertices(bodies)
-    w2c = bodies.world_from_cam if bodies.world_from_cam is not None else \
-        CameraTrack.load(run / "cameras.npz").world_from_cam
+    from ..workspace import Workspace
+
+    w2c = bodies.world_from_cam if bodies.world_from_cam is not None else Workspace(run).cameras().world_from_cam
     return bodies.cam_to_metric_world(verts_cam, w2c), faces, bodies.metric_world_from_cam(w2c)
 
 
@@ -165,10 +166,9 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     run = Path(run)
     from ..workspace import Workspace
 
-    bodies = Workspace(run).bodies()
-    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    ws = Workspace(run)
+    bodies, frames, scene = ws.bodies(), ws.frames(), ws.scene()
     fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
-    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
     out = run / "export"
     out.mkdir(exist_ok=True)
     verts, faces, metric = metric_body_vertices(run, bodies)

@@ -27,20 +27,21 @@ def _load(path: Path) -> Any:
 
 
 def collect(run: Path) -> dict[str, Any]:
+    from ..workspace import Workspace
+
     run = Path(run)
+    ws = Workspace(run)
     out: dict[str, Any] = {"run": str(run)}
-    state = _load(run / "run.json") or {}
+    state = _load(ws.run_json) or {}
     out["stages"] = {k: {"status": v.get("status"), "wall_s": v.get("wall_s")}
                      for k, v in state.get("stages", {}).items()}
-    if (run / "keypoints.npz").exists():
-        from ..types import Keypoints2D
-
-        k = Keypoints2D.load(run / "keypoints.npz")
+    k = ws.keypoints(required=False)
+    if k is not None:
         found = (k.xyc[..., 2] > 0).any(1)
         out["detection"] = {"frames": len(k), "detected": int(found.sum()), "rate": float(found.mean()),
                             "partial": int(np.sum(k.partial)) if k.partial is not None else None,
                             "joint_set": k.joint_set}
-    sfm = _load(run / "sfm" / "report.json")
+    sfm = _load(ws.sfm_dir / "report.json")
     if sfm:
         keys = ("frames", "mode", "why_not_sfm", "h_over_f", "kept_attempt", "registered", "registration_rate",
                 "posed", "models", "mean_reprojection_error_px", "points3D", "parallax", "focal_px", "focal_source",
@@ -48,17 +49,15 @@ def collect(run: Path) -> dict[str, Any]:
         out["sfm"] = {k: sfm[k] for k in keys if sfm.get(k) is not None}
         if sfm.get("attempts"):
             out["sfm"]["attempts"] = "; ".join(f"{a['name']}: {a.get('registered', 'failed')}" for a in sfm["attempts"])
-    if (run / "cameras.npz").exists():
-        from ..types import CameraTrack
-
-        src = CameraTrack.load(run / "cameras.npz").pose_source
+    if ws.cameras_npz.exists():
+        src = ws.cameras().pose_source
         if src is not None:
             kinds, counts = np.unique(src.astype(str), return_counts=True)
             out.setdefault("sfm", {})["poses by source"] = ", ".join(f"{k} {c}" for k, c in zip(kinds, counts))
             # one letter a frame: s sfm, r rotation, t static, i interpolated, g given
             letter = {"sfm": "s", "rotation": "r", "static": "t", "interpolated": "i", "given": "g"}
             out["sfm"]["pose timeline"] = "".join(letter.get(str(x), "?") for x in src)
-    fit = _load(run / "fit" / "summary.json")
+    fit = ws.fit_summary_of("fit")
     if fit:
         out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
                       "wall_s": fit.get("wall_s"), "plausibility": fit.get("plausibility"),
@@ -154,6 +153,35 @@ def markdown_to_html(md: str) -> str:
     return "\n".join(out)
 
 
+def scale_svg(cues: dict[str, Any] | None, S: float | None, width: int = 560) -> str:
+    """S and its two cues (the partner's size, the camera's height at eye level) on one log axis,
+    as inline SVG; '' without cues."""
+    import math
+
+    if not cues or S is None:
+        return ""
+    points = [(label, v) for label, v in (("from the partner's size", cues.get("contact")),
+                                          ("from the camera's height", cues.get("eye")), ("S", S))
+              if isinstance(v, (int, float)) and v > 0 and math.isfinite(v)]
+    if not points:
+        return ""
+    lo, hi = min(v for _, v in points) / 1.15, max(v for _, v in points) * 1.15
+    x = lambda v: 20 + (width - 40) * (math.log(v) - math.log(lo)) / (math.log(hi) - math.log(lo))  # noqa: E731
+    colour = {"S": "#c00", "from the partner's size": "#06c", "from the camera's height": "#090"}
+    parts = [f"<line x1='20' y1='40' x2='{width - 20}' y2='40' stroke='#888'/>"]
+    row = {"from the partner's size": 14, "from the camera's height": 28, "S": 62}  # no two labels on a row
+    for label, v in points:
+        cx = x(v)
+        parts.append(f"<circle cx='{cx:.1f}' cy='40' r='6' fill='{colour[label]}'/>"
+                     f"<text x='{cx:.1f}' y='{row[label]}' font-size='12' text-anchor='middle' "
+                     f"fill='{colour[label]}'>{html.escape(label)} {v:.3g}</text>")
+    p_eye = cues.get("p_at_eye")
+    caption = "" if p_eye is None else (f"<text x='20' y='82' font-size='11' fill='#555'>chance the camera is at "
+                                        f"eye height: {p_eye:.2f} (log axis)</text>")
+    return (f"<svg class='scale' width='{width}' height='90' xmlns='http://www.w3.org/2000/svg'>"
+            + "".join(parts) + caption + "</svg>")
+
+
 def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
     run = Path(run)
     info = collect(run)
@@ -172,6 +200,11 @@ def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
     for title, rows in tables:
         body.append(f"<h2>{html.escape(title)}</h2><table>" + "".join(
             f"<tr><th>{html.escape(k)}</th><td>{html.escape(v)}</td></tr>" for k, v in rows) + "</table>")
+        if title == "Fit":
+            fit = info.get("fit") or {}
+            svg = scale_svg(fit.get("scale_cues"), fit.get("scale"))
+            if svg:
+                body.append("<h3>The scale and its cues</h3>" + svg)
     if info["images"]:
         body.append("<h2>Pictures</h2><div class='grid'>" + "".join(
             f"<figure><img src='{html.escape(p)}' alt='{html.escape(p)}'><figcaption>{html.escape(p)}</figcaption></figure>"

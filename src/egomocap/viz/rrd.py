@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..types import BodySequence, CameraTrack, Frames, Keypoints2D, SceneMesh
 
 
 def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metric_world_from_cam: np.ndarray,
@@ -21,11 +20,10 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
 
     run = Path(run)
     path = path or run / "render" / "motion.rrd"
-    bodies = BodySequence.load(run / "fit" / "bodies.npz")
-    cams = CameraTrack.load(run / "cameras.npz")
-    kps = Keypoints2D.load(run / "keypoints.npz") if (run / "keypoints.npz").exists() else None
-    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
-    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    from ..workspace import Workspace
+
+    ws = Workspace(run)
+    bodies, cams, kps, scene, frames = ws.bodies(), ws.cameras(), ws.keypoints(required=False), ws.scene(), ws.frames()
     rec = rr.RecordingStream("egomocap")
     rec.save(str(path))
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import EgomocapError
 from ..look_at import look_at
-from ..types import BodySequence, CameraTrack, Frames, Keypoints2D, SceneMesh
+from ..types import BodySequence
 from .contact_sheet import draw_keypoints
 from .render import Mesh, Renderer, composite
 
@@ -75,11 +75,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     run = Path(run)
     from ..workspace import Workspace
 
-    bodies = Workspace(run).bodies()
-    cams = CameraTrack.load(run / "cameras.npz")
-    kps = Keypoints2D.load(run / "keypoints.npz") if (run / "keypoints.npz").exists() else None
-    scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
-    frames = Frames.load(run / "frames" / "frames.npz") if (run / "frames" / "frames.npz").exists() else None
+    ws = Workspace(run)
+    bodies, cams, kps, scene, frames = ws.bodies(), ws.cameras(), ws.keypoints(required=False), ws.scene(), ws.frames()
     out = run / "render"
     out.mkdir(exist_ok=True)
     verts_cam, faces = body_vertices(bodies)
@@ -94,7 +91,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     for t in range(T):
         img = None
         if frames is not None:
-            img = cv2.imread(str(run / "frames" / str(frames.paths[t])))
+            img = cv2.imread(str(ws.frame_image(frames, t)))
         if img is None:
             img = np.full((H, W, 3), 40, np.uint8)
         rgba = r.draw([Mesh(verts_cam[t], faces, BODY_COLOUR)], cams.K)
@@ -152,23 +149,21 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
 
 def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, K: np.ndarray, size) -> None:
     """The chase view of several fits of one run, side by side, each labelled with its method."""
-    import json
+    from ..workspace import Workspace
 
+    ws = Workspace(run)
+    scene = ws.scene()
     seqs = []
     for d in fit_dirs:
         p = run / d / "bodies.npz"
         if not p.exists():
             raise EgomocapError(f"{p}: not found; fit that method into {run / d} first "
                                 f"(egomocap fit {run} --method M --fit-dir {d})")
-        from ..workspace import Workspace
-
-        b = Workspace(run).bodies(d)
+        b = ws.bodies(d)
         v, faces = body_vertices(b)
         m = b.metric_world_from_cam()
         vw_ = b.cam_to_metric_world(v)
-        summary = run / d / "summary.json"
-        label = json.loads(summary.read_text()).get("method", d) if summary.exists() else d
-        scene = SceneMesh.load(run / "scene.npz") if (run / "scene.npz").exists() else None
+        label = ws.fit_summary_of(d).get("method", d)
         seqs.append((label, vw_, faces, m, scene, b))
     T = min(len(s[1]) for s in seqs)
     rw = Renderer(*WORLD_SIZE)
