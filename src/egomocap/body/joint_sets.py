@@ -147,6 +147,16 @@ def names(joint_set: str) -> list[str]:
     return [n for n, _ in get(joint_set)]
 
 
+def part_indices(joint_set: str, *parts: str) -> list[int]:
+    """Indices of the joints that name one of ``parts`` in any of the sets' conventions: both
+    sides (``left_hip``/``right_hip``, ``LHip``/``RHip``) and an unsided name (``Neck``)."""
+    want = set()
+    for part in parts:
+        p = part.lower()
+        want |= {f"left_{p}", f"right_{p}", f"l{p}", f"r{p}", p}
+    return [i for i, n in enumerate(names(joint_set)) if n.lower() in want]
+
+
 def flip_pairs(joint_set: str) -> list[tuple[int, int]]:
     """Index pairs (left, right) of a joint set, for mirror checks."""
     ns = names(joint_set)

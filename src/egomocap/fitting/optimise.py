@@ -50,8 +50,7 @@ REJECT_AT = (0.3, 0.5, 0.7)
 # A frame with fewer detected joints than this is placed between its neighbours (fill_undetected).
 MIN_FOUND = 3
 EDGE_FRAMES = 5
-TORSO = {"left_shoulder", "right_shoulder", "left_hip", "right_hip", "LShoulder", "RShoulder", "LHip",
-         "RHip", "Neck", "MidHip"}
+TORSO = ("shoulder", "hip", "neck", "midhip")  # joint_sets.part_indices: both sides, any convention
 
 
 @dataclass
@@ -114,7 +113,8 @@ class Fitter:
         self.R_wc0, self.t_wc0 = w[:, :3, :3], w[:, :3, 3]
         names = joint_sets.names(self.joint_set)
         self.base_k = torch.tensor(joint_sets.joint_weights(self.joint_set), dtype=dt)
-        self.torso = torch.tensor([n in TORSO for n in names])
+        self.torso = torch.zeros(len(names), dtype=torch.bool)
+        self.torso[joint_sets.part_indices(self.joint_set, *TORSO)] = True
         init = initial_params(body, keypoints.xyc, self.joint_set, cameras.K,
                               np.transpose(cameras.world_from_cam[:, :3, :3], (0, 2, 1)))
         T, P = self.T, body.num_pose_joints

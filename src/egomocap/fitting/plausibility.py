@@ -33,12 +33,6 @@ ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL
 CAMERA_HEIGHT_M = (0.3, 2.5)
 
 
-def _index(joint_set: str, part: str) -> list[int]:
-    names = [n.lower() for n in joint_sets.names(joint_set)]
-    want = {f"left_{part}", f"right_{part}", f"l{part}", f"r{part}"}
-    return [i for i, n in enumerate(names) if n in want]
-
-
 def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarray,
                 ground: np.ndarray | None, camera_centres: np.ndarray, metric: bool = True) -> dict[str, Any]:
     """The three checks on a metric world; ``ground`` is the plane (n, d) in that world.
@@ -58,8 +52,8 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
         return out
     kw = keypoints_world[frames]
     body = joint_sets.body_set(joint_set)
-    hips, shoulders, ankles = _index(body, "hip"), _index(body, "shoulder"), _index(body, "ankle")
-    knees = _index(body, "knee")
+    hips, shoulders = joint_sets.part_indices(body, "hip"), joint_sets.part_indices(body, "shoulder")
+    knees, ankles = joint_sets.part_indices(body, "knee"), joint_sets.part_indices(body, "ankle")
     up = np.array([0.0, 0.0, 1.0]) if ground is None else np.asarray(ground[:3], float)
     up = up / np.linalg.norm(up)
     standing = np.ones(len(kw), bool)

@@ -14,23 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..projection import project  # noqa: F401 - the fit's projection, imported from here by tests
 from ..threads import budget
 
 
 def geman_mcclure(e2: torch.Tensor, sigma: float) -> torch.Tensor:
     """rho(e) = e^2 / (sigma^2 + e^2), given the squared residual e^2 (the paper's robust kernel)."""
     return e2 / (sigma ** 2 + e2)
-
-
-def project(points_cam: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """Pinhole projection [..., 3] -> [..., 2] in the internal pixel convention.
-
-    Depth is clamped at 1 cm: a point behind the camera would otherwise flip through the image
-    and give the optimiser a gradient pointing the wrong way.
-    """
-    z = points_cam[..., 2:3].clamp(min=0.01)
-    xy = points_cam[..., :2] / z
-    return xy * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
 
 
 @dataclass

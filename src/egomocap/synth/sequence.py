@@ -23,6 +23,7 @@ from ..atomic import write_npz
 from ..body.base import BodyParams
 from ..keypoints.truncation import inside_image, partial_frames
 from ..look_at import look_along
+from ..projection import project
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
 from .population import EYE_HEIGHT_RATIO, sample_adult_shape, sample_eye_height
@@ -126,7 +127,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     c_from_w = np.linalg.inv(w_from_c)
     K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])
     kp_c = np.einsum("tij,tnj->tni", c_from_w[:, :3, :3], kp_w) + c_from_w[:, None, :3, 3]
-    uv = kp_c[..., :2] / np.clip(kp_c[..., 2:3], 1e-3, None) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    uv = project(kp_c, K)
     in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
 
     # detections, modelled on MediaPipe's errors on our rendered sequences (see SynthSpec)

@@ -1,0 +1,26 @@
+"""The pinhole projection, for NumPy arrays and torch tensors alike (one convention, one clamp).
+
+Pixels are in the internal convention (the centre of the top-left pixel at (0.5, 0.5); see
+``io/openpose.py``). Depth is clamped at ``MIN_DEPTH``: a point behind the camera would otherwise
+flip through the image, and in the fit give the optimiser a gradient pointing the wrong way.
+"""
+
+from __future__ import annotations
+
+MIN_DEPTH = 0.01  # metres
+
+
+def project(points_cam, K):
+    """[..., 3] camera-frame points -> [..., 2] pixels; ``points_cam`` and ``K`` both NumPy or
+    both torch (differentiable)."""
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - torch is a dependency
+        torch = None
+    if torch is not None and isinstance(points_cam, torch.Tensor):
+        z = points_cam[..., 2:3].clamp(min=MIN_DEPTH)
+        return points_cam[..., :2] / z * torch.stack([K[0, 0], K[1, 1]]) + torch.stack([K[0, 2], K[1, 2]])
+    import numpy as np
+
+    z = np.clip(points_cam[..., 2:3], MIN_DEPTH, None)
+    return points_cam[..., :2] / z * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
