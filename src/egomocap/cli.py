@@ -60,6 +60,8 @@ HeightOpt = typer.Option(None, "--partner-height",
                          help="The partner's standing height in metres, when known: fixes the body size and so the scene scale.")
 WearerHeightOpt = typer.Option(None, "--wearer-height",
                                help="The camera wearer's standing height in metres, when known: the camera's height above the ground then measures the scene scale.")
+TrajectoryOpt = typer.Option(None, "--trajectory", help="The headset's camera trajectory instead of SfM: TUM (t tx ty tz qx qy qz qw) or Aria MPS closed_loop_trajectory.csv; metric, so S is 1.")
+TrajectoryOffsetOpt = typer.Option(None, "--trajectory-offset", help="The trajectory's time (its clock, seconds) at the video's first frame (default: its first sample).")
 VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
 
 
@@ -88,11 +90,13 @@ def _open_run(root: Path):
 def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optional[Path],
                   force: list[str], keypoints: Optional[str] = None, colmap_model: Optional[Path] = None,
                   scene_mesh: Optional[Path] = None, source_fps: Optional[float] = None,
-                  **overrides) -> None:
+                  trajectory: Optional[Path] = None, **overrides) -> None:
     from .stages import Inputs, run_stages
 
     if source_fps is not None and not source_fps > 0:
         raise InputError(f"--source-fps {source_fps}: must be positive")
+    if trajectory is not None and not trajectory.is_file():
+        raise InputError(f"--trajectory {trajectory}: no such file")
     if out is None and source.is_dir() and (source / "run.json").exists():
         ws = _open_run(source)  # an existing run folder: run again with its saved inputs
         if ws.saved_inputs is None:
@@ -108,8 +112,9 @@ def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optiona
         cfg = build_config(config, **overrides)
         ws = _open_run(out)
         inputs = Inputs(video=source, keypoints=keypoints, colmap_model=colmap_model,
-                        scene_mesh=scene_mesh, source_fps=source_fps)
-    for name, value in (("keypoints", keypoints), ("colmap_model", colmap_model), ("scene_mesh", scene_mesh)):
+                        scene_mesh=scene_mesh, source_fps=source_fps, trajectory=trajectory)
+    for name, value in (("keypoints", keypoints), ("colmap_model", colmap_model), ("scene_mesh", scene_mesh),
+                        ("trajectory", trajectory)):
         if value is not None:
             setattr(inputs, name, value)
     with ws.locked():
@@ -137,11 +142,12 @@ def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or fold
         matcher: Optional[str] = MatcherOpt, body: Optional[str] = BodyOpt,
         body_model_path: Optional[Path] = BodyPathOpt, method: Optional[str] = MethodOpt,
         partner_height: Optional[float] = HeightOpt, wearer_height: Optional[float] = WearerHeightOpt,
+        trajectory: Optional[Path] = TrajectoryOpt, trajectory_offset: Optional[float] = TrajectoryOffsetOpt,
         verbose: bool = VerboseOpt) -> None:
     """Run every stage (frames, detect, sfm, fit) on VIDEO into the run folder; resumes."""
     _setup_logging(verbose)
-    _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps,
-                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
+    _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps, trajectory,
+                  trajectory_offset=trajectory_offset, fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
                   person=person, detect_mode=detect_mode, intrinsics=intrinsics, matcher=matcher,
                   body=body, body_model_path=body_model_path, method=method, partner_height=partner_height,
                   wearer_height=wearer_height)
@@ -170,12 +176,13 @@ def sfm(source: Path = typer.Argument(..., help="Video, image folder, or an exis
         source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
         colmap_model: Optional[Path] = ColmapOpt, scene_mesh: Optional[Path] = SceneMeshOpt,
         intrinsics: Optional[str] = IntrinsicsOpt, matcher: Optional[str] = MatcherOpt,
+        trajectory: Optional[Path] = TrajectoryOpt, trajectory_offset: Optional[float] = TrajectoryOffsetOpt,
         verbose: bool = VerboseOpt) -> None:
     """Recover cameras and a scene mesh with COLMAP (writes cameras.npz, scene.npz)."""
     _setup_logging(verbose)
-    _run_pipeline(source, out, "sfm", config, force, None, colmap_model, scene_mesh, source_fps,
-                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
-                  intrinsics=intrinsics, matcher=matcher)
+    _run_pipeline(source, out, "sfm", config, force, None, colmap_model, scene_mesh, source_fps, trajectory,
+                  trajectory_offset=trajectory_offset, fps=fps, all_frames=all_frames, max_size=max_size,
+                  max_frames=max_frames, intrinsics=intrinsics, matcher=matcher)
 
 
 @app.command()

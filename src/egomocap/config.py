@@ -70,6 +70,18 @@ class SfmConfig:
     """Where SfM cannot give the world (too few frames registered, no points, too little
     parallax), pose the frames as a camera that turns without travelling (``scene.rotation``),
     with gravity and the ground from the partner; False stops with an error instead."""
+    trajectory_offset_s: float | None = None
+    """With ``--trajectory``: the trajectory's time (its own clock, seconds) at the video's first
+    frame; None takes its first sample."""
+    trajectory_up: str = "z"
+    """With a TUM ``--trajectory``: the world axis that points up (``z``: gravity-aligned SLAM and
+    VIO, ``y``: ARKit and ARCore), or ``estimate`` (a visual-only SLAM whose world is its first
+    camera's: up from vertical lines, else the partner's stance levelled with the direction of
+    travel; on a rendered walk that tilted up by ~16 deg, docs/decisions.md). An Aria file's
+    own gravity is used whatever this says."""
+    device_from_camera: tuple[float, ...] | None = None
+    """With ``--trajectory``: the camera's pose on the tracked device, (tx, ty, tz, qx, qy, qz, qw)
+    or a flat 4x4; None when the trajectory is the camera's own (TUM)."""
     threads: int = -1
     """Threads for COLMAP's extraction, matching and mapping (-1: all cores). With 1 the same
     frames give bit-identical cameras; with several, the bundle adjustment's sums run in another
@@ -182,6 +194,7 @@ CHOICES = {
     "detect.openpose_skeleton": ("auto", "body25", "body25b", "coco18"),
     "sfm.matcher": ("sequential", "exhaustive", "vocabtree"),
     "sfm.mapper": ("incremental", "global"),
+    "sfm.trajectory_up": ("z", "y", "-y", "-z", "estimate"),
     "fit.body": ("anny", "smplx"),
     "fit.method": ("em", "em+ec", "em+et", "full"),
     "fit.contact": ("nearest", "all"),

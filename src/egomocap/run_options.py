@@ -17,7 +17,8 @@ from .errors import InputError
 FLAG_KEYS = {"fps": "video.fps", "max_size": "video.max_size", "max_frames": "video.max_frames",
              "person": "detect.person", "detect_mode": "detect.mode", "matcher": "sfm.matcher",
              "body": "fit.body", "body_model_path": "fit.body_model_path", "method": "fit.method",
-             "partner_height": "fit.partner_height", "wearer_height": "fit.wearer_height"}
+             "partner_height": "fit.partner_height", "wearer_height": "fit.wearer_height",
+             "trajectory_offset": "sfm.trajectory_offset_s"}
 
 
 def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,

@@ -37,13 +37,14 @@ class Inputs:
     colmap_model: Path | None = None
     scene_mesh: Path | None = None
     source_fps: float | None = None
+    trajectory: Path | None = None  # a headset's camera trajectory (TUM or Aria MPS) instead of SfM
 
     def to_dict(self) -> dict[str, Any]:
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(self).items()}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Inputs":
-        paths = {"video", "colmap_model", "scene_mesh"}
+        paths = {"video", "colmap_model", "scene_mesh", "trajectory"}
         return cls(**{k: (Path(v) if k in paths and v is not None else v) for k, v in d.items()})
 
 
@@ -87,7 +88,7 @@ def _detect(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:
 def _sfm(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:
     from .scene.stage import run_sfm
 
-    return run_sfm(ws, cfg.sfm, inputs.colmap_model, inputs.scene_mesh)
+    return run_sfm(ws, cfg.sfm, inputs.colmap_model, inputs.scene_mesh, inputs.trajectory)
 
 
 def _fit(ws: Workspace, cfg: RunConfig, inputs: Inputs) -> dict[str, Any]:
@@ -119,7 +120,7 @@ def stage_fingerprints(cfg: RunConfig, inputs: Inputs) -> dict[str, str]:
     sfm_cfg = {k: v for k, v in dataclasses.asdict(cfg.sfm).items() if k != "threads"}
     fps["sfm"] = fingerprint("sfm", sfm_cfg, fps["frames"],
                              fps["detect"],  # people masks, and the partner's ground where SfM has none
-                             ext(inputs.colmap_model), ext(inputs.scene_mesh))
+                             ext(inputs.colmap_model), ext(inputs.scene_mesh), ext(inputs.trajectory))
     fps["fit"] = fingerprint("fit", dataclasses.asdict(cfg.fit), fps["detect"], fps["sfm"])
     return fps
 

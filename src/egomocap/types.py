@@ -160,7 +160,9 @@ class CameraTrack(NpzContainer):
     registered: [T] bool, False where the pose was interpolated from neighbours.
     frame_indices: [T] int.
     pose_source: [T] str, where each pose came from: ``sfm`` (registered by COLMAP),
-    ``interpolated`` (between registered neighbours), ``given`` (a user's model or trajectory).
+    ``interpolated`` (between registered neighbours), ``given`` (a user's model or trajectory),
+    ``rotation`` / ``static`` (a camera that turns without travelling).
+    metric: True where the world is already metric (a headset's trajectory), so S is 1.
     image_size: (2,) int (width, height).
     """
 
@@ -172,6 +174,7 @@ class CameraTrack(NpzContainer):
     image_size: np.ndarray
     dist: np.ndarray = field(default_factory=lambda: np.zeros(0))
     pose_source: np.ndarray | None = None
+    metric: bool = False  # the world is in metres already (a headset's trajectory): S is 1
 
     def __post_init__(self) -> None:
         self.world_from_cam = np.asarray(self.world_from_cam, dtype=np.float64)
@@ -180,6 +183,7 @@ class CameraTrack(NpzContainer):
         self.frame_indices = np.asarray(self.frame_indices, dtype=np.int64)
         self.image_size = np.asarray(self.image_size, dtype=np.int64)
         self.dist = np.asarray(self.dist, dtype=np.float64)
+        self.metric = bool(self.metric)
         T = len(self.frame_indices)
         if self.world_from_cam.shape != (T, 4, 4):
             raise ValueError(f"world_from_cam must be [{T}, 4, 4], got {list(self.world_from_cam.shape)}")

@@ -25,7 +25,7 @@ VIDEO_SUFFIXES = (".mp4", ".mov", ".avi", ".mkv", ".webm", ".m4v", ".mpg", ".mpe
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 MANIFEST_SUFFIXES = (".csv", ".yaml", ".yml")
 # manifest columns besides the config flags of FLAG_KEYS: run inputs and the other run flags
-PATH_OPTIONS = ("config", "keypoints", "colmap_model", "scene_mesh")
+PATH_OPTIONS = ("config", "keypoints", "colmap_model", "scene_mesh", "trajectory")
 OTHER_OPTIONS = {"intrinsics": str, "all_frames": bool, "source_fps": float}
 OPTIONS = (*FLAG_KEYS, *PATH_OPTIONS, *OTHER_OPTIONS)
 

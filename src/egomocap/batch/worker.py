@@ -33,7 +33,8 @@ def prepare(clip: dict[str, Any]):
     opts = dict(clip["options"])
     inputs = Inputs(video=Path(clip["video"]), keypoints=opts.pop("keypoints", None),
                     colmap_model=_path(opts.pop("colmap_model", None)),
-                    scene_mesh=_path(opts.pop("scene_mesh", None)), source_fps=opts.pop("source_fps", None))
+                    scene_mesh=_path(opts.pop("scene_mesh", None)), source_fps=opts.pop("source_fps", None),
+                    trajectory=_path(opts.pop("trajectory", None)))
     if inputs.source_fps is not None and not inputs.source_fps > 0:
         raise InputError(f"{origin + ', ' if origin else ''}source_fps {inputs.source_fps}: must be positive")
     config = _path(opts.pop("config", None))

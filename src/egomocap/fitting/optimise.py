@@ -104,6 +104,10 @@ class Fitter:
         if len(keypoints) != len(cameras):
             raise EgomocapError(f"keypoints have {len(keypoints)} frames but cameras {len(cameras)}")
         self.body, self.cfg, self.scene = body, cfg, scene
+        # a metric world (a headset's trajectory): S is 1 and stays; its cues become checks
+        self.metric = bool(getattr(cameras, "metric", False))
+        eye = scale_prior.eye_height(cfg.wearer_height)[0]
+        self.S_eye = scale_prior.initial_scale(cameras, scene, eye) if scene is not None else None
         self.joint_set = keypoints.joint_set
         dt = body.dtype
         self.T = len(keypoints)
@@ -186,9 +190,8 @@ class Fitter:
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
         # SfM world with S = 1, as the paper's baseline does
-        eye = scale_prior.eye_height(self.cfg.wearer_height)[0]
-        S = scale_prior.initial_scale(cameras, self.scene, eye) if self.scene is not None and "contact" in METHODS[method] else 1.0
-        return torch.tensor(math.log(S), dtype=self.body.dtype)
+        use_eye = self.S_eye is not None and "contact" in METHODS[method] and not self.metric
+        return torch.tensor(math.log(self.S_eye if use_eye else 1.0), dtype=self.body.dtype)
 
     def run(self, progress=None) -> FitResult:
         """Run every stage of the method that has not run yet (all of them on a new Fitter)."""
@@ -278,8 +281,8 @@ class Fitter:
 
     @property
     def scale_held(self) -> bool:
-        """S was solved in closed form and stays (``fit.hold_scale``)."""
-        return bool(self.cfg.hold_scale and self.scale_cues and self.scale_cues["contact"] is not None)
+        """S was solved in closed form and stays (``fit.hold_scale``), or is known (a metric world)."""
+        return self.metric or bool(self.cfg.hold_scale and self.scale_cues and self.scale_cues["contact"] is not None)
 
     def choose_initial_scale(self) -> None:
         """S before the first stage with the contact term (:func:`scale_prior.choose`: the body
@@ -288,7 +291,13 @@ class Fitter:
         (:func:`scale_prior.initial_scale`), which the stages then solve."""
         S_eye = float(self.v.log_scale.exp())  # initial_scale: camera height / eye height
         S_c = self.contact_scale()
-        S0, p_eye = scale_prior.choose(S_eye, S_c, self.camera_height, self.cfg)
+        if self.metric:  # S is 1; the cues say how far the eye height and the partner's size agree
+            S_eye = self.S_eye if self.S_eye is not None else S_eye
+            S0, p_eye = 1.0, None
+            if S_c is not None:
+                log.info("metric world: S = 1; the partner's size says %.3g, the camera's height %.3g", S_c, S_eye)
+        else:
+            S0, p_eye = scale_prior.choose(S_eye, S_c, self.camera_height, self.cfg)
         if S_c is not None:
             self.rescale_body(S_c / S0)
         self.v.log_scale = torch.tensor(math.log(S0), dtype=self.body.dtype)

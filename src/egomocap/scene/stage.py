@@ -177,8 +177,11 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     return best, best_record, timings, records
 
 
-def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Path | None = None) -> dict[str, Any]:
+def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Path | None = None,
+            trajectory: Path | None = None) -> dict[str, Any]:
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
+    if trajectory is not None:
+        return trajectory_world(ws, frames, cfg, Path(trajectory))
     names = [str(p) for p in frames.paths]
     rec = read_model(colmap_model) if colmap_model is not None else None
     given_mesh = read_mesh(scene_mesh) if scene_mesh is not None else None
@@ -395,6 +398,95 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
             "registration_rate": float(rt.posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
             "gravity_from": gravity_from,
             "why_not_sfm": why, "mesh_vertices": len(verts)}
+
+
+def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str, Any]:
+    """The world of a headset's own trajectory (``scene.trajectory``): metric poses matched to
+    the frames by time; gravity from the file (Aria) or, as for a turning camera, from vertical
+    lines and the partner; the ground from the partner (``scene.partner_ground``)."""
+    import time
+
+    from .ground import camera_up
+    from .partner_ground import flat_ground_mesh, partner_ground
+    from .trajectory import (device_from_camera, gravity_rotation, level_up, poses_at, read_trajectory,
+                             travel_direction)
+    from .vertical import vertical_direction
+
+    t0 = time.perf_counter()
+    sfm = ws.sfm_dir
+    sfm.mkdir(parents=True, exist_ok=True)
+    traj = read_trajectory(path)
+    world_from_cam, ok = poses_at(traj, frames.times, cfg.trajectory_offset_s, device_from_camera(cfg.device_from_camera))
+    if ok.mean() < cfg.min_registered:
+        offset = cfg.trajectory_offset_s if cfg.trajectory_offset_s is not None else traj.times[0] - frames.times[0]
+        raise InputError(
+            f"{path}: covers {int(ok.sum())} of {len(frames)} kept frames (its samples run from {traj.times[0]:.3f} to "
+            f"{traj.times[-1]:.3f} s on its clock; the frames fall at {frames.times[0] + offset:.3f} to "
+            f"{frames.times[-1] + offset:.3f} s with offset {offset:.3f} s); set sfm.trajectory_offset_s to the "
+            "trajectory's time at the video's start")
+    world_from_cam = interpolate_poses(world_from_cam, ok)
+    images, masks = _images_and_masks(ws, frames)
+    w, h = frames.image_size
+    if cfg.intrinsics is not None:
+        fx, fy, cx, cy = cfg.intrinsics
+        K, focal_source = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]]), "given"
+    else:
+        from .rotation import rotation_track
+
+        rt = rotation_track(images, masks, None)  # the focal length from the frames' homographies
+        K, focal_source = np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]]), rt.focal_source
+        log.warning("sfm: a trajectory without --intrinsics: the focal length %.0f px comes from %s; give the "
+                    "camera's calibration for an exact one", rt.focal, rt.focal_source)
+    warn_focal(K, frames.image_size)
+    up = None
+    gravity = traj.gravity if traj.gravity is not None else None if cfg.trajectory_up == "estimate" else \
+        -np.array({"z": [0, 0, 1.0], "-z": [0, 0, -1.0], "y": [0, 1.0, 0], "-y": [0, -1.0, 0]}[cfg.trajectory_up])
+    if gravity is not None:
+        G = np.eye(4)
+        G[:3, :3] = gravity_rotation(gravity)
+        world_from_cam = G @ world_from_cam
+        up = np.array([0.0, 0.0, 1.0])
+        gravity_from = (f"the trajectory file ({traj.format})" if traj.gravity is not None
+                        else f"the trajectory's {cfg.trajectory_up} axis (sfm.trajectory_up)")
+    else:
+        up, n_lines, n_line_frames = vertical_direction(images, masks, K, world_from_cam, camera_up(world_from_cam[ok]))
+        gravity_from = f"vertical lines ({n_lines} segments in {n_line_frames} frames)" if up is not None else None
+    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
+    xyc, joint_set = (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((len(frames), 33, 3)), "mediapipe33")
+    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, ok, up)
+    if gravity_from is None:
+        gravity_from = "the partner's stance" if ground_from == "partner" else "the cameras' mean up-vector"
+        travel = travel_direction(world_from_cam[ok, :3, 3])
+        if travel is not None:  # the head travels level: up is perpendicular to the path
+            up = level_up(plane[:3], travel)
+            plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, ok, up)
+            gravity_from += ", levelled with the direction of travel"
+    A = gravity_alignment(plane, world_from_cam)  # rigid: the trajectory's metres stay metres
+    world_from_cam = A @ world_from_cam
+    ground = transform_plane(plane, A)
+    verts, faces = flat_ground_mesh()
+    verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
+    cams = CameraTrack(world_from_cam=world_from_cam, K=K, registered=ok,
+                       pose_source=np.where(ok, "given", "interpolated"), frame_indices=frames.frame_indices,
+                       image_size=frames.image_size, dist=np.zeros(0), metric=True)
+    cams.save(ws.cameras_npz)
+    SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
+    _write_ply(ws.scene_ply, verts, faces)
+    report = {"frames": len(frames), "mode": "trajectory", "trajectory": str(path), "trajectory_format": traj.format,
+              "posed": int(ok.sum()), "registration_rate": float(ok.mean()), "focal_px": float(K[0, 0]),
+              "focal_source": focal_source, "gravity_from": gravity_from, "ground_from": ground_from,
+              "ground_frames": n_frames, "camera_height_m": round(float(np.median(world_from_cam[:, 2, 3])), 3),
+              "trajectory_s": round(time.perf_counter() - t0, 2), "K": K.tolist()}
+    write_json(sfm / "report.json", report)
+    try:
+        from ..viz.scene_plot import plot_scene
+
+        plot_scene(verts, faces, world_from_cam, np.zeros((0, 3)), sfm / "scene.png")
+    except Exception as e:  # a picture is not worth failing the stage for
+        log.warning("scene picture not written: %s", e)
+    return {"mode": "trajectory", "posed": int(ok.sum()), "registration_rate": float(ok.mean()),
+            "focal_px": float(K[0, 0]), "gravity_from": gravity_from, "ground_from": ground_from,
+            "mesh_vertices": len(verts)}
 
 
 def _write_ply(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
