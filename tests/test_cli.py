@@ -68,3 +68,25 @@ def test_fit_dir_writes_a_second_fit_beside_the_pipelines(tmp_path, capsys):
     assert len(BodySequence.load(run / "fit_em" / "bodies.npz")) == 4 and not (run / "fit").exists()
     assert main(["fit", str(run), "--fit-dir", "fit"]) == 2
     assert "--fit-dir fit: give a new folder name" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_fit_on_a_folder_without_a_video_runs_the_pipelines_fit_stage_on_given_files(tmp_path, capsys):
+    import json
+
+    run = tmp_path / "s"
+    assert main(["synth", "-o", str(run), "--frames", "4", "--seed", "2"]) == 0
+    assert main(["fit", str(run), "--method", "em"]) == 0
+    stages = json.loads((run / "run.json").read_text())["stages"]
+    assert [stages[s]["status"] for s in ("frames", "detect", "sfm", "fit")] == ["given", "given", "given", "done"]
+    mtime = (run / "fit" / "bodies.npz").stat().st_mtime_ns
+    assert main(["fit", str(run), "--method", "em"]) == 0  # the same fit again: resumed, not redone
+    assert "fit      skipped" in capsys.readouterr().out
+    assert (run / "fit" / "bodies.npz").stat().st_mtime_ns == mtime
+    (run / "keypoints.npz").touch()  # a given file changed: the fit runs again
+    import os
+    import time
+
+    os.utime(run / "keypoints.npz", (time.time() + 5, time.time() + 5))
+    assert main(["fit", str(run), "--method", "em"]) == 0
+    assert (run / "fit" / "bodies.npz").stat().st_mtime_ns != mtime

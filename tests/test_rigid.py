@@ -27,3 +27,18 @@ def test_kabsch_gives_a_proper_rotation_even_for_mirrored_points():
     noisy = R + rng.normal(scale=0.01, size=(4, 3, 3))
     Rs = nearest_rotation(noisy)
     assert Rs.shape == (4, 3, 3) and np.allclose(Rs @ Rs.transpose(0, 2, 1), np.eye(3), atol=1e-9)
+
+
+def test_transform_and_inverse_against_4x4_products():
+    from egomocap.rigid import inverse, transform
+
+    rng = np.random.default_rng(2)
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[:, :3, :3] = Rotation.from_rotvec(rng.normal(size=(3, 3))).as_matrix()
+    T[:, :3, 3] = rng.normal(size=(3, 3))
+    X = rng.normal(size=(3, 5, 3))
+    ref = np.einsum("fij,fnj->fni", T, np.concatenate([X, np.ones((3, 5, 1))], -1))[..., :3]
+    np.testing.assert_allclose(transform(T, X), ref, atol=1e-12)
+    np.testing.assert_allclose(transform(T[1], X[1]), ref[1], atol=1e-12)
+    np.testing.assert_allclose(inverse(T) @ T, np.tile(np.eye(4), (3, 1, 1)), atol=1e-12)
+    np.testing.assert_allclose(transform(inverse(T), transform(T, X)), X, atol=1e-12)

@@ -203,11 +203,11 @@ def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoint
                       method=method, partner_height=partner_height, wearer_height=wearer_height)
         return
     with ws.locked():
-        _fit_here(ws, config, fit_dir, body=body, body_model_path=body_model_path, method=method,
+        _fit_here(ws, config, fit_dir, tuple(force), body=body, body_model_path=body_model_path, method=method,
                   partner_height=partner_height, wearer_height=wearer_height)
 
 
-def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], **overrides) -> None:
+def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], force: tuple[str, ...] = (), **overrides) -> None:
     """The fit stage alone on the files of a run folder (into fit/, or RUN/FIT_DIR)."""
     if fit_dir is not None:
         if "/" in fit_dir or fit_dir in ("fit", "", ".", ".."):
@@ -220,26 +220,14 @@ def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], **overrides) -
         typer.echo(f"wrote {ws.root / fit_dir}: method {cfg.fit.method}, S = {info['scale']:.4f}")
         return
     # no video behind this folder (a synthetic sequence, or keypoints and cameras brought by the
-    # user): run the fit stage alone on the files that are there
-    import time
-
-    from .fitting.stage import run_fit
-    from .workspace import fingerprint
+    # user): the pipeline's fit stage on the files that are there, the earlier stages "given"
+    from .stages import run_stages
 
     cfg = build_config(config, **overrides)
-    fp = fingerprint("fit-only", cfg.to_dict()["fit"])
-    ws.mark_running("fit", fp)
-    t0 = time.perf_counter()
-    try:
-        info = run_fit(ws, cfg.fit)
-    except EgomocapError as e:
-        ws.mark_failed("fit", fp, str(e))
-        raise
-    except BaseException as e:
-        ws.mark_failed("fit", fp, f"{type(e).__name__}: {e}")
-        raise
-    ws.mark_done("fit", fp, time.perf_counter() - t0, info)
-    typer.echo(f"fit      done     {time.perf_counter() - t0:7.1f} s   S = {info['scale']:.4f}")
+    report = run_stages(ws, cfg, None, force=tuple(force), until="fit", given=("frames", "detect", "sfm"))
+    r = report["fit"]
+    wall = f"{r['wall_s']:7.1f} s" if r.get("wall_s") is not None else ""
+    typer.echo(f"fit      {r['status']:8s} {wall}   S = {ws.stage_status('fit')['info']['scale']:.4f}")
 
 
 @app.command()

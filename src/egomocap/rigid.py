@@ -27,3 +27,23 @@ def similarity(x: np.ndarray, y: np.ndarray, scale: bool = True) -> tuple[float,
                                          torch.as_tensor(np.asarray(y, np.float64)), compute_scaling=scale)
     R, t = out[0], out[1]
     return (float(out[2]) if scale else 1.0), R.numpy(), t.numpy()
+
+
+def transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points through rigid 4x4 transforms: ``T`` [4, 4] with points [..., 3], or ``T`` [F, 4, 4]
+    with points [F, N, 3] (one transform per frame)."""
+    T, points = np.asarray(T, np.float64), np.asarray(points, np.float64)
+    if T.ndim == 2:
+        return points @ T[:3, :3].T + T[:3, 3]
+    return np.einsum("fij,fnj->fni", T[:, :3, :3], points) + T[:, None, :3, 3]
+
+
+def inverse(T: np.ndarray) -> np.ndarray:
+    """The inverse of rigid 4x4 transform(s) [..., 4, 4]: (R, t) -> (R^T, -R^T t)."""
+    T = np.asarray(T, np.float64)
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out

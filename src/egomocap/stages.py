@@ -125,23 +125,53 @@ def stage_fingerprints(cfg: RunConfig, inputs: Inputs) -> dict[str, str]:
     return fps
 
 
-def run_stages(ws: Workspace, cfg: RunConfig, inputs: Inputs, force: tuple[str, ...] = (),
-               until: str | None = None) -> dict[str, dict[str, Any]]:
+def given_fingerprints(ws: Workspace, cfg: RunConfig, given: tuple[str, ...]) -> dict[str, str]:
+    """Fingerprints where the stages in ``given`` were not run but their files brought (a
+    synthetic sequence, keypoints and cameras from elsewhere): each such stage's is its files'
+    own, and the later stages chain on them as usual."""
+    fps: dict[str, str] = {}
+    for s in given:
+        fps[s] = fingerprint(s, "given", [file_fingerprint(p) for p in ws.outputs(s) if p.exists()])
+    fps.setdefault("frames", fingerprint("frames", "none"))
+    fps.setdefault("detect", fingerprint("detect", dataclasses.asdict(cfg.detect), fps["frames"]))
+    fps.setdefault("sfm", fingerprint("sfm", fps["frames"], fps["detect"]))
+    fps["fit"] = fingerprint("fit", dataclasses.asdict(cfg.fit), fps["detect"], fps["sfm"])
+    return fps
+
+
+def run_stages(ws: Workspace, cfg: RunConfig, inputs: Inputs | None, force: tuple[str, ...] = (),
+               until: str | None = None, given: tuple[str, ...] = ()) -> dict[str, dict[str, Any]]:
     """Run every stage up to ``until`` in order, skipping the ones already done.
 
     A stage whose status is "done" with an unchanged fingerprint is skipped. Once one stage
     runs, every later stage runs too, since it reads that stage's new files; ``force`` names
-    stages to redo regardless.
+    stages to redo regardless. ``given`` names stages whose files were brought rather than made
+    (``inputs`` is then None): they are recorded as given and never run; the fit of a synthetic
+    sequence runs this way.
     """
     for s in force:
         if s not in STAGES:
             raise EgomocapError(f"--force {s}: unknown stage; stages are {', '.join(STAGES)}")
-    ws.set_config(cfg.to_dict(), inputs.to_dict())
-    fps = stage_fingerprints(cfg, inputs)
+    if given:
+        for s in given:
+            if not any(p.exists() for p in ws.outputs(s)) and s != "frames":
+                raise EgomocapError(f"{ws.root}: no {ws.outputs(s)[0].name}; the '{s}' stage's files are needed")
+        ws.set_config(cfg.to_dict(), ws.saved_inputs or {})
+        fps = given_fingerprints(ws, cfg, given)
+    else:
+        ws.set_config(cfg.to_dict(), inputs.to_dict())
+        fps = stage_fingerprints(cfg, inputs)
     report: dict[str, dict[str, Any]] = {}
     redo_rest = False
     for stage in STAGES:
         fp = fps[stage]
+        if stage in given:
+            if ws.stage_status(stage).get("fingerprint") != fp:
+                ws.mark_given(stage, fp)
+            report[stage] = {**ws.stage_status(stage), "status": "given"}
+            if stage == until:
+                break
+            continue
         if not redo_rest and stage not in force and ws.is_done(stage, fp):
             log.info("%s: done, skipped", stage)
             report[stage] = {**ws.stage_status(stage), "status": "skipped"}

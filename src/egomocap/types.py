@@ -220,6 +220,19 @@ class SceneMesh(NpzContainer):
             self.ground = np.asarray(self.ground, dtype=np.float64)
 
 
+def metric_cameras(world_from_cam: np.ndarray, scale: float) -> np.ndarray:
+    """[T, 4, 4] SfM-unit cameras in the metric world: translations divided by S (rotations are
+    the same in both worlds). The one place that divides a camera by S."""
+    m = np.array(world_from_cam, dtype=np.float64, copy=True)
+    m[..., :3, 3] /= float(scale)
+    return m
+
+
+def metric_plane(plane: np.ndarray, scale: float) -> np.ndarray:
+    """The plane n.x + d = 0 of the SfM world in the metric world (d divided by S)."""
+    return np.r_[np.asarray(plane[:3], np.float64), float(plane[3]) / float(scale)]
+
+
 @dataclass
 class BodySequence(NpzContainer):
     """Fitted bodies, one per frame.
@@ -278,9 +291,7 @@ class BodySequence(NpzContainer):
         w = self.world_from_cam if world_from_cam is None else world_from_cam
         if w is None:
             raise ValueError("no cameras: this BodySequence has no world_from_cam; pass the run's")
-        m = np.array(w, dtype=np.float64, copy=True)
-        m[:, :3, 3] /= self.scale
-        return m
+        return metric_cameras(w, self.scale)
 
     def to_metric(self, points_sfm: np.ndarray) -> np.ndarray:
         """Points of the SfM world (the scene mesh, SfM points) in the metric world."""
@@ -288,5 +299,6 @@ class BodySequence(NpzContainer):
 
     def cam_to_metric_world(self, points_cam: np.ndarray, world_from_cam: np.ndarray | None = None) -> np.ndarray:
         """[T, N, 3] points of each frame's camera (metric) in the metric world."""
-        m = self.metric_world_from_cam(world_from_cam)
-        return np.einsum("tij,tnj->tni", m[:, :3, :3], points_cam) + m[:, None, :3, 3]
+        from .rigid import transform
+
+        return transform(self.metric_world_from_cam(world_from_cam), points_cam)

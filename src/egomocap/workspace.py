@@ -254,6 +254,11 @@ class Workspace:
                                         "wall_s": round(wall_s, 3), "info": info or {}}
         self._write_state()
 
+    def mark_given(self, stage: str, fp: str) -> None:
+        """Record a stage whose files were brought, not made (a synthetic sequence's keypoints)."""
+        self._state["stages"][stage] = {"status": "given", "fingerprint": fp}
+        self._write_state()
+
     def mark_failed(self, stage: str, fp: str, message: str) -> None:
         """Record a failed stage (never left 'running'); its outputs are not trusted again."""
         self._state["stages"][stage] = {"status": "failed", "fingerprint": fp, "error": message}

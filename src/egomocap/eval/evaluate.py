@@ -6,6 +6,8 @@ import numpy as np
 
 from ..body import joint_sets
 from ..projection import project
+from ..rigid import inverse, transform
+from ..types import metric_cameras
 from . import metrics
 
 
@@ -27,8 +29,7 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
     partial = gt["partial"].astype(bool)
     hips = joint_sets.part_indices(js, "hip") or None
     # the method's metric world is its SfM world divided by S; align it to the truth by cameras
-    cams_pred = fit["world_from_cam"].copy()
-    cams_pred[:, :3, 3] /= fit["scale"]
+    cams_pred = metric_cameras(fit["world_from_cam"], fit["scale"])
     R, t = metrics.align_through_cameras(cams_pred, gt["world_from_cam"])
     aligned = fit["keypoints_world"] @ R.T + t
     feet = joint_sets.part_indices(js, *FOOT_PARTS)
@@ -105,7 +106,7 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
     else:
         kworld = bodies.keypoints_world
         metric = bodies.metric_world_from_cam()
-        kcam = np.einsum("tji,tnj->tni", metric[:, :3, :3], kworld - metric[:, None, :3, 3])
+        kcam = transform(inverse(metric), kworld)
     kp = Workspace(run_dir).keypoints()
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
                   "scale": bodies.scale}, truth, kp.image_size)

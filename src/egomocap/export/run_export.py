@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..atomic import atomic_path, write_npz
+from ..rigid import transform
 from ..types import BodySequence
 
 
@@ -155,8 +156,7 @@ def write_skeleton_bvh(path: Path, bodies: BodySequence, metric_world_from_cam: 
     with torch.no_grad():
         rest = body(BodyParams(rest_params.global_orient, rest_params.transl, rest_params.body_pose, shape),
                     "coco17").joints[0].double().numpy()
-    R, t = metric_world_from_cam[:, :3, :3], metric_world_from_cam[:, :3, 3]
-    posed = np.einsum("tij,tnj->tni", R, bodies.joints_cam) + t[:, None]
+    posed = transform(metric_world_from_cam, bodies.joints_cam)
     write_bvh(path, list(body.joint_names), body.skeleton_parents, rest, posed, fps)
 
 

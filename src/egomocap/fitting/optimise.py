@@ -356,20 +356,9 @@ class Fitter:
         again (one dropped early, when the fit was rough, may return). Returns the dropped mask
         [T, K], also kept as ``self.rejected``.
 
-        Why: a detector's gross errors (MediaPipe on our renders: 11% of visible joints off by
-        more than 30 px, as confident as the rest) sit in the Geman-McClure kernel's rising part
-        at sigma 100 px and pull the body towards them; scattered in every direction they
-        inflate its apparent size, so it is fitted too close (depth 7-12% short on the tests'
-        touring sequence), and the contact term turns that into S 6-8% too large. Evidence (that
-        sequence, 3 seeds, gross errors only; data-stage MPJPE, depth bias): none 205/193/293 mm,
-        -9/-7/-12%; dropping at 15 px and 3x the median 132/144/245 mm, -2/-1/-9% (50-60% of
-        the gross errors found, 60-70% of the dropped ones gross); on clean detections it drops
-        nothing (46/62/114 against 45/68/116 mm). An oracle that drops every gross error
-        reaches 49/69/120 mm and no depth bias. A smaller sigma (graduated from 100 down to
-        10-30 px) did less: 122-146 mm and worse on clean detections. Once half-way (at 0.5 of
-        the data stage): 121/137/200 mm after the stage; at 0.4 and 0.7: 107/123/188; at 0.3,
-        0.5 and 0.7 (``REJECT_AT``): 98/102/173 mm, 67-85% of the gross errors found, S error
-        (height given) +4.3/+3.9/+5.3% against +5.2/+5.9/+5.4%; clean: 45/70/110 mm.
+        Why: a detector's gross errors, as confident as the rest, pull the body towards them and
+        inflate its size, so it is fitted too close and S comes out too large (the measurements:
+        docs/decisions.md, *Dropping gross detections*).
         """
         with torch.no_grad():
             e = self.reproj.residuals(self.state()).norm(dim=-1)

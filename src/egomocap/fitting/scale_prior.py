@@ -16,20 +16,8 @@ space weighted by their variances (:func:`fuse`). The body is then rescaled abou
 by ``k = S_c / S*`` (its image and its place in the SfM world unchanged) and held at that
 stature, and S is held (``fit.hold_scale``) while the later stages place the body.
 
-Why a fusion step and not a prior term on S in the energy: measured (bench suite, full), a
-term ``((log S - log S_e) / sigma)^2`` weighted to match the shape prior took S almost all the
-way to S_e, even with the partner's height given (touring 3 m: S +6.3%, where the eye cue alone
-says +6.6% and the body cue +0.5%), because the image barely resists moving the body along the
-viewing rays (at the reprojection kernel's 100 px a 1% depth change costs less than a 1% change
-of S under the eye term), so the body's size never weighed in. Fusing the two numbers directly
-weighs each as its spread says.
-
-Measured (``python benchmarks/scale_cues.py``: the bench suite and 8 more sequences, whose
-wearers and partners are drawn from the same adults; mean |S / S_true - 1|), knowing nothing /
-the partner's height / the wearer's height: the body cue alone 5.3% / 1.6% / 5.3%, the eye cue
-alone 4.1% / 4.1% / 0.2%, fused and held 2.4% / 1.4% / 0.4%. The fusion cannot beat the
-population: two adults' heights, each 5.7%, average to ~4% sd (~3% mean error) at best, and a
-16-sequence sample lands on either side of that.
+Why a fusion step and not a prior term on S in the energy, and how well each does: measured in
+docs/decisions.md, *The scale's two cues*.
 
 A camera that is not at eye height (chest mount, hand-held, a tall helmet) disagrees with a
 plausible body by more than the two spreads allow; :func:`fuse` weighs the chance of that

@@ -12,7 +12,7 @@ import numpy as np
 from ..atomic import atomic_path, write_json
 from ..config import FitConfig
 from ..errors import EgomocapError, InputError
-from ..types import BodySequence, CameraTrack, Keypoints2D, SceneMesh
+from ..types import BodySequence, CameraTrack, Keypoints2D, SceneMesh, metric_cameras, metric_plane
 from ..progress import bar
 
 log = logging.getLogger(__name__)
@@ -101,8 +101,9 @@ def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dic
         scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
         ground = None
         if scene is not None and scene.ground is not None:
-            ground = np.r_[scene.ground[:3], scene.ground[3] / r.scale]  # the plane in the metric world
-        world = check_world(r.keypoints_world, kps.joint_set, detected, ground, r.world_from_cam[:, :3, 3] / r.scale,
+            ground = metric_plane(scene.ground, r.scale)
+        world = check_world(r.keypoints_world, kps.joint_set, detected, ground,
+                            metric_cameras(r.world_from_cam, r.scale)[:, :3, 3],
                             metric=cfg.method in ("em+ec", "full"))
         if not world["ok"]:
             log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "

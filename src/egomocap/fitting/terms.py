@@ -146,17 +146,8 @@ class Contact:
     :mod:`egomocap.body.contact`) restricts the sum in each frame to the group nearest the scene
     (lowest mean rho). The paper sums over every contact vertex in every frame; for a walking
     partner that pulls the swing foot, 5-20 cm up, onto the ground as hard as the stance foot,
-    and the cheapest way to lower both is a larger S. Measured (the tests' 16-frame touring
-    sequence at 1.5 m, clean keypoints, partner height given, seeds 11/1/2, S error): every
-    vertex +3.8/+4.7/+4.6%, nearest group +1.7/+3.2/+2.0%. (Of the nearest group only its 5 or
-    10 lowest vertices: no better, +1.9/+2.6/+1.8% and +2.1/+2.9/+2.4%.) ``groups=None`` is the
-    paper's sum; ``fit.contact: all`` selects it. At the true bodies of the benchmark suite the
-    nearest group's median vertex sits 1-6 cm up (the stance foot rolls), which moves this
-    term's minimum 0.4-2.3% above the true S; pulling only each group's lowest vertex (signed
-    distance, normals towards the cameras) removes that at the truth but measured equal in the
-    fit (suite, clean detections, height given: mean |S error| 1.72% against 1.73%, worse on
-    jogging at 3 m, 4.4% against 2.2%), so it was not kept. (Both measured before the synthetic
-    gait's knee was corrected; its stance foot slid then.)
+    and the cheapest way to lower both is a larger S (measured: docs/decisions.md, *The contact
+    term's nearest group*). ``groups=None`` is the paper's sum; ``fit.contact: all`` selects it.
 
     ``min over the scene`` is a KD-tree query (scipy) over points sampled densely on the mesh
     surface, with their face normals; the residual is the point-to-plane distance to the

@@ -24,6 +24,7 @@ from ..body.base import BodyParams
 from ..keypoints.truncation import inside_image, partial_frames
 from ..look_at import look_along
 from ..projection import project
+from ..rigid import transform
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from .motion import make_motion
 from .population import EYE_HEIGHT_RATIO, sample_adult_shape, sample_eye_height
@@ -126,7 +127,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
                          for t in range(T)])
     c_from_w = np.linalg.inv(w_from_c)
     K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])
-    kp_c = np.einsum("tij,tnj->tni", c_from_w[:, :3, :3], kp_w) + c_from_w[:, None, :3, 3]
+    kp_c = transform(c_from_w, kp_w)
     uv = project(kp_c, K)
     in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
 
@@ -183,7 +184,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     scene = SceneMesh(vertices=sfm_from_world(gv), faces=gf, ground=np.array([0, 0, 1.0, -s * o[2]]))
 
     gt = {"keypoints_world": kp_w, "keypoints_cam": kp_c, "keypoints_2d": true_xyc, "joints_world": joints_w,
-          "joints_cam": np.einsum("tij,tnj->tni", c_from_w[:, :3, :3], joints_w) + c_from_w[:, None, :3, 3],
+          "joints_cam": transform(c_from_w, joints_w),
           "vertices_world": world.vertices.float().numpy(), "world_from_cam": w_from_c, "K": K,
           "scene_scale": np.array(s), "sfm_from_world_R": R_a, "sfm_from_world_t": o,
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import EgomocapError
 from ..look_at import look_at
+from ..rigid import transform
 from ..types import BodySequence
 from .contact_sheet import draw_keypoints
 from .render import Mesh, Renderer, composite
@@ -64,10 +65,6 @@ def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: flo
     apex = world_from_cam[:3, 3]
     segs = [(apex, p) for p in pts] + [(pts[i], pts[(i + 1) % 4]) for i in range(4)]
     return np.array(segs)
-
-
-def _transform(points: np.ndarray, T: np.ndarray) -> np.ndarray:
-    return points @ T[:3, :3].T + T[:3, 3]
 
 
 def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
@@ -125,13 +122,13 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
             else:
                 eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
                 cam_from_world = np.linalg.inv(look_at(eye, centre, up=(1.0, 0.0, 0.0)))
-            meshes = [Mesh(_transform(verts_world[t], cam_from_world), faces, BODY_COLOUR)]
+            meshes = [Mesh(transform(cam_from_world, verts_world[t]), faces, BODY_COLOUR)]
             if scene_mesh is not None:
-                meshes.append(Mesh(_transform(scene_mesh[0], cam_from_world), scene_mesh[1], SCENE_COLOUR))
+                meshes.append(Mesh(transform(cam_from_world, scene_mesh[0]), scene_mesh[1], SCENE_COLOUR))
             path = np.stack([metric[:-1, :3, 3], metric[1:, :3, 3]], 1)
             fr = frustum_segments(metric[t], cams.K, (W, H), 0.3)
-            lines = [(_transform(path.reshape(-1, 3), cam_from_world).reshape(-1, 2, 3), (1.0, 0.2, 0.2, 1.0)),
-                     (_transform(fr.reshape(-1, 3), cam_from_world).reshape(-1, 2, 3), (1.0, 0.9, 0.1, 1.0))]
+            lines = [(transform(cam_from_world, path.reshape(-1, 3)).reshape(-1, 2, 3), (1.0, 0.2, 0.2, 1.0)),
+                     (transform(cam_from_world, fr.reshape(-1, 3)).reshape(-1, 2, 3), (1.0, 0.9, 0.1, 1.0))]
             rgba = rw.draw(meshes, Kw, lines=lines, background=(0.12, 0.12, 0.14, 1.0))
             img = np.ascontiguousarray(rgba[..., 2::-1])
             vw.write(img)
@@ -175,9 +172,9 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
         cam_from_world = chase_camera(ref[3][t, :3, 3], ref[1][t].mean(0))
         panels = []
         for label, verts, faces, m, scene, b in seqs:
-            meshes = [Mesh(_transform(verts[t], cam_from_world), faces, BODY_COLOUR)]
+            meshes = [Mesh(transform(cam_from_world, verts[t]), faces, BODY_COLOUR)]
             if scene is not None and len(scene.faces):
-                meshes.append(Mesh(_transform(b.to_metric(scene.vertices), cam_from_world), scene.faces, SCENE_COLOUR))
+                meshes.append(Mesh(transform(cam_from_world, b.to_metric(scene.vertices)), scene.faces, SCENE_COLOUR))
             img = np.ascontiguousarray(rw.draw(meshes, Kw, background=(0.12, 0.12, 0.14, 1.0))[..., 2::-1])
             cv2.putText(img, label, (12, 28), cv2.FONT_HERSHEY_SIMPLEX, 0.8, (255, 255, 255), 2, cv2.LINE_AA)
             panels.append(img)
