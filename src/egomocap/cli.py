@@ -16,6 +16,7 @@ from typing import Optional
 
 import typer
 
+from . import cli_options
 from . import threads as threads_
 
 threads_.short_spins()  # before anything loads torch: two egomocap processes must not spin on one core
@@ -37,32 +38,13 @@ def _global_options(threads: Optional[int] = typer.Option(
              "set 1 or 2 when running several egomocap processes side by side).")) -> None:
     threads_.use_threads(threads if threads is not None else threads_.budget())
 
-# -- shared options --------------------------------------------------------------------------
-OutOpt = typer.Option(None, "--out", "-o", help="Run folder to write (created if missing).")
-ConfigOpt = typer.Option(None, "--config", "-c", help="YAML or JSON config file; flags override it.")
-FpsOpt = typer.Option(None, "--fps", help="Subsample the video to this frame rate (default 10).")
-AllFramesOpt = typer.Option(False, "--all-frames", help="Keep every frame (no temporal subsampling).")
-MaxSizeOpt = typer.Option(None, "--max-size", help="Cap the long side of frames, pixels (default 960).")
-MaxFramesOpt = typer.Option(None, "--max-frames", help="Keep at most this many frames.")
-SourceFpsOpt = typer.Option(None, "--source-fps", help="Frame rate of an image folder (or override a video's).")
-ForceOpt = typer.Option([], "--force", help="Redo this stage (frames, detect, sfm, fit) and those after it; repeatable.")
-KeypointsOpt = typer.Option(None, "--keypoints", help="Use these keypoints instead of the detector: openpose:DIR (OpenPose JSON folder) or a keypoints .npz.")
-PersonOpt = typer.Option(None, "--person", help="Track id of the person to follow when several are in view.")
-DetectModeOpt = typer.Option(None, "--detect-mode", help="MediaPipe mode: video (tracking) or image (per frame).")
-ColmapOpt = typer.Option(None, "--colmap-model", help="Use this COLMAP sparse model folder instead of running SfM.")
-SceneMeshOpt = typer.Option(None, "--scene-mesh", help="Use this scene mesh (PLY/OBJ) instead of building one.")
-IntrinsicsOpt = typer.Option(None, "--intrinsics", help="Fixed intrinsics fx,fy,cx,cy in pixels of the kept frames, or a JSON/YAML file with them (or K).")
-MatcherOpt = typer.Option(None, "--matcher", help="COLMAP matcher: sequential, exhaustive or vocabtree.")
-BodyOpt = typer.Option(None, "--body", help="Body model: anny (default) or smplx.")
-BodyPathOpt = typer.Option(None, "--body-model-path", help="SMPL-X model file or folder (else $EGOMOCAP_SMPLX_PATH).")
-MethodOpt = typer.Option(None, "--method", help="Fitting method: em, em+ec, em+et or full.")
-HeightOpt = typer.Option(None, "--partner-height",
-                         help="The partner's standing height in metres, when known: fixes the body size and so the scene scale.")
-WearerHeightOpt = typer.Option(None, "--wearer-height",
-                               help="The camera wearer's standing height in metres, when known: the camera's height above the ground then measures the scene scale.")
-TrajectoryOpt = typer.Option(None, "--trajectory", help="The headset's camera trajectory instead of SfM: TUM (t tx ty tz qx qy qz qw) or Aria MPS closed_loop_trajectory.csv; metric, so S is 1.")
-TrajectoryOffsetOpt = typer.Option(None, "--trajectory-offset", help="The trajectory's time (its clock, seconds) at the video's first frame (default: its first sample).")
-VerboseOpt = typer.Option(False, "--verbose", "-v", help="Log each step.")
+# -- shared options: declared once in cli_options, typed by the config ---------------------------
+PIPELINE = ("out", "config", "fps", "all_frames", "max_size", "max_frames", "source_fps", "force")
+DETECT = ("keypoints", "person", "detect_mode")
+SFM = ("colmap_model", "scene_mesh", "intrinsics", "matcher", "trajectory", "trajectory_offset")
+FIT = ("body", "body_model_path", "method", "partner_height", "wearer_height")
+ConfigOpt = cli_options.parameter("config").default
+VerboseOpt = cli_options.parameter("verbose").default
 
 
 def _setup_logging(verbose: bool) -> None:
@@ -87,8 +69,8 @@ def _open_run(root: Path):
     return ws
 
 
-def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optional[Path],
-                  force: list[str], keypoints: Optional[str] = None, colmap_model: Optional[Path] = None,
+def _run_pipeline(source: Path, until: str, out: Optional[Path] = None, config: Optional[Path] = None,
+                  force: list[str] = (), keypoints: Optional[str] = None, colmap_model: Optional[Path] = None,
                   scene_mesh: Optional[Path] = None, source_fps: Optional[float] = None,
                   trajectory: Optional[Path] = None, **overrides) -> None:
     from .stages import Inputs, run_stages
@@ -131,80 +113,47 @@ def _run_pipeline(source: Path, out: Optional[Path], until: str, config: Optiona
 
 
 @app.command()
-def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or folder of images."),
-        out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
-        fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
-        max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
-        source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
-        keypoints: Optional[str] = KeypointsOpt, person: Optional[int] = PersonOpt,
-        detect_mode: Optional[str] = DetectModeOpt, colmap_model: Optional[Path] = ColmapOpt,
-        scene_mesh: Optional[Path] = SceneMeshOpt, intrinsics: Optional[str] = IntrinsicsOpt,
-        matcher: Optional[str] = MatcherOpt, body: Optional[str] = BodyOpt,
-        body_model_path: Optional[Path] = BodyPathOpt, method: Optional[str] = MethodOpt,
-        partner_height: Optional[float] = HeightOpt, wearer_height: Optional[float] = WearerHeightOpt,
-        trajectory: Optional[Path] = TrajectoryOpt, trajectory_offset: Optional[float] = TrajectoryOffsetOpt,
-        verbose: bool = VerboseOpt) -> None:
+@cli_options.with_options(*PIPELINE, *DETECT, *SFM, *FIT, "verbose")
+def run(video: Path = typer.Argument(..., help="Video file (mp4/avi/mov) or folder of images."), **options) -> None:
     """Run every stage (frames, detect, sfm, fit) on VIDEO into the run folder; resumes."""
-    _setup_logging(verbose)
-    _run_pipeline(video, out, "fit", config, force, keypoints, colmap_model, scene_mesh, source_fps, trajectory,
-                  trajectory_offset=trajectory_offset, fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
-                  person=person, detect_mode=detect_mode, intrinsics=intrinsics, matcher=matcher,
-                  body=body, body_model_path=body_model_path, method=method, partner_height=partner_height,
-                  wearer_height=wearer_height)
+    _setup_logging(options.pop("verbose"))
+    _run_pipeline(video, "fit", **options)
 
 
 @app.command()
+@cli_options.with_options(*PIPELINE, *DETECT, "verbose")
 def detect(source: Path = typer.Argument(..., help="Video, image folder, or an existing run folder."),
-           out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
-           fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
-           max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
-           source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
-           keypoints: Optional[str] = KeypointsOpt, person: Optional[int] = PersonOpt,
-           detect_mode: Optional[str] = DetectModeOpt, verbose: bool = VerboseOpt) -> None:
+           **options) -> None:
     """Detect the partner's 2D keypoints in every kept frame (writes keypoints.npz)."""
-    _setup_logging(verbose)
-    _run_pipeline(source, out, "detect", config, force, keypoints, None, None, source_fps,
-                  fps=fps, all_frames=all_frames, max_size=max_size, max_frames=max_frames,
-                  person=person, detect_mode=detect_mode)
+    _setup_logging(options.pop("verbose"))
+    _run_pipeline(source, "detect", **options)
 
 
 @app.command()
+@cli_options.with_options(*PIPELINE, *SFM, "verbose")
 def sfm(source: Path = typer.Argument(..., help="Video, image folder, or an existing run folder."),
-        out: Optional[Path] = OutOpt, config: Optional[Path] = ConfigOpt,
-        fps: Optional[float] = FpsOpt, all_frames: bool = AllFramesOpt,
-        max_size: Optional[int] = MaxSizeOpt, max_frames: Optional[int] = MaxFramesOpt,
-        source_fps: Optional[float] = SourceFpsOpt, force: list[str] = ForceOpt,
-        colmap_model: Optional[Path] = ColmapOpt, scene_mesh: Optional[Path] = SceneMeshOpt,
-        intrinsics: Optional[str] = IntrinsicsOpt, matcher: Optional[str] = MatcherOpt,
-        trajectory: Optional[Path] = TrajectoryOpt, trajectory_offset: Optional[float] = TrajectoryOffsetOpt,
-        verbose: bool = VerboseOpt) -> None:
+        **options) -> None:
     """Recover cameras and a scene mesh with COLMAP (writes cameras.npz, scene.npz)."""
-    _setup_logging(verbose)
-    _run_pipeline(source, out, "sfm", config, force, None, colmap_model, scene_mesh, source_fps, trajectory,
-                  trajectory_offset=trajectory_offset, fps=fps, all_frames=all_frames, max_size=max_size,
-                  max_frames=max_frames, intrinsics=intrinsics, matcher=matcher)
+    _setup_logging(options.pop("verbose"))
+    _run_pipeline(source, "sfm", **options)
 
 
 @app.command()
+@cli_options.with_options("config", "force", *FIT, "verbose")
 def fit(run_dir: Path = typer.Argument(..., help="A run folder that has keypoints and cameras."),
-        config: Optional[Path] = ConfigOpt, force: list[str] = ForceOpt,
-        body: Optional[str] = BodyOpt, body_model_path: Optional[Path] = BodyPathOpt,
-        method: Optional[str] = MethodOpt, partner_height: Optional[float] = HeightOpt,
-        wearer_height: Optional[float] = WearerHeightOpt,
         fit_dir: Optional[str] = typer.Option(None, "--fit-dir", help="Write this fit into RUN/NAME (e.g. fit_em) instead of fit/, leaving the pipeline's fit alone; for 'render --compare'."),
-        verbose: bool = VerboseOpt) -> None:
+        **options) -> None:
     """Fit bodies to the keypoints in the scene (writes fit/bodies.npz, fit/summary.json)."""
-    _setup_logging(verbose)
+    _setup_logging(options.pop("verbose"))
     if not (run_dir / "run.json").exists():
         raise InputError(f"{run_dir}: not a run folder (no run.json); run 'egomocap run VIDEO --out DIR' first")
     ws = _open_run(run_dir)
+    config, force = options.pop("config"), options.pop("force")
     if (ws.saved_inputs or {}).get("video") and fit_dir is None:
-        _run_pipeline(run_dir, None, "fit", config, force, body=body, body_model_path=body_model_path,
-                      method=method, partner_height=partner_height, wearer_height=wearer_height)
+        _run_pipeline(run_dir, "fit", config=config, force=force, **options)
         return
     with ws.locked():
-        _fit_here(ws, config, fit_dir, tuple(force), body=body, body_model_path=body_model_path, method=method,
-                  partner_height=partner_height, wearer_height=wearer_height)
+        _fit_here(ws, config, fit_dir, tuple(force), **options)
 
 
 def _fit_here(ws, config: Optional[Path], fit_dir: Optional[str], force: tuple[str, ...] = (), **overrides) -> None:

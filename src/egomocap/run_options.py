@@ -9,16 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
+from .cli_options import FLAG_KEYS  # option -> config key, from the one table of options
 from .config import RunConfig
 from .errors import InputError
-
-
-# the config key each flag sets (validation messages name the flag the user typed)
-FLAG_KEYS = {"fps": "video.fps", "max_size": "video.max_size", "max_frames": "video.max_frames",
-             "person": "detect.person", "detect_mode": "detect.mode", "matcher": "sfm.matcher",
-             "body": "fit.body", "body_model_path": "fit.body_model_path", "method": "fit.method",
-             "partner_height": "fit.partner_height", "wearer_height": "fit.wearer_height",
-             "trajectory_offset": "sfm.trajectory_offset_s"}
 
 
 def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,
