@@ -10,6 +10,7 @@ Layout of a run folder ``DIR``::
     DIR/cameras.npz          per-frame world_from_cam, K, registered flags (CameraTrack)
     DIR/scene.npz, scene.ply scene mesh in the gravity-aligned SfM world (SceneMesh)
     DIR/fit/bodies.npz       fitted bodies (BodySequence), fit/summary.json, fit/loss.png
+    DIR/render/, DIR/export/ renders and exports; DIR/eval.json, DIR/report.html, report.md
 
 A stage is *done* when run.json says so **and** its fingerprint (a hash of its config and of its
 inputs' fingerprints) is unchanged; otherwise it runs again, and so does everything after it.
@@ -127,6 +128,38 @@ class Workspace:
     @property
     def fit_summary(self) -> Path:
         return self.fit_dir / "summary.json"
+
+    @property
+    def tracks_json(self) -> Path:
+        return self.root / "keypoints_tracks.json"
+
+    @property
+    def openpose_dir(self) -> Path:
+        return self.root / "openpose"
+
+    @property
+    def sfm_report(self) -> Path:
+        return self.sfm_dir / "report.json"
+
+    @property
+    def render_dir(self) -> Path:
+        return self.root / "render"
+
+    @property
+    def export_dir(self) -> Path:
+        return self.root / "export"
+
+    @property
+    def eval_json(self) -> Path:
+        return self.root / "eval.json"
+
+    @property
+    def report_html(self) -> Path:
+        return self.root / "report.html"
+
+    @property
+    def report_md(self) -> Path:
+        return self.root / "report.md"
 
     @property
     def lock_file(self) -> Path:

@@ -82,7 +82,8 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
         truth = {k: z[k] for k in z.files}
     if len(truth["keypoints_world"]) != len(bodies):
         raise InputError(f"{gt_path}: {len(truth['keypoints_world'])} frames, but the run has {len(bodies)}")
-    if (run_dir / "sfm" / "report.json").exists():
+    ws = Workspace(run_dir)
+    if ws.sfm_report.exists():
         # the run made its own SfM world, whose scale is not the sequence's: the true S is the
         # similarity between the run's cameras and the true ones (SfM units per metre)
         cams = Workspace(run_dir).cameras()
@@ -111,5 +112,5 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
     m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
                   "scale": bodies.scale}, truth, kp.image_size)
     if write:
-        write_json(run_dir / "eval.json", m)
+        write_json(ws.eval_json, m)
     return m

@@ -346,9 +346,9 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
     kps = clean(kps, cfg.min_confidence)
     found = (kps.xyc[..., 2] > 0).any(1)
     kps.save(ws.keypoints_npz)
-    write_json(ws.root / "keypoints_tracks.json", info)
+    write_json(ws.tracks_json, info)
     write_contact_sheet(kps, frames, ws.frames_dir, ws.keypoints_png)
-    write_openpose_folder(kps, frames, ws.root / "openpose")
+    write_openpose_folder(kps, frames, ws.openpose_dir)
     check_detection_rate(found, cfg.min_detected, source or "mediapipe", frames, ws)
     return {"joint_set": kps.joint_set, "frames": len(kps), "detected": int(found.sum()),
             "detection_rate": float(found.mean()), "partial": int(kps.partial.sum()),

@@ -93,7 +93,7 @@ def people_boxes(ws, T: int) -> list[list[np.ndarray]]:
     """Every tracked person's box per frame from the detect stage (none for other sources)."""
     import json
 
-    path = ws.root / "keypoints_tracks.json"
+    path = ws.tracks_json
     try:
         boxes = json.loads(path.read_text()).get("people_boxes") if path.exists() else None
     except (OSError, ValueError):

@@ -62,11 +62,11 @@ def collect(run: Path) -> dict[str, Any]:
         out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
                       "wall_s": fit.get("wall_s"), "plausibility": fit.get("plausibility"),
                       "final": {s: v.get("final", {}) for s, v in fit.get("stages", {}).items()}}
-    metrics = _load(run / "eval.json")
+    metrics = _load(ws.eval_json)
     if metrics:
         out["metrics"] = metrics
     images = [p for p in ("keypoints.png", "sfm/scene.png", "fit/loss.png") if (run / p).exists()]
-    images += sorted(str(p.relative_to(run)) for p in (run / "render").glob("*.png")) if (run / "render").exists() else []
+    images += sorted(str(p.relative_to(run)) for p in ws.render_dir.glob("*.png")) if ws.render_dir.exists() else []
     out["images"] = images
     return out
 
@@ -183,7 +183,10 @@ def scale_svg(cues: dict[str, Any] | None, S: float | None, width: int = 560) ->
 
 
 def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
+    from ..workspace import Workspace
+
     run = Path(run)
+    ws = Workspace(run)
     info = collect(run)
     tables = _tables(info)
     md = [f"# egomocap run report\n\n`{info['run']}`\n"]
@@ -193,7 +196,7 @@ def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
         md.append(f"## {title}\n\n| | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows) + "\n")
     if info["images"]:
         md.append("## Pictures\n\n" + "\n".join(f"![{p}]({p})" for p in info["images"]) + "\n")
-    write_text(run / "report.md", "\n".join(md))
+    write_text(ws.report_md, "\n".join(md))
     body = [f"<h1>egomocap run report</h1><p><code>{html.escape(info['run'])}</code></p>"]
     if extra_markdown:
         body.append(markdown_to_html(extra_markdown))
@@ -214,5 +217,5 @@ def write_report(run: Path, extra_markdown: str = "") -> dict[str, Any]:
             "th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}th{background:#f4f4f4}"
             ".grid{display:flex;flex-wrap:wrap;gap:12px}figure{margin:0}img{max-width:380px;display:block}"
             "figcaption{font-size:12px;color:#555}</style></head><body>" + "".join(body) + "</body></html>")
-    write_text(run / "report.html", page)
+    write_text(ws.report_html, page)
     return info

@@ -18,11 +18,10 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
                     path: Path | None = None) -> Path:
     import rerun as rr
 
-    run = Path(run)
-    path = path or run / "render" / "motion.rrd"
     from ..workspace import Workspace
 
     ws = Workspace(run)
+    path = path or ws.render_dir / "motion.rrd"
     bodies, cams, kps, scene, frames = ws.bodies(), ws.cameras(), ws.keypoints(required=False), ws.scene(), ws.frames()
     rec = rr.RecordingStream("egomocap")
     rec.save(str(path))
@@ -39,8 +38,8 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
         rec.set_time("frame", sequence=int(bodies.frame_indices[t]))
         T = metric_world_from_cam[t]
         rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        if frames is not None and (run / "frames" / str(frames.paths[t])).exists():
-            rec.log("world/camera/image", rr.EncodedImage(path=run / "frames" / str(frames.paths[t])))
+        if frames is not None and ws.frame_image(frames, t).exists():
+            rec.log("world/camera/image", rr.EncodedImage(path=ws.frame_image(frames, t)))
         if kps is not None:
             seen = kps.xyc[t, :, 2] > 0
             rec.log("world/camera/image/keypoints", rr.Points2D(kps.xyc[t, seen, :2], radii=2.0))

@@ -74,7 +74,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
 
     ws = Workspace(run)
     bodies, cams, kps, scene, frames = ws.bodies(), ws.cameras(), ws.keypoints(required=False), ws.scene(), ws.frames()
-    out = run / "render"
+    out = ws.render_dir
     out.mkdir(exist_ok=True)
     verts_cam, faces = body_vertices(bodies)
     T = len(bodies)
