@@ -336,3 +336,27 @@ def test_a_partner_who_jumps_half_a_box_in_one_frame_stays_one_track():
     # two people side by side in the same frames are never joined
     two = [[np.array([50.0, 90, 180, 330]), np.array([200.0, 90, 330, 330])] for _ in range(6)]
     assert len(build_tracks(two)) == 2
+
+
+def test_the_tracks_sheet_shows_each_tracked_person_with_the_partner_framed_green(tmp_path):
+    import cv2
+
+    from egomocap.viz.contact_sheet import PARTNER_COLOUR, tracks_sheet
+
+    paths = []
+    for t, colour in enumerate(((0, 0, 255), (255, 0, 0))):  # frame 0 red person, frame 1 blue person
+        img = np.full((240, 320, 3), 128, np.uint8)
+        cv2.rectangle(img, (100, 40), (160, 200), colour, -1)
+        paths.append(tmp_path / f"{t:06d}.jpg")
+        cv2.imwrite(str(paths[-1]), img)
+    info = {"partner": 7, "tracks": [
+        {"id": 3, "first_frame": 0, "last_frame": 0, "frames_seen": 1, "view_frame": 0, "view_box": [100, 40, 160, 200]},
+        {"id": 7, "first_frame": 1, "last_frame": 1, "frames_seen": 1, "view_frame": 1, "view_box": [100, 40, 160, 200]}]}
+    tracks_sheet(info, paths, tmp_path / "tracks.png")
+    sheet = cv2.imread(str(tmp_path / "tracks.png")).astype(int)
+    left, right = sheet[:, : sheet.shape[1] // 2], sheet[:, sheet.shape[1] // 2:]
+    red, blue = np.array([0, 0, 255]), np.array([255, 0, 0])
+    assert (np.abs(left - red).sum(-1) < 60).mean() > 0.2 and (np.abs(left - blue).sum(-1) < 60).mean() < 0.01
+    assert (np.abs(right - blue).sum(-1) < 60).mean() > 0.2
+    assert (np.abs(right[2, 2:-8] - PARTNER_COLOUR).sum(-1) < 40).all()  # the partner's tile is framed green
+    assert not (np.abs(left[2, 2:-2] - PARTNER_COLOUR).sum(-1) < 40).any()

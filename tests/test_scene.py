@@ -272,3 +272,31 @@ def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_o
     # up-vector, which is level here: a constant pitch is not observable from the partner alone.)
     pitch = np.degrees(np.arcsin(cams.world_from_cam[:, 2, 2]))
     np.testing.assert_allclose(pitch, np.degrees(np.arcsin(np.stack(truth)[:, 2, 2])), atol=2.0)
+
+
+@pytest.mark.slow
+def test_a_colmap_model_of_other_images_with_the_same_names_and_size_is_refused(synthetic_sfm, tmp_path):
+    """The model of the rendered walk given to a run on other frames of the same size and names
+    (the walk's frames mirrored): its observations do not look alike there."""
+    import cv2
+
+    ws, truth, _ = synthetic_sfm
+    report = json.loads((ws.sfm_dir / "report.json").read_text())
+    other = tmp_path / "other_frames"
+    other.mkdir()
+    for p in sorted((ws.root.parent / "frames_in").iterdir()):
+        cv2.imwrite(str(other / p.name), cv2.flip(cv2.imread(str(p)), 1))
+    cfg = RunConfig()
+    cfg.video.fps = None
+    ws2 = Workspace(tmp_path / "run_other")
+    run_stages(ws2, cfg, Inputs(video=other), until="frames")
+    from egomocap.scene.stage import run_sfm
+
+    with pytest.raises(InputError, match="do not look like the kept frames"):
+        run_sfm(ws2, cfg.sfm, colmap_model=ws.sfm_dir / "model")
+    # the model's own frames pass, with a high correlation recorded
+    ws3 = Workspace(tmp_path / "run_same")
+    run_stages(ws3, cfg, Inputs(video=ws.root.parent / "frames_in"), until="frames")
+    run_sfm(ws3, cfg.sfm, colmap_model=ws.sfm_dir / "model")
+    assert json.loads((ws3.sfm_dir / "report.json").read_text())["model_check_zncc"] > 0.6
+    assert report["registered"] > 0

@@ -6,6 +6,7 @@ Layout of a run folder ``DIR``::
     DIR/frames/              kept frames as JPEG, and frames.npz (original indices, times, size)
     DIR/keypoints.npz        2D keypoints of the tracked partner (Keypoints2D)
     DIR/keypoints.png        contact sheet of a few frames with keypoints drawn
+    DIR/keypoints_tracks.json, keypoints_tracks.png   the people tracked, one picture each
     DIR/sfm/                 COLMAP database, model and log
     DIR/cameras.npz          per-frame world_from_cam, K, registered flags (CameraTrack)
     DIR/scene.npz, scene.ply scene mesh in the gravity-aligned SfM world (SceneMesh)
@@ -132,6 +133,10 @@ class Workspace:
     @property
     def tracks_json(self) -> Path:
         return self.root / "keypoints_tracks.json"
+
+    @property
+    def tracks_png(self) -> Path:
+        return self.root / "keypoints_tracks.png"
 
     @property
     def openpose_dir(self) -> Path:

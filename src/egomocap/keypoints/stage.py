@@ -204,8 +204,16 @@ def tracks_info(tracks: list[Track], partner: Track | None, image_size) -> dict[
     return {"partner": None if partner is None else partner.id,
             "rule": "largest and most central over time (sum of box area x centrality)",
             "tracks": [{"id": tr.id, "first_frame": tr.frames[0], "last_frame": tr.frames[-1],
-                        "frames_seen": len(tr.frames), "score": round(tr.score(image_size), 4)}
+                        "frames_seen": len(tr.frames), "score": round(tr.score(image_size), 4),
+                        **_largest_view(tr)}
                        for tr in tracks]}
+
+
+def _largest_view(tr: Track) -> dict[str, Any]:
+    """The frame where the track's box is largest, and that box: its picture in keypoints_tracks.png."""
+    areas = [max(b[2] - b[0], 0) * max(b[3] - b[1], 0) for b in tr.boxes]
+    k = int(np.argmax(areas))
+    return {"view_frame": int(tr.frames[k]), "view_box": [round(float(v), 1) for v in tr.boxes[k]]}
 
 
 # -- OpenPose JSON --------------------------------------------------------------------------
@@ -348,6 +356,10 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
     kps.save(ws.keypoints_npz)
     write_json(ws.tracks_json, info)
     write_contact_sheet(kps, frames, ws.frames_dir, ws.keypoints_png)
+    if info.get("tracks"):
+        from ..viz.contact_sheet import tracks_sheet
+
+        tracks_sheet(info, [ws.frames_dir / str(p) for p in frames.paths], ws.tracks_png)
     write_openpose_folder(kps, frames, ws.openpose_dir)
     check_detection_rate(found, cfg.min_detected, source or "mediapipe", frames, ws)
     return {"joint_set": kps.joint_set, "frames": len(kps), "detected": int(found.sum()),

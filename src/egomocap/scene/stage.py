@@ -219,6 +219,8 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         poses = poses_from_model(rec, names, frames.frame_indices, frames.image_size, src_size)
     except EgomocapError as e:
         raise InputError(f"{colmap_model or sfm / 'model'}: {e}") from None
+    if colmap_model is not None:
+        check_given_model(rec, poses, ws, frames, colmap_model, report)
     rate = float(poses.registered.mean())
     report.update({"registered": int(poses.registered.sum()), "registration_rate": rate,
                    "unregistered_frames": [int(frames.frame_indices[t]) for t in np.flatnonzero(~poses.registered)],
@@ -281,6 +283,22 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
 # A model whose cameras spread over less than this fraction of the scene's depth has too little
 # parallax for its structure (and so its ground and gravity) to be trusted; docs/decisions.md.
 PARALLAX_MIN = 0.05
+
+
+def check_given_model(rec, poses, ws, frames: Frames, colmap_model: Path, report: dict[str, Any]) -> None:
+    """Refuse a given model whose observations do not look alike in the kept frames
+    (``scene.model_check``): a model of other images that matches by name and size."""
+    from .model_check import MIN_MEDIAN_ZNCC, observation_agreement
+
+    cam = next(rec.cameras[rec.images[i].camera_id] for i in poses.image_ids if i is not None)
+    scale = (frames.image_size[0] / cam.width, frames.image_size[1] / cam.height)
+    zncc, n = observation_agreement(rec, poses.image_ids, [ws.frames_dir / str(p) for p in frames.paths], scale)
+    report.update({"model_check_zncc": None if not np.isfinite(zncc) else round(zncc, 3), "model_check_pairs": n})
+    if n >= 20 and zncc < MIN_MEDIAN_ZNCC:
+        raise InputError(f"{colmap_model}: its images do not look like the kept frames where the model saw the same "
+                         f"3D points (median patch correlation {zncc:.2f} over {n} observation pairs, under "
+                         f"{MIN_MEDIAN_ZNCC}): the model is of other images. Give the model of this video, or "
+                         "run without --colmap-model")
 
 
 def parallax_ratio(rec) -> float:

@@ -78,3 +78,42 @@ def contact_sheet(images: list[np.ndarray], xycs: list[np.ndarray], labels: list
     rows = [np.hstack(tiles[r:r + cols]) for r in range(0, len(tiles), cols)]
     with atomic_path(path) as tmp:
         cv2.imwrite(str(tmp), np.vstack(rows))
+
+
+PARTNER_COLOUR = (60, 200, 60)  # BGR: the followed track's frame
+OTHER_COLOUR = (160, 160, 160)
+
+
+def tracks_sheet(info: dict, frame_paths: list[Path], path: Path, height: int = 200) -> None:
+    """``keypoints_tracks.png``: one crop per tracked person (their largest view), labelled with
+    the track id, the frames seen and, in green, the partner followed; so ``--person ID`` is a
+    glance away."""
+    tiles = []
+    for tr in info["tracks"]:
+        img = cv2.imread(str(frame_paths[tr["view_frame"]]))
+        if img is None:
+            continue
+        x0, y0, x1, y1 = tr["view_box"]
+        pad = 0.1 * max(x1 - x0, y1 - y0)
+        H, W = img.shape[:2]
+        x0, y0 = int(max(0, x0 - pad)), int(max(0, y0 - pad))
+        x1, y1 = int(min(W, x1 + pad)), int(min(H, y1 + pad))
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            continue
+        crop = img[y0:y1, x0:x1]
+        w = max(1, round(crop.shape[1] * height / crop.shape[0]))
+        tile = cv2.resize(crop, (max(w, 170), height), interpolation=cv2.INTER_AREA)
+        partner = tr["id"] == info.get("partner")
+        tile = cv2.copyMakeBorder(tile, 4, 40, 4, 4, cv2.BORDER_CONSTANT,
+                                  value=PARTNER_COLOUR if partner else OTHER_COLOUR)
+        for k, text in enumerate((f"id {tr['id']}" + (" partner" if partner else ""),
+                                  f"{tr['frames_seen']} frames, {tr['first_frame']}-{tr['last_frame']}")):
+            cv2.putText(tile, text, (6, height + 22 + 16 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+        tiles.append(tile)
+    if not tiles:
+        return
+    h = max(t.shape[0] for t in tiles)
+    row = np.hstack([cv2.copyMakeBorder(t, 0, h - t.shape[0], 0, 4, cv2.BORDER_CONSTANT, value=(255, 255, 255))
+                     for t in tiles])
+    with atomic_path(path) as tmp:
+        cv2.imwrite(str(tmp), row)

@@ -65,7 +65,7 @@ def collect(run: Path) -> dict[str, Any]:
     metrics = _load(ws.eval_json)
     if metrics:
         out["metrics"] = metrics
-    images = [p for p in ("keypoints.png", "sfm/scene.png", "fit/loss.png") if (run / p).exists()]
+    images = [p for p in ("keypoints.png", "keypoints_tracks.png", "sfm/scene.png", "fit/loss.png") if (run / p).exists()]
     images += sorted(str(p.relative_to(run)) for p in ws.render_dir.glob("*.png")) if ws.render_dir.exists() else []
     out["images"] = images
     return out
