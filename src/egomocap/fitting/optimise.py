@@ -53,6 +53,13 @@ EDGE_FRAMES = 5
 TORSO = ("shoulder", "hip", "neck", "midhip")  # joint_sets.part_indices: both sides, any convention
 
 
+def metric_world(points_cam: torch.Tensor, R: torch.Tensor, t: torch.Tensor, S) -> torch.Tensor:
+    """[T, N, 3] camera-frame points (metres) in the metric world, through each frame's camera
+    (rotation R [T, 3, 3], centre t [T, 3] in SfM units): ``R x + t / S``. Differentiable in
+    all four; the fit's one camera-to-world map."""
+    return torch.einsum("tij,tnj->tni", R, points_cam) + (t / S)[:, None]
+
+
 @dataclass
 class FitVariables:
     """What Adam moves. Leading axis T (frames) except ``shape`` (T in the data stage with
@@ -169,7 +176,7 @@ class Fitter:
         out = self.body(BodyParams(v["global_orient"], v["transl"], v["body_pose"], v["shape"]), self.joint_set)
         S = v["log_scale"].exp()
         R, t = self.cameras()
-        to_world = lambda x: torch.einsum("tij,tnj->tni", R, x) + (t / S)[:, None]  # noqa: E731
+        to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
@@ -242,7 +249,7 @@ class Fitter:
             R, t = self.cameras()
             O = roma.rotvec_to_rotmat(self.v["global_orient"])
             W = R @ O  # world_from_body rotations
-            tau = torch.einsum("tij,tj->ti", R, self.v["transl"]) + t / S
+            tau = metric_world(self.v["transl"][:, None], R, t, S)[:, 0]
             idx = torch.nonzero(found)[:, 0]
             miss = torch.nonzero(~found)[:, 0]
             nxt = torch.searchsorted(idx, miss).clamp(max=len(idx) - 1)
@@ -418,7 +425,7 @@ class Fitter:
             R, t = self.cameras()
             S = float(s.scale)
             joints_cam = self._joints_cam
-            joints_world = torch.einsum("tij,tnj->tni", R, joints_cam) + (t / S)[:, None]
+            joints_world = metric_world(joints_cam, R, t, S)
             w = torch.eye(4, dtype=R.dtype).repeat(self.T, 1, 1)
             w[:, :3, :3], w[:, :3, 3] = R, t
         shape = self.v["shape"].detach()
