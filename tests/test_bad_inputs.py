@@ -361,3 +361,41 @@ def test_a_native_crash_in_a_child_is_a_clear_error():
     with pytest.raises(InputError, match="bad.mp4: no frames"):
         run_in_child(_raise_input)
     assert run_in_child(sum, [1, 2, 3]) == 6
+
+
+@pytest.mark.slow
+def test_blank_black_still_and_half_unmatchable_clips_end_in_a_world_or_one_line(tmp_path, capsys):
+    """The camera stage on clips that give it nothing, or little: black frames and a blank wall
+    stop with one line; a camera that never moves is a still world, fitted; a pan whose middle
+    is noise stops with one line saying how many frames could be related."""
+    import torch
+
+    from conftest import shared
+    from egomocap.body.anny_body import AnnyBody
+    from egomocap.synth.sequence import SynthSpec, make_sequence
+
+    photo = cv2.imread(str(shared("sfm/sacre_coeur") / "02928139_3448003521.jpg"))
+    T, W, H = 20, 640, 360
+    make_sequence(SynthSpec(interaction="touring", distance=2.5, frames=T, seed=3),
+                  AnnyBody(torch.float32)).keypoints.save(tmp_path / "keypoints.npz")
+    tex = cv2.resize(photo, (2 * W, 2 * H))
+    noise = np.random.default_rng(0).integers(0, 255, (H, W, 3), dtype=np.uint8)
+    clips = {"black": [np.zeros((H, W, 3), np.uint8)] * T, "blank_wall": [np.full((H, W, 3), 180, np.uint8)] * T,
+             "still": [tex[:H, :W].copy()] * T,
+             "pan_noisy_middle": [noise if 7 <= t < 13 else tex[:H, 4 * t:4 * t + W].copy() for t in range(T)]}
+    for name, frames in clips.items():
+        vw = cv2.VideoWriter(str(tmp_path / f"{name}.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), 10, (W, H))
+        for f in frames:
+            vw.write(f)
+        vw.release()
+    rc = {name: main(["run", str(tmp_path / f"{name}.mp4"), "-o", str(tmp_path / f"run_{name}"),
+                      "--keypoints", str(tmp_path / "keypoints.npz")]) for name in clips}
+    err = capsys.readouterr().err
+    assert rc == {"black": 2, "blank_wall": 2, "still": 0, "pan_noisy_middle": 2}
+    lines = [line for line in err.splitlines() if line.startswith("egomocap: error:")]
+    assert len(lines) == 3 and "Traceback" not in err
+    assert "could not reconstruct any model" in lines[0] and "run_black" in lines[0]
+    assert "only 7 of 20 frames could be related by rotations" in lines[2]
+    still = CameraTrack.load(tmp_path / "run_still" / "cameras.npz")
+    assert set(still.pose_source.tolist()) == {"static"}
+    assert (tmp_path / "run_still" / "fit" / "bodies.npz").exists()

@@ -165,7 +165,8 @@ def _execute(todo: list[Clip], out: Path, p: Plan, records: dict[str, dict[str, 
         if p.address:
             ray.init(address=p.address, **kwargs)
         else:
-            ray.init(num_cpus=p.jobs * p.threads, **kwargs)
+            # the tasks pass small records only: a small object store, not Ray's 30% of the memory
+            ray.init(num_cpus=p.jobs * p.threads, object_store_memory=200 * 2**20, **kwargs)
     try:
         total = ray.cluster_resources()
         if p.threads > total.get("CPU", 0):
