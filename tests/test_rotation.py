@@ -130,3 +130,15 @@ def test_gravity_from_vertical_lines_fixes_a_pitch_the_partner_cannot():
     assert np.degrees(np.arccos(min(1.0, up @ (tilt @ [0, 0, 1.0])))) < 1.0
     # the cameras' mean up-vector is 12 deg off: the prior the partner alone would lean on
     assert np.degrees(np.arccos(camera_up(world) @ (tilt @ [0, 0, 1.0]))) > 10
+
+
+def test_camera_tilt_says_how_far_from_upright_the_cameras_are():
+    from egomocap.scene.stage import MAX_CAMERA_TILT_DEG, camera_tilt_deg
+
+    upright = np.tile(np.eye(4), (3, 1, 1))
+    upright[:, :3, :3] = [[1, 0, 0], [0, 0, 1], [0, -1, 0]]  # looking along +y, image up (-y) = +z
+    assert camera_tilt_deg(upright) < 1e-6
+    upside_down = upright.copy()
+    upside_down[:, :3, 1] *= -1
+    upside_down[:, :3, 2] *= -1
+    assert camera_tilt_deg(upside_down) > 179 and camera_tilt_deg(upside_down) > MAX_CAMERA_TILT_DEG

@@ -249,6 +249,14 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     plane, inliers, tau = fit_ground(points, world_from_cam)
     A = gravity_alignment(plane, world_from_cam)
     world_from_cam = A @ world_from_cam
+    tilt = camera_tilt_deg(world_from_cam[poses.registered])
+    report["camera_tilt_deg"] = round(tilt, 1)
+    write_json(sfm / "report.json", report)
+    if colmap_model is None and cfg.rotation_fallback and tilt > MAX_CAMERA_TILT_DEG:
+        why = (f"the cameras are {tilt:.0f} deg from upright in the SfM world (over {MAX_CAMERA_TILT_DEG:.0f}): "
+               "its ground, and so its gravity, is not the real one")
+        log.warning("sfm: %s; posing the frames as a camera that turns without travelling", why)
+        return rotation_world(ws, frames, cfg, report, why, images_masks)
     points = points @ A[:3, :3].T + A[:3, 3]
     ground = transform_plane(plane, A) if plane is not None else None
     if given_mesh is not None:
@@ -278,6 +286,21 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     return {"registered": report["registered"], "registration_rate": rate, "mode": "sfm",
             "reprojection_error_px": report["mean_reprojection_error_px"], "models": report["models"],
             "ground": ground is not None, "mesh_vertices": len(verts), **timings}
+
+
+# A head-mounted or hand-held camera filming a person is carried upright: its up-vector (the
+# image's -y) within this many degrees of the world's up. An SfM world whose ground puts the mean
+# camera up-vector farther off has the wrong ground (the shared pexels clip, 20 frames: 148 deg,
+# the partner 111 deg from upright after the fit; the rotation worlds of the other shared clips:
+# 1-14 deg; docs/decisions.md).
+MAX_CAMERA_TILT_DEG = 60.0
+
+
+def camera_tilt_deg(world_from_cam: np.ndarray) -> float:
+    """The angle between the cameras' mean up-vector and the world's +Z, degrees."""
+    from .ground import camera_up
+
+    return float(np.degrees(np.arccos(np.clip(camera_up(world_from_cam) @ [0.0, 0.0, 1.0], -1.0, 1.0))))
 
 
 # A model whose cameras spread over less than this fraction of the scene's depth has too little
