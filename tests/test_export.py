@@ -155,9 +155,19 @@ def test_report_html_opens_in_headless_chromium(fitted_run, tmp_path):
          "stages": {"data": {"iterations": 3, "final": {"iteration": 2, "total": 1.5, "reprojection": 1.2}}}}))
     (run / "render").mkdir(exist_ok=True)
     cv2.imwrite(str(run / "render" / "overlay_000000.png"), np.full((24, 32, 3), 200, np.uint8))
+    (run / "keypoints_tracks.json").write_text(json.dumps(
+        {"partner": 4, "rule": "the person plain MediaPipe followed most", "plain_detected": 5,
+         "tracks": [{"id": 2, "frames_seen": 3}, {"id": 4, "frames_seen": 5}]}))
+    from egomocap.types import Keypoints2D
+
+    T = fitted_run[1]
+    Keypoints2D(xyc=np.ones((T, 17, 3)), joint_set="coco17", frame_indices=np.arange(T),
+                image_size=(320, 240)).save(run / "keypoints.npz")
     info = write_report(run, extra_markdown="## Methods\n\n| method | W-MPJPE |\n|---|---|\n| `full` | 167 |\n")
     html = (run / "report.html").read_text()
     assert "<h2>Fit</h2>" in html and "<td>0.5</td>" in html and (run / "report.md").exists()
+    # the people tracked and the one followed, and why
+    assert "id 2 (3 frames), id 4 (5 frames)" in html and "id 4: the person plain MediaPipe followed most" in html
     # Markdown handed in is a real table, not text
     assert "<th>method</th><th>W-MPJPE</th>" in html and "<td><code>full</code></td><td>167</td>" in html
     assert "|---|" not in html

@@ -41,6 +41,12 @@ def collect(run: Path) -> dict[str, Any]:
         out["detection"] = {"frames": len(k), "detected": int(found.sum()), "rate": float(found.mean()),
                             "partial": int(np.sum(k.partial)) if k.partial is not None else None,
                             "joint_set": k.joint_set}
+        tracks = _load(ws.tracks_json) or {}
+        if tracks.get("tracks"):
+            out["detection"]["tracks"] = tracks["tracks"]
+            out["detection"]["partner"] = tracks.get("partner")
+            out["detection"]["rule"] = tracks.get("rule")
+            out["detection"]["plain"] = tracks.get("plain_detected")
     sfm = _load(ws.sfm_dir / "report.json")
     if sfm:
         keys = ("frames", "mode", "why_not_sfm", "h_over_f", "kept_attempt", "registered", "registration_rate",
@@ -85,8 +91,14 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
         t.append(("Stages", [(k, f"{v['status']}, {_fmt(v['wall_s'])} s") for k, v in info["stages"].items()]))
     if "detection" in info:
         d = info["detection"]
-        t.append(("Detection", [("frames with the partner", f"{d['detected']} / {d['frames']} ({d['rate']:.0%})"),
-                                ("partial frames", _fmt(d["partial"])), ("joint set", d["joint_set"])]))
+        rows = [("frames with the partner", f"{d['detected']} / {d['frames']} ({d['rate']:.0%})"),
+                ("partial frames", _fmt(d["partial"])), ("joint set", d["joint_set"])]
+        if d.get("tracks"):
+            rows += [("frames plain MediaPipe found someone in", _fmt(d.get("plain"))),
+                     ("people tracked", ", ".join(f"id {tr['id']} ({tr['frames_seen']} frames)" for tr in d["tracks"])),
+                     ("partner followed", f"id {d['partner']}: {d.get('rule')} (keypoints_tracks.png; "
+                                          "--person ID follows another)")]
+        t.append(("Detection", rows))
     if "sfm" in info:
         s = info["sfm"]
         t.append(("Cameras", [(k.replace("_", " "), _fmt(v)) for k, v in s.items()]))
