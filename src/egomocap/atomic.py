@@ -59,6 +59,15 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
         f.write("\n")
 
 
+def read_json(path: str | os.PathLike) -> Any:
+    """A JSON file's content, or None when it is missing or unreadable (a record that may not be
+    there yet: run.json of a clip not started, a fit's summary)."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def _finite(o: Any) -> Any:
     if isinstance(o, float | np.floating):
         return float(o) if np.isfinite(o) else None

@@ -23,7 +23,7 @@ threads_.short_spins()  # before anything loads torch: two egomocap processes mu
 
 from .config import RunConfig, check_height  # noqa: E402
 from .errors import EgomocapError, InputError  # noqa: E402
-from .run_options import build_config  # noqa: E402
+from .run_options import build_config, check_source_fps  # noqa: E402
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Capture the 3D motion of the person an egocentric camera is looking at, "
@@ -75,8 +75,7 @@ def _run_pipeline(source: Path, until: str, out: Optional[Path] = None, config: 
                   trajectory: Optional[Path] = None, **overrides) -> None:
     from .stages import Inputs, run_stages
 
-    if source_fps is not None and not source_fps > 0:
-        raise InputError(f"--source-fps {source_fps}: must be positive")
+    check_source_fps(source_fps)
     if trajectory is not None and not trajectory.is_file():
         raise InputError(f"--trajectory {trajectory}: no such file")
     if out is None and source.is_dir() and (source / "run.json").exists():
@@ -371,7 +370,9 @@ def main(argv: list[str] | None = None) -> int:
 
         if isinstance(e, _t.Abort):
             return _interrupted()
-        where = _crash_log(traceback.format_exc())
+        from .workspace import write_crash_log
+
+        where = write_crash_log(_RUN_DIR, traceback.format_exc())
         typer.echo(f"egomocap: internal error: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
                    f" (a bug; the traceback is in {where})", err=True)
         return EXIT_BUG
@@ -389,23 +390,6 @@ def _interrupted() -> int:
     where = f"; re-run the same command to resume from {_RUN_DIR}" if _RUN_DIR else ""
     typer.echo(f"egomocap: interrupted{where}", err=True)
     return EXIT_INTERRUPTED
-
-
-def _crash_log(text: str) -> Path:
-    import tempfile
-    import time
-
-    if _RUN_DIR is not None:
-        try:
-            with open(_RUN_DIR / "run.log", "a") as f:
-                f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} internal error\n{text}")
-            return _RUN_DIR / "run.log"
-        except OSError:
-            pass
-    fd, path = tempfile.mkstemp(prefix="egomocap-crash-", suffix=".log")
-    with open(fd, "w") as f:
-        f.write(text)
-    return Path(path)
 
 
 if __name__ == "__main__":

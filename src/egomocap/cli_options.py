@@ -78,12 +78,13 @@ def _config_field(key: str) -> tuple[Any, Any]:
     return hint, default
 
 
-def _cli_type(hint: Any) -> Any:
+def _cli_type(name: str, hint: Any) -> Any:
     """The config's type as the CLI takes it: optional (unset = the config's value), with paths
     for ``*_path`` strings."""
+    if name.endswith("_path"):
+        return Optional[Path]
     args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
-    base = args[0]
-    return Optional[base]
+    return Optional[args[0]]
 
 
 def parameter(name: str) -> inspect.Parameter:
@@ -91,7 +92,7 @@ def parameter(name: str) -> inspect.Parameter:
     flags = o.flags or ("--" + name.replace("_", "-"),)
     if o.key is not None:
         hint, default = _config_field(o.key)
-        kind = Optional[Path] if name.endswith("_path") else _cli_type(hint)
+        kind = _cli_type(name, hint)
         help_ = o.help + ("" if default is None else f" (default {default})")
         return inspect.Parameter(name, inspect.Parameter.KEYWORD_ONLY, annotation=kind,
                                  default=typer.Option(None, *flags, help=help_))

@@ -45,6 +45,12 @@ def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, b
     return cfg
 
 
+def check_source_fps(value: float | None, flag: str = "--source-fps") -> None:
+    """A frame rate given for an image folder (or over a video's) must be positive."""
+    if value is not None and not value > 0:
+        raise InputError(f"{flag} {value}: must be positive")
+
+
 def parse_intrinsics(value: str, flag: str = "--intrinsics") -> tuple[float, float, float, float]:
     """``fx,fy,cx,cy``, or a JSON/YAML calibration file with fx, fy, cx, cy or a 3x3 ``K``."""
     import yaml

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import os
 
+from .errors import InputError
+
 ENV = "EGOMOCAP_THREADS"
 # read at start-up by the OpenMP and BLAS runtimes of child processes (and of this one, if set
 # before torch is imported)
@@ -45,12 +47,8 @@ def budget() -> int | None:
     try:
         n = int(value)
     except ValueError:
-        from .errors import InputError
-
         raise InputError(f"{ENV}={value}: expected a whole number of threads") from None
     if n < 1:
-        from .errors import InputError
-
         raise InputError(f"{ENV}={value}: must be at least 1")
     return n
 

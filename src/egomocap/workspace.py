@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 from typing import Any, Iterator
 
-from .atomic import write_json
+from .atomic import read_json, write_json
 from .errors import EgomocapError
 
 STAGES = ("frames", "detect", "sfm", "fit")
@@ -363,11 +363,7 @@ class Workspace:
 
     def fit_summary_of(self, fit_dir: str = "fit") -> dict[str, Any]:
         """``FIT_DIR/summary.json``, or {} when there is none."""
-        path = self.root / fit_dir / "summary.json"
-        try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError):
-            return {}
+        return read_json(self.root / fit_dir / "summary.json") or {}
 
     def require(self, path: Path, stage: str) -> Path:
         """The output file of an earlier stage, or an error naming the stage to run first."""
@@ -375,6 +371,25 @@ class Workspace:
             raise EgomocapError(f"{self.root}: no {path.name} in the run folder; "
                                 f"run the '{stage}' stage first (egomocap {stage} ...)")
         return path
+
+
+def write_crash_log(run_dir: Path | None, text: str) -> Path:
+    """A bug's traceback, appended to ``RUN/run.log`` (or, without a writable run folder, to a
+    file in the temporary folder); the path written, for the one line that points at it."""
+    import tempfile
+
+    if run_dir is not None:
+        try:
+            Path(run_dir).mkdir(parents=True, exist_ok=True)
+            with open(Path(run_dir) / "run.log", "a") as f:
+                f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} internal error\n{text}")
+            return Path(run_dir) / "run.log"
+        except OSError:
+            pass
+    fd, path = tempfile.mkstemp(prefix="egomocap-crash-", suffix=".log")
+    with open(fd, "w") as f:
+        f.write(text)
+    return Path(path)
 
 
 def _read_lock(path: Path) -> dict[str, Any] | None:

@@ -132,8 +132,10 @@ def _relative(manifest: Path, value: str) -> Path:
 def _typed(key: str, value: Any, where: str) -> Any:
     """A manifest value as the type of the option it sets (a CSV holds only text)."""
     kind = _option_type(key)
-    if kind is str or isinstance(value, kind) and not (kind is float and isinstance(value, bool)):
-        return str(value) if kind is str else value
+    if kind is str:
+        return str(value)
+    if isinstance(value, kind):  # YAML gives numbers and booleans typed
+        return value
     text = str(value).strip()
     try:
         if kind is bool:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from ..atomic import write_json
+from ..atomic import read_json, write_json
 from ..errors import EgomocapError, InputError
 from ..workspace import STAGES, file_fingerprint, fingerprint
 from .clips import Clip
@@ -115,6 +115,7 @@ def run_batch(clips: list[Clip], out: Path, p: Plan, echo: Callable[[str], None]
     state = load_state(out)
     records: dict[str, dict[str, Any]] = state["clips"]
     todo: list[Clip] = []
+    keys: dict[str, str] = {}  # of the clips to run, recorded when each starts
     for clip in clips:
         key, prev = clip_key(clip), records.get(clip.name, {})
         base = {"video": str(clip.video), "options": clip.options, "key": key}
@@ -129,27 +130,26 @@ def run_batch(clips: list[Clip], out: Path, p: Plan, echo: Callable[[str], None]
             records[clip.name] = {**prev, "action": "kept"}
         else:
             todo.append(clip)
+            keys[clip.name] = key
     _save(out, state)
     if todo:
         sized = p.sized(len(todo))
         echo(f"batch: {len(todo)} of {len(clips)} clips to run into {out}, {sized.jobs} at a time, "
              f"{sized.threads} CPU each" + (f", on Ray at {p.address}" if p.address else ""))
+        _execute(todo, keys, out, sized, records, lambda: _save(out, state), echo)
     else:
         done = sum(records[c.name].get("status") == "done" for c in clips)
         kept = sum(records[c.name].get("action") == "kept" for c in clips)
         echo(f"batch: nothing to run; {done} of {len(clips)} clips are done"
              + (f", {kept} kept as failed (--retry-failed runs them again)" if kept else ""))
-    if todo:
-        _execute(todo, out, p.sized(len(todo)), records, lambda: _save(out, state), echo)
-    rows = write_summary(out, clips, records)
-    return rows
+    return write_summary(out, clips, records)
 
 
 def _save(out: Path, state: dict[str, Any]) -> None:
     write_json(out / STATE, state)
 
 
-def _execute(todo: list[Clip], out: Path, p: Plan, records: dict[str, dict[str, Any]],
+def _execute(todo: list[Clip], keys: dict[str, str], out: Path, p: Plan, records: dict[str, dict[str, Any]],
              save: Callable[[], None], echo: Callable[[str], None]) -> None:
     ray = _ray()
     from ..progress import bar
@@ -190,7 +190,7 @@ def _execute(todo: list[Clip], out: Path, p: Plan, records: dict[str, dict[str, 
                         clip.to_dict(), str(out / clip.name), p.threads, str(sentinel))
                     running[ref] = (clip, time.time())
                     records[clip.name] = {**records.get(clip.name, {}), "video": str(clip.video),
-                                          "options": clip.options, "key": clip_key(clip),
+                                          "options": clip.options, "key": keys[clip.name],
                                           "status": "running", "action": "ran", "error": None}
                     save()
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=2.0)
@@ -253,10 +253,7 @@ def _stages_now(out: Path, clips: list[Clip]) -> str:
     """``name:stage`` of each running clip, from its run.json."""
     parts = []
     for c in clips:
-        try:
-            stages = json.loads((out / c.name / "run.json").read_text()).get("stages", {})
-            stage = next((s for s in STAGES if stages.get(s, {}).get("status") == "running"), "start")
-        except (OSError, ValueError):
-            stage = "start"
+        stages = (read_json(out / c.name / "run.json") or {}).get("stages", {})
+        stage = next((s for s in STAGES if stages.get(s, {}).get("status") == "running"), "start")
         parts.append(f"{c.name}:{stage}")
     return " ".join(parts)

@@ -9,11 +9,10 @@ from __future__ import annotations
 import csv
 import html
 import io
-import json
 from pathlib import Path
 from typing import Any
 
-from ..atomic import write_text
+from ..atomic import read_json, write_text
 from ..workspace import STAGES
 from .clips import Clip
 from .worker import THUMBNAIL
@@ -24,10 +23,7 @@ COLUMNS = ("clip", "status", "action", "error", "failed_stage", "frames", "detec
 
 
 def _read(path: Path) -> dict[str, Any]:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        return {}
+    return read_json(path) or {}
 
 
 def row(out: Path, clip: Clip, rec: dict[str, Any]) -> dict[str, Any]:

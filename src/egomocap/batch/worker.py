@@ -24,8 +24,7 @@ THUMBNAIL = "thumbnail.jpg"  # RUN/thumbnail.jpg: one overlay frame, for batch.h
 def prepare(clip: dict[str, Any]):
     """The clip's config and inputs, checked, exactly as ``egomocap run`` with its options builds
     them (:func:`egomocap.run_options.build_config`)."""
-    from ..errors import InputError
-    from ..run_options import build_config
+    from ..run_options import build_config, check_source_fps
     from ..stages import Inputs
 
     origin = clip.get("origin") or ""
@@ -35,8 +34,7 @@ def prepare(clip: dict[str, Any]):
                     colmap_model=_path(opts.pop("colmap_model", None)),
                     scene_mesh=_path(opts.pop("scene_mesh", None)), source_fps=opts.pop("source_fps", None),
                     trajectory=_path(opts.pop("trajectory", None)))
-    if inputs.source_fps is not None and not inputs.source_fps > 0:
-        raise InputError(f"{origin + ', ' if origin else ''}source_fps {inputs.source_fps}: must be positive")
+    check_source_fps(inputs.source_fps, named("source_fps") if named else "source_fps")
     config = _path(opts.pop("config", None))
     cfg = build_config(config, named=named, **opts)
     return cfg, inputs
@@ -82,7 +80,9 @@ def run_clip(clip: dict[str, Any], run_dir: str, threads: int | None, sentinel: 
     except EgomocapError as e:
         record.update(status="failed", error=str(e), stage=_failed_stage(run))
     except Exception as e:  # noqa: BLE001 - a bug: one line in the batch, the traceback in run.log
-        where = _crash_log(run, traceback.format_exc())
+        from ..workspace import write_crash_log
+
+        where = write_crash_log(run, traceback.format_exc())
         record.update(status="failed", stage=_failed_stage(run),
                       error=f"internal error: {type(e).__name__}: {e} (a bug; the traceback is in {where})")
     record["wall_s"] = round(time.perf_counter() - t0, 2)
@@ -90,23 +90,10 @@ def run_clip(clip: dict[str, Any], run_dir: str, threads: int | None, sentinel: 
 
 
 def _failed_stage(run: Path) -> str | None:
-    import json
+    from ..atomic import read_json
 
-    try:
-        stages = json.loads((run / "run.json").read_text()).get("stages", {})
-    except (OSError, ValueError):
-        return None
+    stages = (read_json(run / "run.json") or {}).get("stages", {})
     return next((s for s, st in stages.items() if st.get("status") == "failed"), None)
-
-
-def _crash_log(run: Path, text: str) -> Path:
-    try:
-        run.mkdir(parents=True, exist_ok=True)
-        with open(run / "run.log", "a") as f:
-            f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} internal error\n{text}")
-        return run / "run.log"
-    except OSError:
-        return Path("(unwritable run folder)")
 
 
 def write_thumbnail(run: Path, width: int = 320) -> Path:
@@ -114,8 +101,8 @@ def write_thumbnail(run: Path, width: int = 320) -> Path:
     import cv2
     import numpy as np
 
-    from ..viz.render import Mesh, Renderer, composite
-    from ..viz.run_render import BODY_COLOUR, body_vertices
+    from ..viz.render import Renderer
+    from ..viz.run_render import body_vertices, overlay_frame
     from ..workspace import Workspace
 
     ws = Workspace(run)
@@ -124,12 +111,9 @@ def write_thumbnail(run: Path, width: int = 320) -> Path:
     t = int(seen[len(seen) // 2]) if len(seen) else len(bodies) // 2
     verts, faces = body_vertices(bodies.select(slice(t, t + 1)))
     W, H = (int(v) for v in cams.image_size)
-    img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
-    if img is None:
-        img = np.full((H, W, 3), 40, np.uint8)
     r = Renderer(W, H)
     try:
-        img = composite(img, r.draw([Mesh(verts[0], faces, BODY_COLOUR)], cams.K), 0.7)
+        img = overlay_frame(ws, frames, t, verts[0], faces, cams.K, r)
     finally:
         r.release()
     img = cv2.resize(img, (width, max(1, round(H * width / W))), interpolation=cv2.INTER_AREA)

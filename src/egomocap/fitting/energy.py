@@ -19,11 +19,10 @@ from ..config import FitConfig, FitStage
 
 METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
            "full": ("data", "contact", "temporal")}
-# the terms of each method's energy (the data term E_M is reprojection, shape and pose priors)
-METHOD_TERMS = {"em": ("reprojection", "shape", "pose"),
-                "em+ec": ("reprojection", "shape", "pose", "contact"),
-                "em+et": ("reprojection", "shape", "pose", "temporal"),
-                "full": ("reprojection", "shape", "pose", "contact", "temporal")}
+# the terms of each method's energy: the data term E_M (reprojection, shape and pose priors), and
+# the term each later stage is named after
+METHOD_TERMS = {m: ("reprojection", "shape", "pose", *(st for st in stages if st != "data"))
+                for m, stages in METHODS.items()}
 
 # Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
 # not say how far they may move): 0.5 degree and 2 cm of standard deviation.

@@ -12,7 +12,7 @@ import numpy as np
 from ..atomic import atomic_path, write_json
 from ..config import FitConfig
 from ..errors import EgomocapError, InputError
-from ..types import BodySequence, CameraTrack, Keypoints2D, SceneMesh, metric_cameras, metric_plane
+from ..types import BodySequence, Keypoints2D, metric_cameras, metric_plane
 from ..progress import bar
 
 log = logging.getLogger(__name__)
@@ -55,9 +55,9 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
     """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it)."""
     from .optimise import FitDivergedError, Fitter
 
-    kps = usable_keypoints(Keypoints2D.load(ws.require(ws.keypoints_npz, "detect")), ws.keypoints_npz)
-    cams = CameraTrack.load(ws.require(ws.cameras_npz, "sfm"))
-    scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
+    kps = usable_keypoints(ws.keypoints(), ws.keypoints_npz)
+    cams = ws.cameras()
+    scene = ws.scene()
     if len(kps) != len(cams):
         raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(cams)}")
     body = make_body(cfg)
@@ -98,7 +98,7 @@ def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dic
     seq.save(out / "bodies.npz")
     world = None
     if not diverged:
-        scene = SceneMesh.load(ws.scene_npz) if ws.scene_npz.exists() else None
+        scene = fitter.scene  # the one the fit used
         ground = None
         if scene is not None and scene.ground is not None:
             ground = metric_plane(scene.ground, r.scale)

@@ -52,7 +52,7 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
     depths are solved."""
     names = joint_sets.names(joint_sets.body_set(joint_set))
     nose = names.index("nose") if "nose" in names else None
-    ankles = [names.index(n) for n in ("left_ankle", "right_ankle", "LAnkle", "RAnkle") if n in names]
+    ankles = joint_sets.part_indices(joint_sets.body_set(joint_set), "ankle")
     Kinv = np.linalg.inv(K)
     ups, obs, depths = [], [], []
     if nose is not None and ankles:

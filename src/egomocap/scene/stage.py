@@ -106,7 +106,7 @@ def people_boxes(ws, T: int) -> list[list[np.ndarray]]:
 def masks_for(ws, frames: Frames) -> list[list[np.ndarray]]:
     """Boxes to mask per frame: the partner's keypoints and everyone the tracker saw, grown."""
     T = len(frames)
-    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
+    kps = ws.keypoints(required=False)
     partner = partner_boxes(kps, T, frames.image_size)
     return [([] if pb is None else [pb]) + [grown(b[:2], b[2:], frames.image_size) for b in others]
             for pb, others in zip(partner, people_boxes(ws, T))]
@@ -373,23 +373,81 @@ def _images_and_masks(ws, frames: Frames) -> tuple[list[np.ndarray], list[np.nda
     return images, [box_mask(fb, frames.image_size) for fb in masks_for(ws, frames)]
 
 
+def _given_K(cfg: SfmConfig) -> np.ndarray | None:
+    """The intrinsics the user gave (``--intrinsics``), as K, or None."""
+    if cfg.intrinsics is None:
+        return None
+    fx, fy, cx, cy = cfg.intrinsics
+    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+
+
+def _partner_xyc(ws, T: int) -> tuple[np.ndarray, str]:
+    """The partner's keypoints and joint set (no keypoints: none seen)."""
+    kps = ws.keypoints(required=False)
+    return (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((T, 33, 3)), "mediapipe33")
+
+
+def _gravity_and_ground(images, masks, K: np.ndarray, world_from_cam: np.ndarray, posed: np.ndarray,
+                        xyc: np.ndarray, joint_set: str, up: np.ndarray | None = None, up_from: str | None = None
+                        ) -> tuple[np.ndarray, str, str, int, bool]:
+    """Up and the ground of a world without scene structure: up as given (``up_from`` names its
+    source), else from vertical lines (``scene.vertical``), else from the partner's stance; the
+    ground from the partner (``scene.partner_ground``). Returns the plane, how up and the ground
+    were found, the frames the ground rests on, and whether up came from the partner or the
+    cameras alone (no line, no given up)."""
+    from .ground import camera_up
+    from .partner_ground import partner_ground
+    from .vertical import vertical_direction
+
+    if up is None:
+        up, n_lines, n_line_frames = vertical_direction(images, masks, K, world_from_cam, camera_up(world_from_cam[posed]))
+        if up is not None:
+            up_from = f"vertical lines ({n_lines} segments in {n_line_frames} frames)"
+    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, posed, up)
+    from_stance = up_from is None
+    if from_stance:
+        up_from = "the partner's stance" if ground_from == "partner" else "the cameras' mean up-vector"
+    return plane, up_from, ground_from, n_frames, from_stance
+
+
+def _save_flat_world(ws, frames: Frames, K: np.ndarray, world_from_cam: np.ndarray, posed: np.ndarray,
+                     source: np.ndarray, plane: np.ndarray, metric: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """Align the world to the ground (rigid: ``gravity_alignment``), and write its cameras, a flat
+    ground mesh under them and the scene picture. Returns the aligned cameras, the alignment and
+    the mesh's vertex count."""
+    from .partner_ground import flat_ground_mesh
+
+    A = gravity_alignment(plane, world_from_cam)
+    world_from_cam = A @ world_from_cam
+    verts, faces = flat_ground_mesh()
+    verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
+    CameraTrack(world_from_cam=world_from_cam, K=K, registered=posed, pose_source=source,
+                frame_indices=frames.frame_indices, image_size=frames.image_size, dist=np.zeros(0),
+                metric=metric).save(ws.cameras_npz)
+    SceneMesh(vertices=verts, faces=faces, ground=transform_plane(plane, A)).save(ws.scene_npz)
+    _write_ply(ws.scene_ply, verts, faces)
+    try:
+        from ..viz.scene_plot import plot_scene
+
+        plot_scene(verts, faces, world_from_cam, np.zeros((0, 3)), ws.sfm_dir / "scene.png")
+    except Exception as e:  # a picture is not worth failing the stage for
+        log.warning("scene picture not written: %s", e)
+    return world_from_cam, A, len(verts)
+
+
 def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str,
                    images_masks: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> dict[str, Any]:
     """The world of a camera that turns without travelling (``scene.rotation``), its gravity and
     ground from the partner (``scene.partner_ground``), metric as far as the partner is an
     average adult. ``images_masks``: the frames and feature masks, when already read."""
-    from .partner_ground import flat_ground_mesh, partner_ground
+    import time
+
     from .rotation import rotation_track
 
     sfm = ws.sfm_dir
     w, h = frames.image_size
     images, masks = images_masks if images_masks is not None else _images_and_masks(ws, frames)
-    K_given = None
-    if cfg.intrinsics is not None:
-        fx, fy, cx, cy = cfg.intrinsics
-        K_given = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
-    import time
-
+    K_given = _given_K(cfg)
     t0 = time.perf_counter()
     rt = rotation_track(images, masks, K_given)
     K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
@@ -399,46 +457,27 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
         raise EgomocapError(f"{sfm / 'report.json'}: {why}, and only {int(rt.posed.sum())} of {len(frames)} frames "
                             "could be related by rotations either; stopping before the fit. Try --fps 5, "
                             "more texture in view, or --colmap-model")
-    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
-    xyc, joint_set = (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((len(frames), 33, 3)), "mediapipe33")
-    from .ground import camera_up
-    from .vertical import vertical_direction
-
-    up, n_lines, n_line_frames = vertical_direction(images, masks, K, world_from_cam, camera_up(world_from_cam[rt.posed]))
-    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, rt.posed, up)
-    gravity_from = f"vertical lines ({n_lines} segments in {n_line_frames} frames)" if up is not None else (
-        "the partner's stance" if ground_from == "partner" else "the cameras' mean up-vector")
-    A = gravity_alignment(plane, world_from_cam)
-    world_from_cam = A @ world_from_cam
-    ground = transform_plane(plane, A)
-    verts, faces = flat_ground_mesh()
-    verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
+    plane, gravity_from, ground_from, n_frames, _ = _gravity_and_ground(
+        images, masks, K, world_from_cam, rt.posed, *_partner_xyc(ws, len(frames)))
     mode = "static" if rt.static else "rotation"
-    source = np.where(rt.posed, mode, "interpolated")
-    cams = CameraTrack(world_from_cam=world_from_cam, K=K, registered=rt.posed, pose_source=source,
-                       frame_indices=frames.frame_indices, image_size=frames.image_size, dist=np.zeros(0))
-    cams.save(ws.cameras_npz)
-    SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
-    _write_ply(ws.scene_ply, verts, faces)
-    heights = world_from_cam[:, 2, 3]
+    world_from_cam, A, n_verts = _save_flat_world(ws, frames, K, world_from_cam, rt.posed,
+                                                  np.where(rt.posed, mode, "interpolated"), plane)
     report.update({"mode": mode, "why_not_sfm": why, "posed": int(rt.posed.sum()),
                    "focal_px": float(K[0, 0]), "focal_source": rt.focal_source,
                    "max_rotation_deg": round(rt.max_angle_deg, 2), "ground_from": ground_from,
                    "gravity_from": gravity_from,
-                   "ground_frames": n_frames, "camera_height_m": round(float(np.median(heights)), 3),
+                   "ground_frames": n_frames, "camera_height_m": round(float(np.median(world_from_cam[:, 2, 3])), 3),
                    "rotation_s": round(time.perf_counter() - t0, 2), "K": K.tolist()})
     write_json(sfm / "report.json", report)
     write_json(sfm / "aligned_from_sfm.json", {"aligned_from_sfm": A.tolist(), "mode": mode})
-    try:
-        from ..viz.scene_plot import plot_scene
-
-        plot_scene(verts, faces, world_from_cam, np.zeros((0, 3)), sfm / "scene.png")
-    except Exception as e:  # a picture is not worth failing the stage for
-        log.warning("scene picture not written: %s", e)
     return {"registered": int(report.get("registered", 0)), "posed": int(rt.posed.sum()), "mode": mode,
             "registration_rate": float(rt.posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
             "gravity_from": gravity_from,
-            "why_not_sfm": why, "mesh_vertices": len(verts)}
+            "why_not_sfm": why, "mesh_vertices": n_verts}
+
+
+# a TUM trajectory's world axis that points up (sfm.trajectory_up)
+TRAJECTORY_UP = {"z": (0, 0, 1.0), "-z": (0, 0, -1.0), "y": (0, 1.0, 0), "-y": (0, -1.0, 0)}
 
 
 def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str, Any]:
@@ -447,11 +486,9 @@ def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str
     lines and the partner; the ground from the partner (``scene.partner_ground``)."""
     import time
 
-    from .ground import camera_up
-    from .partner_ground import flat_ground_mesh, partner_ground
+    from .partner_ground import partner_ground
     from .trajectory import (device_from_camera, gravity_rotation, level_up, poses_at, read_trajectory,
                              travel_direction)
-    from .vertical import vertical_direction
 
     t0 = time.perf_counter()
     sfm = ws.sfm_dir
@@ -468,10 +505,8 @@ def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str
     world_from_cam = interpolate_poses(world_from_cam, ok)
     images, masks = _images_and_masks(ws, frames)
     w, h = frames.image_size
-    if cfg.intrinsics is not None:
-        fx, fy, cx, cy = cfg.intrinsics
-        K, focal_source = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]]), "given"
-    else:
+    K, focal_source = _given_K(cfg), "given"
+    if K is None:
         from .rotation import rotation_track
 
         rt = rotation_track(images, masks, None)  # the focal length from the frames' homographies
@@ -479,55 +514,34 @@ def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str
         log.warning("sfm: a trajectory without --intrinsics: the focal length %.0f px comes from %s; give the "
                     "camera's calibration for an exact one", rt.focal, rt.focal_source)
     warn_focal(K, frames.image_size)
-    up = None
+    up = up_from = None
     gravity = traj.gravity if traj.gravity is not None else None if cfg.trajectory_up == "estimate" else \
-        -np.array({"z": [0, 0, 1.0], "-z": [0, 0, -1.0], "y": [0, 1.0, 0], "-y": [0, -1.0, 0]}[cfg.trajectory_up])
+        -np.array(TRAJECTORY_UP[cfg.trajectory_up])
     if gravity is not None:
         G = np.eye(4)
         G[:3, :3] = gravity_rotation(gravity)
         world_from_cam = G @ world_from_cam
         up = np.array([0.0, 0.0, 1.0])
-        gravity_from = (f"the trajectory file ({traj.format})" if traj.gravity is not None
-                        else f"the trajectory's {cfg.trajectory_up} axis (sfm.trajectory_up)")
-    else:
-        up, n_lines, n_line_frames = vertical_direction(images, masks, K, world_from_cam, camera_up(world_from_cam[ok]))
-        gravity_from = f"vertical lines ({n_lines} segments in {n_line_frames} frames)" if up is not None else None
-    kps = Keypoints2D.load(ws.keypoints_npz) if ws.keypoints_npz.exists() else None
-    xyc, joint_set = (kps.xyc, kps.joint_set) if kps is not None else (np.zeros((len(frames), 33, 3)), "mediapipe33")
-    plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, ok, up)
-    if gravity_from is None:
-        gravity_from = "the partner's stance" if ground_from == "partner" else "the cameras' mean up-vector"
-        travel = travel_direction(world_from_cam[ok, :3, 3])
-        if travel is not None:  # the head travels level: up is perpendicular to the path
-            up = level_up(plane[:3], travel)
-            plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, ok, up)
-            gravity_from += ", levelled with the direction of travel"
-    A = gravity_alignment(plane, world_from_cam)  # rigid: the trajectory's metres stay metres
-    world_from_cam = A @ world_from_cam
-    ground = transform_plane(plane, A)
-    verts, faces = flat_ground_mesh()
-    verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
-    cams = CameraTrack(world_from_cam=world_from_cam, K=K, registered=ok,
-                       pose_source=np.where(ok, "given", "interpolated"), frame_indices=frames.frame_indices,
-                       image_size=frames.image_size, dist=np.zeros(0), metric=True)
-    cams.save(ws.cameras_npz)
-    SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
-    _write_ply(ws.scene_ply, verts, faces)
+        up_from = (f"the trajectory file ({traj.format})" if traj.gravity is not None
+                   else f"the trajectory's {cfg.trajectory_up} axis (sfm.trajectory_up)")
+    xyc, joint_set = _partner_xyc(ws, len(frames))
+    plane, gravity_from, ground_from, n_frames, from_stance = _gravity_and_ground(
+        images, masks, K, world_from_cam, ok, xyc, joint_set, up, up_from)
+    travel = travel_direction(world_from_cam[ok, :3, 3]) if from_stance else None
+    if travel is not None:  # the head travels level: up is perpendicular to the path
+        plane, ground_from, n_frames = partner_ground(xyc, joint_set, K, world_from_cam, ok, level_up(plane[:3], travel))
+        gravity_from += ", levelled with the direction of travel"
+    world_from_cam, _, n_verts = _save_flat_world(ws, frames, K, world_from_cam, ok,
+                                                  np.where(ok, "given", "interpolated"), plane, metric=True)
     report = {"frames": len(frames), "mode": "trajectory", "trajectory": str(path), "trajectory_format": traj.format,
               "posed": int(ok.sum()), "registration_rate": float(ok.mean()), "focal_px": float(K[0, 0]),
               "focal_source": focal_source, "gravity_from": gravity_from, "ground_from": ground_from,
               "ground_frames": n_frames, "camera_height_m": round(float(np.median(world_from_cam[:, 2, 3])), 3),
               "trajectory_s": round(time.perf_counter() - t0, 2), "K": K.tolist()}
     write_json(sfm / "report.json", report)
-    try:
-        from ..viz.scene_plot import plot_scene
-
-        plot_scene(verts, faces, world_from_cam, np.zeros((0, 3)), sfm / "scene.png")
-    except Exception as e:  # a picture is not worth failing the stage for
-        log.warning("scene picture not written: %s", e)
     return {"mode": "trajectory", "posed": int(ok.sum()), "registration_rate": float(ok.mean()),
             "focal_px": float(K[0, 0]), "gravity_from": gravity_from, "ground_from": ground_from,
-            "mesh_vertices": len(verts)}
+            "mesh_vertices": n_verts}
 
 
 def _write_ply(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:

@@ -146,8 +146,8 @@ def poses_at(traj: Trajectory, frame_times: np.ndarray, offset_s: float | None,
     offset = traj.times[0] - frame_times[0] if offset_s is None else offset_s
     t = np.asarray(frame_times, float) + offset
     inside = (t >= traj.times[0]) & (t <= traj.times[-1])
-    near = np.abs(traj.times[np.clip(np.searchsorted(traj.times, t), 0, len(traj.times) - 1)] - t)
-    near = np.minimum(near, np.abs(traj.times[np.clip(np.searchsorted(traj.times, t) - 1, 0, len(traj.times) - 1)] - t))
+    after = np.clip(np.searchsorted(traj.times, t), 1, len(traj.times) - 1)  # the samples either side
+    near = np.minimum(np.abs(traj.times[after] - t), np.abs(traj.times[after - 1] - t))
     ok = inside & (near <= MAX_GAP_S)
     out = np.tile(np.eye(4), (len(t), 1, 1))
     if ok.any():
@@ -178,12 +178,11 @@ MIN_TRAVEL_M = 0.5
 def travel_direction(centres: np.ndarray) -> np.ndarray | None:
     """The main direction the camera travelled in (unit), or None for a head that stays put.
 
-    A walking wearer's head travels level: gravity is perpendicular to this direction (a path
-    that turns, spread in two directions, fixes gravity as the plane's normal)."""
+    A walking wearer's head travels level: gravity is perpendicular to this direction."""
     c = np.asarray(centres, float) - np.mean(centres, axis=0)
     if len(c) < 2:
         return None
-    _, S, Vt = np.linalg.svd(c, full_matrices=False)
+    Vt = np.linalg.svd(c, full_matrices=False)[2]
     extent = np.ptp(c @ Vt[0])
     return Vt[0] if extent >= MIN_TRAVEL_M else None
 

@@ -10,20 +10,13 @@ linked by relative path, so the folder can be moved or served as it is.
 from __future__ import annotations
 
 import html
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..atomic import read_json as _load
 from ..atomic import write_text
-
-
-def _load(path: Path) -> Any:
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
 
 
 def collect(run: Path) -> dict[str, Any]:
@@ -47,7 +40,7 @@ def collect(run: Path) -> dict[str, Any]:
             out["detection"]["partner"] = tracks.get("partner")
             out["detection"]["rule"] = tracks.get("rule")
             out["detection"]["plain"] = tracks.get("plain_detected")
-    sfm = _load(ws.sfm_dir / "report.json")
+    sfm = _load(ws.sfm_report)
     if sfm:
         keys = ("frames", "mode", "why_not_sfm", "h_over_f", "kept_attempt", "registered", "registration_rate",
                 "posed", "models", "mean_reprojection_error_px", "points3D", "parallax", "focal_px", "focal_source",

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import EgomocapError
 from ..look_at import look_at
 from ..rigid import transform
-from ..types import BodySequence
+from ..types import BodySequence, Frames
 from .contact_sheet import draw_keypoints
 from .render import Mesh, Renderer, composite
 
@@ -67,6 +67,15 @@ def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: flo
     return np.array(segs)
 
 
+def overlay_frame(ws, frames: Frames | None, t: int, verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray,
+                  renderer: Renderer, opacity: float = 0.7) -> np.ndarray:
+    """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it."""
+    img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
+    if img is None:
+        img = np.full((renderer.height, renderer.width, 3), 40, np.uint8)
+    return composite(img, renderer.draw([Mesh(verts_cam, faces, BODY_COLOUR)], K), opacity)
+
+
 def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
     """All renders of a run; ``compare``: other fit folders (``fit_em`` ...) for a side-by-side."""
     run = Path(run)
@@ -86,13 +95,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     r = Renderer(W, H)
     vw = _writer(out / "overlay.mp4", fps, (W, H))
     for t in range(T):
-        img = None
-        if frames is not None:
-            img = cv2.imread(str(ws.frame_image(frames, t)))
-        if img is None:
-            img = np.full((H, W, 3), 40, np.uint8)
-        rgba = r.draw([Mesh(verts_cam[t], faces, BODY_COLOUR)], cams.K)
-        img = composite(img, rgba, opacity)
+        img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity)
         if kps is not None:
             draw_keypoints(img, kps.xyc[t], kps.joint_set)
         vw.write(img)
