@@ -1,8 +1,8 @@
 """MediaPipe's errors on rendered frames against their truth: the numbers behind the
 keypoint-level detector model of ``egomocap.synth.sequence.SynthSpec``.
 
-    python benchmarks/pipeline_bench.py --out DIR      # renders, detects, fits (slow)
-    python benchmarks/detector_errors.py DIR           # reads DIR/*_syn/gt.npz and DIR/*_run/keypoints.npz
+    egomocap bench --out DIR                  # renders, detects, fits (slow)
+    python benchmarks/detector_errors.py DIR  # reads DIR/render/*/gt.npz and DIR/runs/*/keypoints.npz
 
 Core joints (neck, shoulders, elbows, wrists, hips, knees, ankles) in BODY_25, detections at
 confidence > 0.3, split by partial and untruncated frames. Prints one table.
@@ -29,8 +29,8 @@ def main():
     frames = {True: [0, 0], False: [0, 0]}
     conf_good, conf_bad, out_conf, hall = [], [], [], []
     lost_runs = []
-    for syn in sorted(args.root.glob("*_syn")):
-        run = syn.with_name(syn.name[:-4] + "_run")
+    for syn in sorted((args.root / "render").glob("*")):
+        run = args.root / "runs" / syn.name
         if not (run / "keypoints.npz").exists():
             continue
         g = np.load(syn / "gt.npz")

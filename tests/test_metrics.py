@@ -71,3 +71,23 @@ def test_scale_skating_penetration():
     assert metrics.foot_skating(feet) == 0.0
     pts = np.array([[[0, 0, -0.01], [0, 0, 0.3]]])
     assert metrics.ground_penetration(pts) == pytest.approx(5.0)
+
+
+def test_w_mpjpe_at_the_true_scale_separates_placement_from_scale():
+    """The same camera-frame bodies put into the world at the true S score 0 however wrong the
+    method's own S is; its own W-MPJPE grows with the scale error."""
+    from egomocap.eval.evaluate import w_mpjpe_at_scale
+    from egomocap.rigid import transform
+
+    rng = np.random.default_rng(3)
+    T, S = 8, 0.4
+    gt_cams = np.tile(np.eye(4), (T, 1, 1))
+    gt_cams[:, :3, 3] = np.c_[np.zeros(T), 0.3 * np.arange(T), np.full(T, 1.6)]  # walking, metric
+    kw = rng.normal(size=(T, 5, 3)) + [2.0, 0, 1.0]
+    kc = transform(np.linalg.inv(gt_cams), kw)
+    sfm = gt_cams.copy()
+    sfm[:, :3, 3] *= S  # SfM units: S per metre
+    gt = {"world_from_cam": gt_cams, "keypoints_world": kw}
+    fit = {"world_from_cam": sfm, "keypoints_cam": kc}
+    assert w_mpjpe_at_scale(fit, gt, S) == pytest.approx(0.0, abs=1e-6)
+    assert w_mpjpe_at_scale(fit, gt, 2 * S) > 100.0  # half the distances: metres off

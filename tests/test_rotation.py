@@ -51,6 +51,31 @@ def test_rotations_and_focal_length_of_a_turning_head(turning_frames):
 
 
 @pytest.mark.slow
+def test_left_out_frames_are_bridged_by_homographies_to_posed_neighbours(turning_frames):
+    """Frames 0-3 and 9 left out (a chain of matches broken, an SfM gap): each is posed from a
+    posed neighbour's rotation and the homography between them, within half a degree."""
+    from egomocap.scene.bridge import bridge
+
+    truth, images = turning_frames
+    T = len(truth)
+    posed = np.ones(T, bool)
+    posed[[0, 1, 2, 3, 9]] = False
+    start = truth.copy()
+    start[~posed] = np.eye(4)  # whatever was there is not used
+    out, bridged = bridge(images, [None] * T, K, start, posed)
+    assert bridged.tolist() == (~posed).tolist()
+    err = [np.degrees(Rotation.from_matrix(a[:3, :3] @ b[:3, :3].T).magnitude()) for a, b in zip(out, truth)]
+    assert max(err) < 0.5
+    assert np.linalg.norm(out[9, :3, 3] - truth[9, :3, 3]) < 0.02  # between its neighbours' centres
+    np.testing.assert_array_equal(out[posed], truth[posed])  # posed frames untouched
+    # a frame that overlaps nothing stays left out
+    blank = [img.copy() for img in images]
+    blank[0][:] = 0
+    _, bridged = bridge(blank, [None] * T, K, start, posed)
+    assert not bridged[0] and bridged[[1, 2, 3, 9]].all()
+
+
+@pytest.mark.slow
 def test_a_camera_that_does_not_move_is_static(turning_frames):
     _, images = turning_frames
     r = rotation_track([images[0]] * 5, [None] * 5)
@@ -95,6 +120,33 @@ def test_gravity_and_ground_from_the_partner():
     plane, how, n = partner_ground(np.zeros((T, 33, 3)), "mediapipe33", K, cams, np.ones(T, bool))
     assert how == "camera at eye height" and n == 0
     assert abs(np.median(cams[:, :3, 3] @ plane[:3] + plane[3]) - 1.58) < 0.05
+
+
+def test_a_partner_ground_no_person_could_stand_on_falls_back_to_the_cameras_up():
+    """A partner whose feet are cut by the frame, their ankles reported on the bottom border
+    (MediaPipe does this): the ground they give puts the camera where no person holds one, so the
+    ground is an eye height under the cameras, normal to the cameras' up, not to the up solved
+    with those ankles."""
+    from egomocap.scene.ground import camera_up
+
+    T = 12
+    names = joint_sets.names("mediapipe33")
+    cams = turning_head(T)
+    tilt = Rotation.from_euler("x", 25, degrees=True).as_matrix()
+    world = np.einsum("ij,tjk->tik", np.block([[tilt, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]), cams)
+    xyc = np.zeros((T, 33, 3))
+    for t in range(T):
+        fwd = cams[t, :3, 2] * [1, 1, 0]
+        base = cams[t, :3, 3] * [1, 1, 0] + 1.2 * fwd / np.linalg.norm(fwd)  # close: cut at the knees
+        p_cam = np.linalg.inv(cams[t])[:3] @ np.r_[base + [0, 0, 0.93 * 1.69], 1.0]
+        uv = K @ p_cam
+        xyc[t, names.index("nose")] = [uv[0] / uv[2], uv[1] / uv[2], 0.9]
+        for a in ("left_ankle", "right_ankle"):  # hallucinated on the bottom border
+            xyc[t, names.index(a)] = [uv[0] / uv[2], 2 * K[1, 2] - 1, 0.9]
+    plane, how, n = partner_ground(xyc, "mediapipe33", K, world, np.ones(T, bool))
+    assert how.startswith("camera at eye height (the partner's feet put it") and n == T
+    assert np.degrees(np.arccos(min(1.0, plane[:3] @ camera_up(world)))) < 0.5
+    assert abs(np.median(world[:, :3, 3] @ plane[:3] + plane[3]) - 1.58) < 0.05
 
 
 def test_gravity_from_vertical_lines_fixes_a_pitch_the_partner_cannot():

@@ -36,7 +36,10 @@ def test_demo_sequence_detection_and_registration(tmp_path):
     both = (body[:, core, 2] > 0.5) & (truth[:, core, 2] > 0)
     err = np.linalg.norm(body[:, core, :2] - truth[:, core, :2], axis=-1)[both]
     print(f"core-joint error median {np.median(err):.1f} px, 90th percentile {np.percentile(err, 90):.1f} px")
-    assert both.sum() > 60 and np.median(err) < 8.0 and np.percentile(err, 90) < 20.0
+    # gross errors no more often than MediaPipe makes them on our renders (synth/sequence.py:
+    # SynthSpec, 11% of visible core joints off by more than 30 px; this render: 9%, in the first
+    # and last frames)
+    assert both.sum() > 60 and np.median(err) < 8.0 and (err > 30).mean() < 0.15
     # and the cameras match the truth after a similarity (1% of the path, 1 degree)
     cams = CameraTrack.load(run.cameras_npz)
     gt = seq.gt["world_from_cam"]

@@ -188,6 +188,11 @@ def demo(out: Path = typer.Option(Path("demo_out"), "--out", "-o", help="Run fol
     run_demo(out)
 
 
+MotionsOpt = typer.Option(None, "--motions", help="A folder of BVH clips that move the partner (e.g. "
+                          "../shared/data/mocap/bandai1; clips chosen by the action in their names: walk, run, "
+                          "bow/bye, call/guide); default: procedural motions.")
+
+
 @app.command()
 def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequence."),
           interaction: str = typer.Option("greeting", help="greeting, touring, jogging or throw_catch."),
@@ -198,6 +203,9 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           eye_height: Optional[float] = typer.Option(None, "--eye-height",
                                                      help="The wearer's eye height in metres (default: drawn from the adult population by the seed)."),
           render: bool = typer.Option(False, help="Also render RGB frames into OUT/rgb/ (textured scene, lit body)."),
+          motions: Optional[Path] = MotionsOpt,
+          wearer: str = typer.Option("interaction", help="The wearer's head motion: interaction (the interaction's "
+                                     "own), standing, turning, sitting or walk_stop_look."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -208,28 +216,49 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
         if eye_height is not None:
             check_height(eye_height, "--eye-height")
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
-                         eye_height=eye_height)
+                         eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer)
         ws, seq = write_synthetic_run(out, spec, render=render)
     except ValueError as e:
         raise InputError(str(e)) from None
     typer.echo(f"wrote {ws.root}: keypoints.npz, cameras.npz, scene.npz, gt.npz{', rgb/' if render else ''} "
                f"({frames} frames, {seq.keypoints.partial.mean():.0%} partial; partner {float(seq.gt['stature']):.2f} m, "
-               f"wearer's eye at {float(seq.gt['wearer_eye_height']):.2f} m)")
+               f"wearer's eye at {float(seq.gt['wearer_eye_height']):.2f} m; partner's motion: "
+               f"{seq.gt['motion_source']})")
 
 
 @app.command()
-def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.json and bench.md."),
+def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.json and bench.md (and, at the "
+                                   "pipeline level, the rendered sequences and their runs)."),
+          level: str = typer.Option("pipeline", help="pipeline: render, detect, pose the cameras and fit "
+                                    "(the benchmark); keypoints: the four methods on synthetic keypoints and "
+                                    "cameras (fast, for the optimiser)."),
           quick: bool = typer.Option(False, help="The small suite used in CI."),
           config: Path | None = typer.Option(None, "--config", "-c",
-                                             help="A run config whose fit section is measured (default settings otherwise)."),
+                                             help="A run config whose fit section is measured (keypoint level; "
+                                             "default settings otherwise)."),
+          motions: Optional[Path] = MotionsOpt,
+          jobs: int = typer.Option(1, min=1, help="Pipeline level: sequences run at once, each in its own "
+                                   "process with an equal share of the cores."),
           verbose: bool = VerboseOpt) -> None:
-    """Run the four methods on the seeded synthetic suite and print the metrics table."""
+    """Score the method on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
-    from .synth.bench import run_bench, table_markdown
+    if motions is not None and not Path(motions).is_dir():
+        raise InputError(f"{motions}: not a folder of BVH clips")
+    if level == "pipeline":
+        if config is not None:
+            raise InputError("--config: the pipeline level runs the default settings (use --level keypoints)")
+        from .synth.pipeline_bench import markdown, run_pipeline_bench
 
-    fit_cfg = RunConfig.load(config).fit if config is not None else None
-    result = run_bench(out, quick=quick, log=typer.echo, fit_cfg=fit_cfg)
-    typer.echo(table_markdown(result["rows"]))
+        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo)
+        typer.echo(markdown(result))
+    elif level == "keypoints":
+        from .synth.bench import run_bench, table_markdown
+
+        fit_cfg = RunConfig.load(config).fit if config is not None else None
+        result = run_bench(out, quick=quick, log=typer.echo, fit_cfg=fit_cfg, motions=motions)
+        typer.echo(table_markdown(result["rows"]))
+    else:
+        raise InputError(f"--level {level}: expected pipeline or keypoints")
     typer.echo(f"wrote {out / 'bench.json'} and {out / 'bench.md'} ({result['wall_s']:.0f} s)")
 
 

@@ -28,6 +28,7 @@ MATCH = [(r"^(hips|pelvis)$", "root"), (r"^(upperleg|upleg|thigh|hip)$", "upperl
          (r"^(hand|wrist)$", "wrist"), (r"^(shoulder|clavicle|collar)$", "clavicle"),
          (r"^neck$", "neck01"), (r"^head$", "head"), (r"^(chest|spine2|spine1|upperchest)$", "spine01"),
          (r"^spine$", "spine03")]
+FOOT_WEIGHT = 10.0
 Y_UP_TO_Z_UP = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # (x, y, z) -> (x, -z, y)
 
 
@@ -72,7 +73,10 @@ class Retargeted:
     matched: int
 
 
-def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150) -> Retargeted:
+def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150, shape: torch.Tensor | None = None
+             ) -> Retargeted:
+    """``bvh_path``'s motion on ``body`` (with ``shape`` [1, shape_dim], default the mean body),
+    at ``fps``: the mocap scaled to the body's bone lengths, then fitted frame by frame."""
     from scipy.spatial.transform import Rotation
 
     from .base import BodyParams
@@ -84,8 +88,11 @@ def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150) -> 
     if len(pairs) < 8:
         raise ValueError(f"{bvh_path}: only {len(pairs)} joints match the body's skeleton")
     bi, ji = np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
+    shape = torch.zeros(1, body.shape_dim, dtype=body.dtype) if shape is None else shape.to(body.dtype).reshape(1, -1)
+    zero = body.zero_params(1, body.dtype)
     with torch.no_grad():
-        rest = body(body.zero_params(1), "coco17").joints[0].double().numpy()[ji]
+        rest = body(BodyParams(zero.global_orient, zero.transl, zero.body_pose, shape), "coco17"
+                    ).joints[0].double().numpy()[ji]
     parents = list(body.skeleton_parents)
     # scale: matched bones (child to matched ancestor) of the body against the mocap's, frame 0
     lengths_b, lengths_m = [], []
@@ -104,13 +111,19 @@ def retarget(body, bvh_path: Path, fps: float = 10.0, iterations: int = 150) -> 
     transl = torch.tensor(target.mean(1) - np.einsum("tij,j->ti", R0, rest.mean(0)), dtype=body.dtype,
                           requires_grad=True)
     pose = torch.zeros(T, body.num_pose_joints, 3, dtype=body.dtype, requires_grad=True)
-    shape = torch.zeros(1, body.shape_dim, dtype=body.dtype)
     tgt = torch.as_tensor(target, dtype=body.dtype)
+    # the feet weigh FOOT_WEIGHT times the other joints: the skeletons' proportions differ
+    # (about 40 mm of residual on the shared BNC clips whatever the iterations), and a planted
+    # mocap foot must stay planted on the body (walk_normal_001 at 10 fps, stance feet's median
+    # slide: 16-35 mm/frame at weight 1)
+    w = torch.ones(len(ji), dtype=body.dtype)
+    w[[k for k, j in enumerate(ji) if body.joint_names[j].startswith("foot")]] = FOOT_WEIGHT
+    w = w / w.mean()
     opt = torch.optim.Adam([orient, transl, pose], lr=0.03)
     for _ in range(iterations):
         opt.zero_grad()
         J = body(BodyParams(orient, transl, pose, shape), "coco17").joints[:, ji]
-        loss = (J - tgt).square().sum(-1).mean() + 1e-4 * body.pose_prior(pose).mean()
+        loss = ((J - tgt).square().sum(-1) * w).mean() + 1e-4 * body.pose_prior(pose).mean()
         loss.backward()
         opt.step()
     with torch.no_grad():

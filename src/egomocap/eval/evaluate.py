@@ -41,15 +41,27 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "PA-MPJPE": metrics.pa_mpjpe(fit["keypoints_cam"], gt["keypoints_cam"]),
         "W-MPJPE": metrics.w_mpjpe(fit["keypoints_world"], gt["keypoints_world"], R, t),
         "scale_error": metrics.scale_error(fit["scale"], float(gt["scene_scale"])),
+        # the same bodies placed in the world at the true S: what the method's placement and
+        # world terms are worth apart from its scale (E_M has none: S = 1)
+        "W-MPJPE_true_S": w_mpjpe_at_scale(fit, gt, float(gt["scene_scale"])),
         "foot_skating": metrics.foot_skating(aligned[:, feet]) if feet else float("nan"),
         "ground_penetration": metrics.ground_penetration(aligned[:, feet]) if feet else float("nan"),
         "gt_smoothness": metrics.smoothness(gt["keypoints_world"]),
         # the truth's own skating: the procedural gait is sinusoidal with no foot locking, so its
         # feet slide too (bench suite: touring ~130, jogging ~200 mm/frame)
         "gt_foot_skating": metrics.foot_skating(gt["keypoints_world"][:, feet]) if feet else float("nan"),
+        "stance_slide": metrics.stance_slide(aligned[:, feet]) if feet else float("nan"),
+        "gt_stance_slide": metrics.stance_slide(gt["keypoints_world"][:, feet]) if feet else float("nan"),
         "partial_frames": float(partial.mean()),
     }
     return out
+
+
+def w_mpjpe_at_scale(fit: dict, gt: dict, S: float) -> float:
+    """W-MPJPE (mm) of the fitted camera-frame bodies put into the world at scale ``S``."""
+    cams = metric_cameras(fit["world_from_cam"], S)
+    R, t = metrics.align_through_cameras(cams, gt["world_from_cam"])
+    return metrics.w_mpjpe(transform(cams, fit["keypoints_cam"]), gt["keypoints_world"], R, t)
 
 
 def truth_joint_set(truth: dict) -> str:

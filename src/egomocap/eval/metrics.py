@@ -79,6 +79,21 @@ def similarity_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_g
     return s, R, cg.mean(0) - s * cp.mean(0)
 
 
+def camera_errors(world_from_cam_pred: np.ndarray, world_from_cam_gt: np.ndarray) -> dict[str, float]:
+    """Rotation error (deg, median) and camera-centre error (cm, mean) after the similarity of
+    :func:`similarity_through_cameras`, the true path's length (m) and the centre error as a
+    fraction of it: the measures of ``benchmarks/camera_motion.py``."""
+    s, R, t = similarity_through_cameras(world_from_cam_pred, world_from_cam_gt)
+    gt_c = world_from_cam_gt[:, :3, 3]
+    c = s * world_from_cam_pred[:, :3, 3] @ R.T + t
+    rel = np.einsum("ij,tjk,tlk->til", R, world_from_cam_pred[:, :3, :3], world_from_cam_gt[:, :3, :3])
+    angle = np.arccos(np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1, 1))
+    path = float(np.linalg.norm(np.diff(gt_c, axis=0), axis=1).sum())
+    err = float(np.linalg.norm(c - gt_c, axis=1).mean())
+    return {"rot_deg": float(np.degrees(np.median(angle))), "centre_cm": 100 * err, "path_m": path,
+            "centre_of_path": err / path if path > 0 else float("nan")}
+
+
 def w_mpjpe(joints_pred_world: np.ndarray, joints_gt_world: np.ndarray, R: np.ndarray, t: np.ndarray) -> float:
     """World-frame joint error (mm) after the camera alignment (R, t)."""
     aligned = joints_pred_world @ R.T + t
@@ -104,6 +119,19 @@ def foot_skating(feet_world: np.ndarray, contact_height: float = 0.05) -> float:
     v = np.linalg.norm(feet_world[1:, :, :2] - feet_world[:-1, :, :2], axis=-1)
     down = (z[1:] < contact_height) & (z[:-1] < contact_height)
     return float(1000 * v[down].mean()) if down.any() else 0.0
+
+
+def stance_slide(feet_world: np.ndarray, contact_height: float = 0.02) -> float:
+    """Median horizontal speed (mm/frame) of a foot point while it is planted: within
+    ``contact_height`` of its own lowest level (5th percentile of its heights) in both frames.
+    Each point (ankle, heel, toe) has its own level, so an ankle's stance counts too; a median,
+    so that the frames of heel strike and toe-off do not decide it. A planted foot scores 0."""
+    if len(feet_world) < 2:
+        return float("nan")
+    z = feet_world[..., 2] - np.percentile(feet_world[..., 2], 5, axis=0)
+    v = np.linalg.norm(feet_world[1:, :, :2] - feet_world[:-1, :, :2], axis=-1)
+    down = (z[1:] < contact_height) & (z[:-1] < contact_height)
+    return float(1000 * np.median(v[down])) if down.any() else float("nan")
 
 
 def ground_penetration(points_world: np.ndarray) -> float:

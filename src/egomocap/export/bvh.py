@@ -137,8 +137,12 @@ class Bvh:
             rot_axes = "".join(c[0] for c in ch if c.endswith("rotation"))
             rot_vals = np.stack([vals[:, k] for k, c in enumerate(ch) if c.endswith("rotation")], 1) if rot_axes else None
             for k, c in enumerate(ch):
-                if c.endswith("position"):  # added to the offset (the root's is usually zero)
-                    pos[:, "XYZ".index(c[0])] += vals[:, k]
+                # a position channel is the joint's local position, not added to the OFFSET (the
+                # rest value), as Blender's importer reads it: the shared BNC clips give every
+                # joint position channels equal to its offset, so adding doubled every bone and
+                # the stance feet slid 100 mm per frame at 10 fps (hips at 1.84 m)
+                if c.endswith("position"):
+                    pos[:, "XYZ".index(c[0])] = vals[:, k]
             if rot_axes:
                 rot = Rotation.from_euler(rot_axes.upper(), rot_vals, degrees=True).as_matrix()
             p = self.parents[j]

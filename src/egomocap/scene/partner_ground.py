@@ -33,7 +33,10 @@ from .ground import camera_up
 STATURE_M = 1.69  # the adult population's mean stature (the shape prior's, anny)
 NOSE_ABOVE_ANKLE = 0.87  # of stature: nose at 0.93, ankle joint at 0.06 (Pheasant's tables)
 EYE_HEIGHT_M = 1.58  # the population's eye height (fitting.scale_prior)
-MIN_FRAMES = 3
+# frames with the nose and an ankle seen: at 3, two with hallucinated ankles decided a rendered
+# turning wearer's ground (the camera 0.5 m up for a true 1.4); the shared real clips that give
+# a ground give it from 5-20 frames (docs/decisions.md)
+MIN_FRAMES = 5
 MIN_DEPTH_M, MAX_DEPTH_M = 0.3, 100.0
 # The nose's depth behind the ankle (what tells a tilt of up towards the camera's axis) changes
 # the nose's pixel by little at a few metres, so up is held near the cameras' mean up-vector: a
@@ -75,6 +78,7 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
     if len(obs) < MIN_FRAMES:
         up = camera_up(world_from_cam[posed]) if up is None else up
         return _eye_height_ground(up, world_from_cam[posed]), "camera at eye height", 0
+    given = up
     up0 = np.median(np.asarray(ups), axis=0) if up is None else up
     up, feet_w = _solve_up(obs, up0 / np.linalg.norm(up0), np.asarray(depths), K, world_from_cam,
                            fixed=up is not None)
@@ -83,7 +87,9 @@ def partner_ground(xyc: np.ndarray, joint_set: str, K: np.ndarray, world_from_ca
     if CAMERA_HEIGHT_M[0] <= height <= CAMERA_HEIGHT_M[1]:
         return np.r_[up, d], "partner", len(obs)
     # a partner cut by the frame (hallucinated ankles) or far from an average adult: the ground
-    # it gives puts the camera where no person holds one
+    # it gives puts the camera where no person holds one, and the up solved with it is no better
+    # (a rendered wearer turning +-60 deg: up 71 deg from the cameras', the fit's S then 4.4)
+    up = camera_up(world_from_cam[posed]) if given is None else given
     return (_eye_height_ground(up, world_from_cam[posed]),
             f"camera at eye height (the partner's feet put it {height:.2f} m up)", len(obs))
 

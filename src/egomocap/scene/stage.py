@@ -243,7 +243,14 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         raise EgomocapError(f"{sfm / 'report.json'}: COLMAP registered {report['registered']} of {len(frames)} "
                             "frames but kept no 3D points, so there is no scene: the camera moved too little "
                             "for parallax. Walk while filming, or give --colmap-model and --scene-mesh")
-    world_from_cam = interpolate_poses(poses.world_from_cam, poses.registered)
+    world_from_cam, bridged = poses.world_from_cam, np.zeros(len(frames), bool)
+    if not poses.registered.all() and poses.registered.any():
+        from .bridge import bridge
+
+        images_masks = images_masks or _images_and_masks(ws, frames)
+        world_from_cam, bridged = bridge(*images_masks, poses.K, poses.world_from_cam, poses.registered)
+        report["bridged_by_rotation"] = int(bridged.sum())
+    world_from_cam = interpolate_poses(world_from_cam, poses.registered | bridged)
 
     points, colours = model_points(rec)
     plane, inliers, tau = fit_ground(points, world_from_cam)
@@ -268,8 +275,9 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         raise EgomocapError(f"{sfm}: no ground plane among {len(points)} SfM points, so no scene mesh; "
                             "give one with --scene-mesh FILE")
     warn_focal(poses.K, frames.image_size)
-    source = np.where(poses.registered, "sfm" if colmap_model is None else "given", "interpolated")
-    cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered, pose_source=source,
+    source = np.where(poses.registered, "sfm" if colmap_model is None else "given",
+                      np.where(bridged, "rotation", "interpolated"))
+    cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered | bridged, pose_source=source,
                        frame_indices=frames.frame_indices, image_size=frames.image_size, dist=poses.dist)
     cams.save(ws.cameras_npz)
     SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
@@ -442,7 +450,8 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     average adult. ``images_masks``: the frames and feature masks, when already read."""
     import time
 
-    from .rotation import rotation_track
+    from .bridge import bridge
+    from .rotation import PIVOT_IN_CAMERA, rotation_track
 
     sfm = ws.sfm_dir
     w, h = frames.image_size
@@ -452,17 +461,21 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     rt = rotation_track(images, masks, K_given)
     K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
     warn_focal(K, frames.image_size)
-    world_from_cam = interpolate_poses(rt.world_from_cam, rt.posed)
-    if rt.posed.mean() < cfg.min_registered:
-        raise EgomocapError(f"{sfm / 'report.json'}: {why}, and only {int(rt.posed.sum())} of {len(frames)} frames "
+    world_from_cam, bridged = bridge(images, masks, K, rt.world_from_cam, rt.posed)
+    # a bridged frame's eyes swing about the same pivot as the track's
+    world_from_cam[bridged, :3, 3] = -np.einsum("tij,j->ti", world_from_cam[bridged, :3, :3], PIVOT_IN_CAMERA)
+    posed = rt.posed | bridged
+    world_from_cam = interpolate_poses(world_from_cam, posed)
+    if posed.mean() < cfg.min_registered:
+        raise EgomocapError(f"{sfm / 'report.json'}: {why}, and only {int(posed.sum())} of {len(frames)} frames "
                             "could be related by rotations either; stopping before the fit. Try --fps 5, "
                             "more texture in view, or --colmap-model")
     plane, gravity_from, ground_from, n_frames, _ = _gravity_and_ground(
-        images, masks, K, world_from_cam, rt.posed, *_partner_xyc(ws, len(frames)))
+        images, masks, K, world_from_cam, posed, *_partner_xyc(ws, len(frames)))
     mode = "static" if rt.static else "rotation"
-    world_from_cam, A, n_verts = _save_flat_world(ws, frames, K, world_from_cam, rt.posed,
-                                                  np.where(rt.posed, mode, "interpolated"), plane)
-    report.update({"mode": mode, "why_not_sfm": why, "posed": int(rt.posed.sum()),
+    world_from_cam, A, n_verts = _save_flat_world(ws, frames, K, world_from_cam, posed,
+                                                  np.where(posed, mode, "interpolated"), plane)
+    report.update({"mode": mode, "why_not_sfm": why, "posed": int(posed.sum()), "bridged": int(bridged.sum()),
                    "focal_px": float(K[0, 0]), "focal_source": rt.focal_source,
                    "max_rotation_deg": round(rt.max_angle_deg, 2), "ground_from": ground_from,
                    "gravity_from": gravity_from,
@@ -470,8 +483,8 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
                    "rotation_s": round(time.perf_counter() - t0, 2), "K": K.tolist()})
     write_json(sfm / "report.json", report)
     write_json(sfm / "aligned_from_sfm.json", {"aligned_from_sfm": A.tolist(), "mode": mode})
-    return {"registered": int(report.get("registered", 0)), "posed": int(rt.posed.sum()), "mode": mode,
-            "registration_rate": float(rt.posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
+    return {"registered": int(report.get("registered", 0)), "posed": int(posed.sum()), "mode": mode,
+            "registration_rate": float(posed.mean()), "focal_px": float(K[0, 0]), "ground_from": ground_from,
             "gravity_from": gravity_from,
             "why_not_sfm": why, "mesh_vertices": n_verts}
 

@@ -31,10 +31,12 @@ TOLD = {HEIGHT_ROW[0]: ("partner_height", "stature"), WEARER_ROW[0]: ("wearer_he
 PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
          "full": (66.03, 24.03, 1.82)}
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
-           "foot_skating", "ground_penetration"]
+           "foot_skating", "stance_slide", "ground_penetration"]
 
 
-def suite(quick: bool = False) -> list[SynthSpec]:
+def suite(quick: bool = False, motions: str | None = None) -> list[SynthSpec]:
+    """The seeded sequences; ``motions``: a folder of BVH clips that move the partner (else the
+    procedural motions)."""
     rng = np.random.default_rng(2024)
     if quick:
         specs = [("greeting", 1.2), ("touring", 2.0)]
@@ -45,7 +47,8 @@ def suite(quick: bool = False) -> list[SynthSpec]:
     out = []
     for k, (inter, d) in enumerate(specs):
         scale = float(np.exp(rng.uniform(np.log(0.3), np.log(4.0))))
-        out.append(SynthSpec(interaction=inter, distance=d, frames=frames, scene_scale=scale, seed=100 + k))
+        out.append(SynthSpec(interaction=inter, distance=d, frames=frames, scene_scale=scale, seed=100 + k,
+                             motions=None if motions is None else str(motions)))
     return out
 
 
@@ -55,7 +58,8 @@ def quick_config(cfg: FitConfig) -> FitConfig:
     return cfg
 
 
-def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig | None = None) -> dict:
+def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig | None = None,
+              motions: Path | None = None) -> dict:
     """``fit_cfg``: the fit settings to measure (its method is replaced row by row); default settings if None."""
     import copy
 
@@ -69,7 +73,8 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
     rows_used = METHOD_ROWS + [HEIGHT_ROW, WEARER_ROW]
     per_method: dict[str, list[dict]] = {m: [] for m, _ in rows_used}
     t0 = time.perf_counter()
-    for spec in suite(quick):
+    specs = suite(quick, motions)
+    for spec in specs:
         seq = make_sequence(spec, body)
         cfg = copy.deepcopy(fit_cfg) if fit_cfg is not None else FitConfig()
         cfg.method = "em"
@@ -102,7 +107,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
             vals = [m[c] for m in ms if np.isfinite(m[c])]
             row[c] = float(np.mean(vals)) if vals else float("nan")
         rows.append(row)
-    result = {"suite": [asdict(s) for s in suite(quick)], "rows": rows, "per_sequence": per_method,
+    result = {"suite": [asdict(s) for s in specs], "rows": rows, "per_sequence": per_method,
               "wall_s": time.perf_counter() - t0, "quick": quick,
               "fit": asdict(fit_cfg if fit_cfg is not None else FitConfig())}
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,10 @@ class Motion:
     eye: np.ndarray  # [T, 3] camera wearer's eye
     look_yaw_offset: np.ndarray  # [T] head-turn offset added to the gaze (radians)
     look_pitch: np.ndarray  # [T] gaze pitch offset (radians)
+    pivot: bool = False  # ``eye`` is the neck's pivot, and the eyes sit in front of it (wearer.py)
+    global_orient: np.ndarray | None = None  # [T, 3] and [T, 3]: the partner placed by motion capture
+    transl: np.ndarray | None = None  # (mocap.py), replacing heading, root_xy and the standing rule
+    source: str = "procedural"
 
 
 def _pose_index(names: list[str]):

@@ -26,10 +26,12 @@ def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
     c = paths.mean(0)
     planes = [Plane(np.array([c[0] - 15, c[1] - 15, 0.0]), np.array([30.0, 0, 0]), np.array([0, 30.0, 0]),
                     noise_texture(2048, seed))]
-    wall = noise_texture(1024, seed + 1)
+    # each wall its own texture: with one for all four, a head that turned from one wall to the
+    # next matched the same pattern there and SfM registered those frames 62 deg off
+    # (benchmarks/camera_motion.py, walk_stop_look, docs/decisions.md)
     for k, (o, u) in enumerate((((-7, -7), (14, 0)), ((-7, 7), (14, 0)), ((-7, -7), (0, 14)), ((7, -7), (0, 14)))):
         planes.append(Plane(np.array([c[0] + o[0], c[1] + o[1], 0.0]), np.array([u[0], u[1], 0.0]),
-                            np.array([0, 0, 3.0]), wall))
+                            np.array([0, 0, 3.0]), noise_texture(1024, seed + 10 + k)))
     crate = noise_texture(256, seed + 2)
     placed = 0
     while placed < 12:

@@ -26,8 +26,10 @@ from ..look_at import look_along
 from ..projection import project
 from ..rigid import transform
 from ..types import CameraTrack, Keypoints2D, SceneMesh
+from ..scene.rotation import PIVOT_IN_CAMERA
 from .motion import make_motion
 from .population import EYE_HEIGHT_RATIO, sample_adult_shape, sample_eye_height
+from .wearer import apply_wearer
 
 
 @dataclass
@@ -54,6 +56,11 @@ class SynthSpec:
     lost_run_chance: float = 0.4  # the person lost for 5-15 consecutive frames, once
     cam_rot_noise_deg: float = 0.3
     cam_t_noise_m: float = 0.015
+    motions: str | None = None
+    """a folder of BVH clips that move the partner (``mocap.py``; the shared BNC clips:
+    ``../shared/data/mocap/bandai1``); None: the procedural motion of ``motion.py``."""
+    wearer: str = "interaction"
+    """the wearer's head motion (``wearer.WEARER_MOTIONS``); ``interaction``: the interaction's own."""
     eye_height: float | None = None
     """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
     adult population (``population.sample_eye_height``, from its own seeded stream)."""
@@ -99,23 +106,47 @@ def ground_mesh(half: float = 25.0, step: float = 1.0) -> tuple[np.ndarray, np.n
     return v, faces
 
 
+def with_mocap(m, body, shape: torch.Tensor, spec: SynthSpec, rng: np.random.Generator):
+    """``m`` with the partner replaced by a motion-capture clip; a travelling wearer keeps pace
+    0.4 m behind the partner's root (smoothed over a second), as in the procedural walk."""
+    from dataclasses import replace
+
+    from .mocap import mocap_partner
+
+    pose, orient, transl, source = mocap_partner(body, shape, Path(spec.motions), spec.interaction, spec.distance,
+                                                 spec.frames, spec.fps, rng)
+    eye = m.eye.copy()
+    if spec.interaction in ("touring", "jogging"):
+        k = max(1, int(round(spec.fps)))
+        y = np.convolve(np.pad(transl[:, 1], (k // 2, k - 1 - k // 2), mode="edge"), np.ones(k) / k, mode="valid")
+        eye[:, 1] = y - 0.4
+    return replace(m, body_pose=pose, global_orient=orient, transl=transl, eye=eye, source=source)
+
+
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
     eye_height = spec.wearer_eye_height()
     m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng, eye_height)
     dt = body.dtype
-    pose = torch.as_tensor(m.body_pose, dtype=dt)
     shape, stature = sample_adult_shape(body, rng)
-    R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
-                     for h in m.heading])
-    zero = torch.zeros(T, 3, dtype=dt)
-    with torch.no_grad():
-        local = body(BodyParams(zero, zero, pose, shape), spec.joint_set)
-    # stand on the ground: the lowest contact vertex (a sole) touches z = 0 in every frame
-    contact_w = np.einsum("tij,tnj->tni", R_wb, local.contact.double().numpy())
-    root = np.concatenate([m.root_xy, -contact_w[..., 2].min(1, keepdims=True)], 1)
-    orient = roma.rotmat_to_rotvec(torch.as_tensor(R_wb)).numpy()
+    if spec.motions is not None:  # real motion capture for the partner (its own stream)
+        m = with_mocap(m, body, shape, spec, np.random.default_rng([spec.seed, 4]))
+    # its own stream, so that the partner's motion and noise do not hang on the wearer's
+    m = apply_wearer(m, spec.wearer, spec.fps, eye_height, np.random.default_rng([spec.seed, 3]))
+    pose = torch.as_tensor(m.body_pose, dtype=dt)
+    if m.transl is not None:
+        orient, root = m.global_orient, m.transl
+    else:
+        R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
+                         for h in m.heading])
+        zero = torch.zeros(T, 3, dtype=dt)
+        with torch.no_grad():
+            local = body(BodyParams(zero, zero, pose, shape), spec.joint_set)
+        # stand on the ground: the lowest contact vertex (a sole) touches z = 0 in every frame
+        contact_w = np.einsum("tij,tnj->tni", R_wb, local.contact.double().numpy())
+        root = np.concatenate([m.root_xy, -contact_w[..., 2].min(1, keepdims=True)], 1)
+        orient = roma.rotmat_to_rotvec(torch.as_tensor(R_wb)).numpy()
     params_world = BodyParams(torch.as_tensor(orient, dtype=dt), torch.as_tensor(root, dtype=dt), pose,
                               shape)
     with torch.no_grad():
@@ -125,6 +156,8 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     pelvis = joints_w[:, 0]
     w_from_c = np.stack([head_camera(m.eye[t], pelvis[t] + [0, 0, 0.15], m.look_yaw_offset[t], m.look_pitch[t])
                          for t in range(T)])
+    if m.pivot:  # the head turned about the neck: the eyes sit in front of and above it
+        w_from_c[:, :3, 3] -= np.einsum("tij,j->ti", w_from_c[:, :3, :3], PIVOT_IN_CAMERA)
     c_from_w = np.linalg.inv(w_from_c)
     K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])
     kp_c = transform(c_from_w, kp_w)
@@ -190,5 +223,5 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
           "shape": shape.double().numpy(), "stature": np.array(stature),
           "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
-          "partial": partial, "joint_set": np.array(spec.joint_set)}
+          "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source)}
     return Sequence(spec, kps, cams, scene, gt)
