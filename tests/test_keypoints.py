@@ -338,6 +338,31 @@ def test_a_partner_who_jumps_half_a_box_in_one_frame_stays_one_track():
     assert len(build_tracks(two)) == 2
 
 
+def test_a_person_alone_whom_a_head_turn_throws_across_the_image_stays_one_track():
+    """A fast head turn moved a rendered walker 210 px in one frame (far more than LINK_DISTANCE):
+    alone in view and looking the same, they stay one track; someone who looks different does
+    not continue them, nor does a look-alike while a third person is tracked nearby."""
+    from egomocap.keypoints.tracking import appearance, build_tracks
+
+    def person(colour):
+        img = np.zeros((360, 640, 3), np.uint8)
+        img[:] = (90, 140, 60)  # the scene
+        img[100:300, 200:300] = colour
+        return appearance(img, np.array([200.0, 100, 300, 300]))
+
+    blue, red = person((160, 60, 20)), person((30, 30, 200))
+    first = [[np.array([270.0 + t, 140, 360 + t, 320])] for t in range(10)]
+    after = [[np.array([490.0 + t, 140, 600 + t, 350])] for t in range(6)]
+    tracks = build_tracks(first + after, [[blue]] * 16)
+    assert len(tracks) == 1 and len(tracks[0].frames) == 16
+    assert len(build_tracks(first + after)) == 2  # without looks: the jump alone does not link
+    assert len(build_tracks(first + after, [[blue]] * 10 + [[red]] * 6)) == 2  # someone else came in
+    # a third person in view around the gap: the turn rule stays out of crowds
+    crowd = [fb + [np.array([20.0, 150, 90, 300])] for fb in first + after]
+    looks = [[blue, person((200, 200, 200))]] * 16
+    assert sorted(len(tr.frames) for tr in build_tracks(crowd, looks)) == [6, 10, 16]
+
+
 def test_the_tracks_sheet_shows_each_tracked_person_with_the_partner_framed_green(tmp_path):
     import cv2
 

@@ -27,7 +27,7 @@ from ..errors import EgomocapError, InputError
 from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
-from .tracking import MIN_IOU, Track, box_of, build_tracks, choose_partner, iou
+from .tracking import MIN_IOU, Track, appearance, box_of, build_tracks, choose_partner, iou
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -98,7 +98,8 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                 people.append(det.scan_people(rgb, cfg.max_people) if scan else [])
         t1 = time.perf_counter()
         boxes, plain_member = detections_with_plain(plain, people)
-        tracks = build_tracks(boxes)
+        looks = [[appearance(load(i)[:, :, ::-1], b) for b in fb] if fb else [] for i, fb in enumerate(boxes)]
+        tracks = build_tracks(boxes, looks)
         owner = plain_owners(tracks, plain_member)
         followed = [sum(o is tr for o in owner) for tr in tracks]
         partner, rule = choose_partner_by_plain(tracks, followed, frames.image_size, cfg.person)

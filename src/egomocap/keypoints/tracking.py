@@ -29,6 +29,14 @@ LINK_IOU = 0.1
 # 114 px (half a box height) in one frame, overlapping the last box by 11 px (IoU 0.05).
 LINK_SIZE_RATIO = 1.5
 LINK_DISTANCE = 0.75
+# ... or, within MAX_GAP frames, boxes of about one size that look alike (colour histograms of the
+# torso within LINK_APPEARANCE, Bhattacharyya) while nobody else is tracked around the gap: a
+# person alone in view whom a fast head turn threw across the image (a rendered walk at 3.5 m:
+# 210 px in one frame; plain MediaPipe stayed on them, the tracker split them in two and the
+# product fell to 21 of plain's 29 frames). On the shared clips the partner's torso histogram
+# moved 0.05-0.33 (median) from frame to frame, other people in the same frame were 0.35-0.89
+# away (median 0.52-0.74): the "alone" condition keeps crowds out of this rule.
+LINK_APPEARANCE = 0.45
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
 # (a head or a pair of legs fitted as a whole person) and are dropped.
 MIN_TRACK_FRAMES = 3
@@ -40,6 +48,7 @@ class Track:
     frames: list[int] = field(default_factory=list)
     boxes: list[np.ndarray] = field(default_factory=list)  # x0, y0, x1, y1
     members: list[int] = field(default_factory=list)       # index of the detection in its frame
+    looks: list[np.ndarray | None] = field(default_factory=list)  # appearance (``appearance``) per box
 
     def box_at(self, t: int) -> np.ndarray | None:
         """The box at frame t: observed, or linearly interpolated inside the track's span."""
@@ -86,9 +95,35 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(inter / union) if union > 0 else 0.0
 
 
-def build_tracks(boxes: list[list[np.ndarray]]) -> list[Track]:
-    """Tracks from per-frame lists of boxes: associated, linked over gaps, ghosts dropped."""
-    tracks = link_tracks(associate(boxes))
+def appearance(image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
+    """A person's look: the hue-saturation histogram (16 x 8, sums to 1) of the torso part of
+    ``box`` (the middle half across, 15-60% down), or None where that is under 4 px."""
+    import cv2
+
+    x0, y0, x1, y1 = box
+    w, h = x1 - x0, y1 - y0
+    X0, X1 = int(max(0, x0 + 0.25 * w)), int(min(image.shape[1], x1 - 0.25 * w))
+    Y0, Y1 = int(max(0, y0 + 0.15 * h)), int(min(image.shape[0], y0 + 0.6 * h))
+    if X1 - X0 < 4 or Y1 - Y0 < 4:
+        return None
+    hsv = cv2.cvtColor(np.ascontiguousarray(image[Y0:Y1, X0:X1]), cv2.COLOR_BGR2HSV)
+    hist = cv2.calcHist([hsv], [0, 1], None, [16, 8], [0, 180, 0, 256])
+    return cv2.normalize(hist, None, 1, 0, cv2.NORM_L1)
+
+
+def look_distance(a: np.ndarray | None, b: np.ndarray | None) -> float:
+    """Bhattacharyya distance of two looks (0 alike, 1 disjoint; 1 where either is missing)."""
+    import cv2
+
+    if a is None or b is None:
+        return 1.0
+    return float(cv2.compareHist(a, b, cv2.HISTCMP_BHATTACHARYYA))
+
+
+def build_tracks(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None) -> list[Track]:
+    """Tracks from per-frame lists of boxes (and their looks, :func:`appearance`): associated,
+    linked over gaps, ghosts dropped."""
+    tracks = link_tracks(associate(boxes, looks))
     tracks = [tr for tr in tracks if len(tr.frames) >= min(MIN_TRACK_FRAMES, len(boxes))]
     for k, tr in enumerate(sorted(tracks, key=lambda tr: tr.frames[0])):
         tr.id = k
@@ -108,7 +143,8 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
-                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and near(a.boxes[-1], b.boxes[0]))) and \
+                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and (near(a.boxes[-1], b.boxes[0])
+                                                              or alike_and_alone(a, b, tracks)))) and \
                         (best is None or (gap, -v) < best[0]):
                     best = ((gap, -v), a, b)
         if best is not None:
@@ -116,15 +152,29 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
             a.frames += b.frames
             a.boxes += b.boxes
             a.members += b.members
+            a.looks += b.looks
             tracks.remove(b)
             changed = True
     return tracks
 
 
-def associate(boxes: list[list[np.ndarray]]) -> list[Track]:
+def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
+    """Whether b continues a by the camera-turn rule (see ``LINK_APPEARANCE``): boxes of about
+    one size, looks alike, and no other track seen within ``MAX_GAP`` frames of the gap."""
+    ha, hb = a.boxes[-1][3] - a.boxes[-1][1], b.boxes[0][3] - b.boxes[0][1]
+    if min(ha, hb) <= 0 or max(ha, hb) > LINK_SIZE_RATIO * min(ha, hb):
+        return False
+    if look_distance(a.looks[-1] if a.looks else None, b.looks[0] if b.looks else None) > LINK_APPEARANCE:
+        return False
+    lo, hi = a.frames[-1] - MAX_GAP, b.frames[0] + MAX_GAP
+    return not any(any(lo <= f <= hi for f in tr.frames) for tr in tracks if tr is not a and tr is not b)
+
+
+def associate(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None) -> list[Track]:
     """Greedy frame-to-frame association by IoU (see the module docstring)."""
     tracks: list[Track] = []
     for t, frame_boxes in enumerate(boxes):
+        frame_looks = looks[t] if looks is not None else [None] * len(frame_boxes)
         live = [tr for tr in tracks if t - tr.frames[-1] <= MAX_GAP + 1]
         pairs = sorted(((iou(tr.boxes[-1], b), k, j) for k, tr in enumerate(live)
                         for j, b in enumerate(frame_boxes)), reverse=True)
@@ -137,9 +187,11 @@ def associate(boxes: list[list[np.ndarray]]) -> list[Track]:
             live[k].frames.append(t)
             live[k].boxes.append(np.asarray(frame_boxes[j], float))
             live[k].members.append(j)
+            live[k].looks.append(frame_looks[j])
         for j, b in enumerate(frame_boxes):
             if j not in used_d:
-                tracks.append(Track(id=len(tracks), frames=[t], boxes=[np.asarray(b, float)], members=[j]))
+                tracks.append(Track(id=len(tracks), frames=[t], boxes=[np.asarray(b, float)], members=[j],
+                                    looks=[frame_looks[j]]))
     return tracks
 
 

@@ -30,7 +30,7 @@ WEARER_ROW = ("full+wearer", "full, wearer height given")
 TOLD = {HEIGHT_ROW[0]: ("partner_height", "stature"), WEARER_ROW[0]: ("wearer_height", "wearer_height")}
 PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75.14, 23.93, 2.23),
          "full": (66.03, 24.03, 1.82)}
-COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error",
+COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "W-MPJPE_true_S", "scale_error",
            "foot_skating", "stance_slide", "ground_penetration"]
 
 
@@ -119,12 +119,14 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
 
 def table_markdown(rows: list[dict]) -> str:
     head = ("| method | PJE-P px | PJE-U px | smooth mm/f² | MPJPE mm | PA-MPJPE mm | W-MPJPE mm | "
-            "scale err | skate mm/f | penetr. mm | paper PJE-P / PJE-U / smooth |")
-    lines = [head, "|" + "---|" * 11]
+            "W-MPJPE at true S mm | scale err | skate mm/f | stance slide mm/f | penetr. mm | "
+            "paper PJE-P / PJE-U / smooth |")
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         p = PAPER.get(r["method"], ("–", "–", "–"))
-        pje = lambda k: "–" if np.isnan(r[k]) else f"{r[k]:.1f}"  # noqa: E731  (no frames of that kind)
-        lines.append(f"| {r['label']} | {pje('PJE-P')} | {pje('PJE-U')} | {r['smoothness']:.1f} | "
-                     f"{r['MPJPE']:.0f} | {r['PA-MPJPE']:.0f} | {r['W-MPJPE']:.0f} | {r['scale_error']:.3f} | "
-                     f"{r['foot_skating']:.1f} | {r['ground_penetration']:.1f} | {p[0]} / {p[1]} / {p[2]} |")
+        f = lambda k, d=1: "–" if np.isnan(r[k]) else f"{r[k]:.{d}f}"  # noqa: E731  (no frames of that kind)
+        lines.append(f"| {r['label']} | {f('PJE-P')} | {f('PJE-U')} | {f('smoothness')} | "
+                     f"{f('MPJPE', 0)} | {f('PA-MPJPE', 0)} | {f('W-MPJPE', 0)} | {f('W-MPJPE_true_S', 0)} | "
+                     f"{f('scale_error', 3)} | {f('foot_skating')} | {f('stance_slide')} | {f('ground_penetration')} | "
+                     f"{p[0]} / {p[1]} / {p[2]} |")
     return "\n".join(lines) + "\n"

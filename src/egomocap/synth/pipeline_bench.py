@@ -129,7 +129,10 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
             log(sequence_line(seqs[-1]))
     else:
         share = max(1, (os.cpu_count() or 1) // jobs)
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
+        import multiprocessing
+
+        # spawned, not forked: a forked child inherits torch's and OpenMP's thread pools mid-state
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
             for s in pool.map(run_sequence, specs, [out_dir] * len(specs), [share] * len(specs)):
                 seqs.append(s)
                 log(sequence_line(s))
