@@ -363,6 +363,29 @@ def test_a_person_alone_whom_a_head_turn_throws_across_the_image_stays_one_track
     assert sorted(len(tr.frames) for tr in build_tracks(crowd, looks)) == [6, 10, 16]
 
 
+def test_a_person_alone_who_leaves_the_view_and_comes_back_stays_one_track():
+    """A standing wearer turned away for 18 frames (a rendered +-60 deg head turn): the partner
+    comes back larger and elsewhere, a two-frame ghost on the wall in between. One track, so the
+    product keeps every frame plain MediaPipe found them in."""
+    from egomocap.keypoints.tracking import build_tracks
+
+    def look(v):
+        h = np.zeros((16, 8, 1), np.float32)
+        h[v] = 1.0
+        return h
+
+    boxes = [[np.array([190.0, 106, 281, 290])] for _ in range(5)] + [[] for _ in range(18)]
+    looks = [[look(3)] for _ in range(5)] + [[] for _ in range(18)]
+    boxes[9], looks[9] = [np.array([20.0, 50, 60, 200])], [look(12)]  # a ghost, too short to be anyone
+    boxes[10], looks[10] = [np.array([22.0, 52, 61, 201])], [look(12)]
+    boxes += [[np.array([330.0 + 3 * t, 60, 500 + 3 * t, 420])] for t in range(17)]  # no overlap: IoU 0
+    looks += [[look(3)] for _ in range(17)]
+    tracks = build_tracks(boxes, looks)
+    assert len(tracks) == 1 and len(tracks[0].frames) == 22
+    looks[-17:] = [[look(7)] for _ in range(17)]  # someone else comes into view
+    assert len(build_tracks(boxes, looks)) == 2
+
+
 def test_the_tracks_sheet_shows_each_tracked_person_with_the_partner_framed_green(tmp_path):
     import cv2
 

@@ -29,14 +29,16 @@ LINK_IOU = 0.1
 # 114 px (half a box height) in one frame, overlapping the last box by 11 px (IoU 0.05).
 LINK_SIZE_RATIO = 1.5
 LINK_DISTANCE = 0.75
-# ... or, within MAX_GAP frames, boxes of about one size that look alike (colour histograms of the
-# torso within LINK_APPEARANCE, Bhattacharyya) while nobody else is tracked around the gap: a
-# person alone in view whom a fast head turn threw across the image (a rendered walk at 3.5 m:
-# 210 px in one frame; plain MediaPipe stayed on them, the tracker split them in two and the
-# product fell to 21 of plain's 29 frames). On the shared clips the partner's torso histogram
+# ... or, within MAX_LINK_GAP frames, tracks that look alike (colour histograms of the torso
+# within LINK_APPEARANCE, Bhattacharyya) while nobody else is tracked around the gap: a person
+# alone in view whom a fast head turn threw across the image or out of it (a rendered walk at
+# 3.5 m: 210 px in one frame, plain MediaPipe stayed on them, the tracker split them in two and
+# the product fell to 21 of plain's 29 frames; a standing wearer turning +-60 deg: three tracks
+# of one person, 13 of plain's 22 frames). On the shared clips the partner's torso histogram
 # moved 0.05-0.33 (median) from frame to frame, other people in the same frame were 0.35-0.89
 # away (median 0.52-0.74): the "alone" condition keeps crowds out of this rule.
 LINK_APPEARANCE = 0.45
+LOOKS_COMPARED = 3
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
 # (a head or a pair of legs fitted as a whole person) and are dropped.
 MIN_TRACK_FRAMES = 3
@@ -143,8 +145,8 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
-                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and (near(a.boxes[-1], b.boxes[0])
-                                                              or alike_and_alone(a, b, tracks)))) and \
+                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and near(a.boxes[-1], b.boxes[0]))
+                        or alike_and_alone(a, b, tracks)) and \
                         (best is None or (gap, -v) < best[0]):
                     best = ((gap, -v), a, b)
         if best is not None:
@@ -159,15 +161,16 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
 
 
 def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
-    """Whether b continues a by the camera-turn rule (see ``LINK_APPEARANCE``): boxes of about
-    one size, looks alike, and no other track seen within ``MAX_GAP`` frames of the gap."""
-    ha, hb = a.boxes[-1][3] - a.boxes[-1][1], b.boxes[0][3] - b.boxes[0][1]
-    if min(ha, hb) <= 0 or max(ha, hb) > LINK_SIZE_RATIO * min(ha, hb):
-        return False
-    if look_distance(a.looks[-1] if a.looks else None, b.looks[0] if b.looks else None) > LINK_APPEARANCE:
-        return False
+    """Whether b continues a by the camera-turn rule (see ``LINK_APPEARANCE``): nobody else
+    tracked within ``MAX_GAP`` frames of the gap (ghosts, too short to be people, aside), and the
+    looks alike: the closest of a's last and b's first ``LOOKS_COMPARED`` boxes (one box cut by
+    the frame edge shows mostly background, and its size says nothing either)."""
     lo, hi = a.frames[-1] - MAX_GAP, b.frames[0] + MAX_GAP
-    return not any(any(lo <= f <= hi for f in tr.frames) for tr in tracks if tr is not a and tr is not b)
+    if any(len(tr.frames) >= MIN_TRACK_FRAMES and any(lo <= f <= hi for f in tr.frames)
+           for tr in tracks if tr is not a and tr is not b):
+        return False
+    n = LOOKS_COMPARED
+    return min((look_distance(x, y) for x in a.looks[-n:] for y in b.looks[:n]), default=1.0) <= LINK_APPEARANCE
 
 
 def associate(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None) -> list[Track]:

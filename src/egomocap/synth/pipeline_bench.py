@@ -29,8 +29,8 @@ from .sequence import SynthSpec
 DISTANCES = (1.5, 2.5, 3.5)  # m: close (partial frames), conversational, across a room
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "W-MPJPE_true_S", "scale_error",
            "foot_skating", "stance_slide", "ground_penetration"]
-HEAD = ["PJE-P px", "PJE-U px", "smooth mm/f²", "MPJPE mm", "PA-MPJPE mm", "W-MPJPE mm", "W-MPJPE at true S mm",
-        "scale err", "skate mm/f", "stance slide mm/f", "penetr. mm"]
+HEAD = ["PJE-P px", "PJE-U px", "smooth mm/f²", "MPJPE mm", "PA-MPJPE mm", "W-MPJPE mm",
+        "W-MPJPE at true S mm (SfM worlds)", "scale err (SfM worlds)", "skate mm/f", "stance slide mm/f", "penetr. mm"]
 
 
 def pipeline_suite(quick: bool = False, motions: str | Path | None = None) -> list[SynthSpec]:
@@ -198,7 +198,9 @@ def sequence_line(s: dict) -> str:
 def markdown(result: dict) -> str:
     seqs = result["sequences"]
     parts = [f"Whole pipeline on {len(seqs)} rendered sequences ({result['wall_s']:.0f} s, {result['jobs']} job(s)); "
-             "scale error and W-MPJPE at the true S only where SfM posed the cameras.\n",
+             "scale error and W-MPJPE at the true S only where SfM posed the cameras (a rotation world's "
+             "cameras hardly move, so no similarity through them gives the true S), so those two columns "
+             "average over fewer sequences than the others.\n",
              methods_table(result["rows"]), "Per sequence:\n", sequences_table(seqs)]
     for inter in dict.fromkeys(s["interaction"] for s in seqs):
         parts += [f"{inter}:\n", methods_table(method_rows(seqs, inter))]
