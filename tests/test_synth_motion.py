@@ -156,3 +156,22 @@ def test_mocap_folder_without_matching_clips_names_the_folder(body, tmp_path):
     (tmp_path / "cartwheel_001.bvh").write_text("HIERARCHY\n")
     with pytest.raises(InputError, match=f"{tmp_path}: no BVH clip for touring"):
         make_sequence(SynthSpec(interaction="touring", frames=5, motions=str(tmp_path)), body)
+
+
+def test_clips_without_action_names_are_sorted_by_how_they_move(tmp_path):
+    """A folder named like CMU's (02_01.bvh): walks, runs and standing actions told apart by the
+    speed of the skeleton in statures per second, whatever the clip's units."""
+    import shutil
+
+    from conftest import shared
+    from egomocap.synth.mocap import clips_for
+
+    src = shared("mocap/bandai1")
+    for k, name in enumerate(["walk_normal_001", "run_feminine_001", "bow_normal_001", "call_normal_001"]):
+        shutil.copy(src / f"dataset-1_{name}.bvh", tmp_path / f"02_{k:02d}.bvh")
+    assert [p.name for p in clips_for(tmp_path, "touring")] == ["02_00.bvh"]
+    assert [p.name for p in clips_for(tmp_path, "jogging")] == ["02_01.bvh"]
+    assert [p.name for p in clips_for(tmp_path, "greeting")] == ["02_02.bvh", "02_03.bvh"]
+    # named clips are taken by their names, and a name for another action keeps content out
+    shutil.copy(src / "dataset-1_walk_normal_001.bvh", tmp_path / "02_09_walk.bvh")
+    assert [p.name for p in clips_for(tmp_path, "touring")] == ["02_09_walk.bvh"]

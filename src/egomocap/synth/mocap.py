@@ -29,14 +29,55 @@ ACTIONS = {"touring": ("walk",), "jogging": ("run", "jog"),
 
 
 def clips_for(folder: Path, interaction: str) -> list[Path]:
-    """The BVH files in ``folder`` whose names carry one of ``interaction``'s action words."""
+    """The BVH files in ``folder`` for ``interaction``: those whose names carry one of its action
+    words; where no file in the folder is named so (CMU's ``02_01.bvh``, say), those whose
+    motion is of its kind (:func:`kind_of_motion`)."""
+    files = sorted(Path(folder).glob("*.bvh"))
     words = ACTIONS[interaction]
-    found = [p for p in sorted(Path(folder).glob("*.bvh"))
-             if any(tok in words for tok in re.split(r"[_\s.]+", p.stem.lower()))]
-    if not found:
-        raise InputError(f"{folder}: no BVH clip for {interaction} (a file name with one of the words "
-                         f"{', '.join(words)} between underscores)")
-    return found
+    named = [p for p in files if any(tok in words for tok in re.split(r"[_\s.]+", p.stem.lower()))]
+    if named:
+        return named
+    if not any(any(tok in w for w in ACTIONS.values() for tok in re.split(r"[_\s.]+", p.stem.lower()))
+               for p in files):
+        found = [p for p in files if interaction in kind_of_motion(p)]
+        if found:
+            return found
+    raise InputError(f"{folder}: no BVH clip for {interaction} (a file name with one of the words "
+                     f"{', '.join(words)} between underscores, or, where no name says, a clip that "
+                     f"moves like one: {KIND_RULE})")
+
+
+# statures per second of the hips' horizontal travel (a 1.7 m adult: walking 1.2 m/s is 0.7,
+# running 2.5 m/s is 1.5)
+RUN_SPEED, WALK_SPEED = 1.1, 0.3
+KIND_RULE = f"travelling at over {RUN_SPEED} statures/s runs, over {WALK_SPEED} walks, slower stands"
+
+
+def kind_of_motion(path: Path) -> tuple[str, ...]:
+    """The interactions a clip can stand for, by how fast its joints' centroid travels
+    (``KIND_RULE``): the clip's own units do not matter, speed is in statures per second (the
+    skeleton's height in its first frame); unreadable clips stand for nothing."""
+    from ..export.bvh import read_bvh
+
+    try:
+        bvh = read_bvh(path)
+        P = bvh.positions()
+    except Exception:  # a file that is not a BVH clip is skipped, not fatal
+        return ()
+    up = 1  # BVH's +Y, as the retargeting reads it (``retarget.Y_UP_TO_Z_UP``)
+    stature = float(np.ptp(P[0][:, up]))  # about the stature: the joints span the feet to the head
+    # the joints' centroid (a root joint may stay at the origin while the hips carry the motion),
+    # its median travel over one-second windows
+    centre = P.mean(1)[:, [k for k in range(3) if k != up]]
+    step = max(1, int(round(1.0 / bvh.frame_time)))
+    if stature <= 0 or len(P) <= step:
+        return ()
+    speed = float(np.median(np.linalg.norm(centre[step:] - centre[:-step], axis=1))) / (step * bvh.frame_time) / stature
+    if speed > RUN_SPEED:
+        return ("jogging",)
+    if speed > WALK_SPEED:
+        return ("touring",)
+    return ("greeting", "throw_catch")
 
 
 def _yaw(angle: float) -> np.ndarray:
