@@ -14,11 +14,9 @@ path (<=5 cm when the path is under 1 m), and a fit for every motion.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 from collections import Counter
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -35,8 +33,9 @@ def main() -> None:
     from egomocap.eval.evaluate import evaluate_run
     from egomocap.eval.metrics import camera_errors
     from egomocap.stages import Inputs, run_stages
-    from egomocap.synth.run_folder import write_synthetic_run
+    from egomocap.synth.pipeline_bench import rendered
     from egomocap.synth.sequence import SynthSpec
+    from egomocap.types import metric_cameras
     from egomocap.workspace import Workspace
 
     ap = argparse.ArgumentParser()
@@ -54,20 +53,15 @@ def main() -> None:
             continue
         spec = SynthSpec(interaction=interaction, distance=distance, frames=args.frames, seed=300 + k, wearer=wearer,
                          motions=args.motions)
-        syn = root / f"{name}_syn"
-        gt = dict(np.load(syn / "gt.npz")) if (syn / "gt.npz").exists() else {}
-        if str(gt.get("spec")) == repr(asdict(spec)) and len(list((syn / "rgb").glob("*.png"))) == spec.frames:
-            syn_ws = Workspace(syn)  # rendered before, with the same spec
-        else:
-            syn_ws, seq = write_synthetic_run(syn, spec, render=True)
-            gt = seq.gt
+        syn = rendered(spec, root / "render")  # rendered once per spec
+        gt = dict(np.load(syn / "gt.npz"))
         cfg = RunConfig()
         cfg.video.fps = None
         ws = Workspace(root / f"{name}_run")
         row = {"motion": name}
         t0 = time.perf_counter()
         try:
-            rep = run_stages(ws, cfg, Inputs(video=syn_ws.root / "rgb", source_fps=spec.fps),
+            rep = run_stages(ws, cfg, Inputs(video=syn / "rgb", source_fps=spec.fps),
                              until="sfm" if args.no_fit else None)
             cams = ws.cameras()
             row["posed"] = float((cams.pose_source != "interpolated").mean())
@@ -75,10 +69,8 @@ def main() -> None:
             row["sfm_s"] = rep["sfm"].get("wall_s", float("nan"))
             S = 1.0
             if not args.no_fit:
-                S = float(json.loads((ws.fit_dir / "summary.json").read_text())["scale"])
-                row.update(evaluate_run(ws.root, syn_ws.root / "gt.npz"))
-            from egomocap.types import metric_cameras
-
+                S = float(ws.fit_summary_of("fit")["scale"])
+                row.update(evaluate_run(ws.root, syn / "gt.npz"))
             row.update(camera_errors(metric_cameras(cams.world_from_cam, S), gt["world_from_cam"]))
         except EgomocapError as e:
             row["failed"] = str(e)[:100]

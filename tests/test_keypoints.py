@@ -299,7 +299,7 @@ def test_cli_detect_with_openpose_folder_picks_the_kept_frames(tmp_path, video30
 
 
 def test_the_partner_is_the_person_plain_mediapipe_followed_unless_it_wandered():
-    from egomocap.keypoints.stage import choose_partner_by_plain, detections_with_plain, plain_owners
+    from egomocap.keypoints.stage import choose_partner_by_plain, frame_detections, plain_owners
     from egomocap.keypoints.tracking import build_tracks
 
     T = 9
@@ -309,7 +309,7 @@ def test_the_partner_is_the_person_plain_mediapipe_followed_unless_it_wandered()
     plain[:8, :2] = small  # plain MediaPipe sat on the small person in 8 frames
     scan = [[np.r_[big, np.zeros((31, 3))], np.r_[small + [1, 0, 0], np.zeros((31, 3))]] if t % 3 == 0 else []
             for t in range(T)]
-    boxes, member = detections_with_plain(plain, scan)
+    boxes, member = map(list, zip(*(frame_detections(plain[t], scan[t]) for t in range(T))))
     assert [len(b) for b in boxes[:4]] == [2, 1, 1, 2]  # the scan's box on plain's person is plain's
     tracks = build_tracks(boxes)
     owner = plain_owners(tracks, member)

@@ -87,18 +87,22 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     T = len(frames)
     plain = np.zeros((T, 75, 3))
     plain_face = np.zeros((T, 468, 3))
-    people: list[list[np.ndarray]] = []
+    boxes: list[list[np.ndarray]] = []
+    plain_member: list[int | None] = []
+    looks: list[list[np.ndarray | None]] = []
     with MediaPipeDetector(cfg.mode) as det:
         t0 = time.perf_counter()
         for i in bar(range(T), desc="detect:plain", unit="frame", leave=False):
             rgb = load(i)
             plain[i], plain_face[i] = det.holistic(rgb)
-            if cfg.max_people > 1:
-                scan = i % cfg.scan_every == 0 or i == T - 1
-                people.append(det.scan_people(rgb, cfg.max_people) if scan else [])
+            people: list[np.ndarray] = []
+            if cfg.max_people > 1 and (i % cfg.scan_every == 0 or i == T - 1):
+                people = det.scan_people(rgb, cfg.max_people)
+            fb, member = frame_detections(plain[i], people)
+            boxes.append(fb)
+            plain_member.append(member)
+            looks.append([appearance(rgb[:, :, ::-1], b) for b in fb])  # the image in hand (BGR view)
         t1 = time.perf_counter()
-        boxes, plain_member = detections_with_plain(plain, people)
-        looks = [[appearance(load(i)[:, :, ::-1], b) for b in fb] if fb else [] for i, fb in enumerate(boxes)]
         tracks = build_tracks(boxes, looks)
         owner = plain_owners(tracks, plain_member)
         followed = [sum(o is tr for o in owner) for tr in tracks]
@@ -141,21 +145,16 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
 DUPLICATE_IOU = 0.5  # a scan box overlapping plain's box this much is the same person
 
 
-def detections_with_plain(plain: np.ndarray, people: list[list[np.ndarray]]
-                          ) -> tuple[list[list[np.ndarray]], list[int | None]]:
-    """Per frame, plain's body box first (when it found someone), then the scan's other boxes;
-    and the index of plain's box in each frame's list (0, or None)."""
-    boxes, member = [], []
-    for t in range(len(plain)):
-        pb = box_of(plain[t, :33])
-        fb = [] if pb is None else [pb]
-        member.append(None if pb is None else 0)
-        for p in (people[t] if t < len(people) else []):
-            b = box_of(p)
-            if b is not None and not (pb is not None and iou(b, pb) >= DUPLICATE_IOU):
-                fb.append(b)
-        boxes.append(fb)
-    return boxes, member
+def frame_detections(plain_t: np.ndarray, people_t: list[np.ndarray]) -> tuple[list[np.ndarray], int | None]:
+    """One frame's boxes: plain's body box first (when it found someone), then the scan's other
+    boxes; and the index of plain's box in that list (0, or None)."""
+    pb = box_of(plain_t[:33])
+    fb = [] if pb is None else [pb]
+    for p in people_t:
+        b = box_of(p)
+        if b is not None and not (pb is not None and iou(b, pb) >= DUPLICATE_IOU):
+            fb.append(b)
+    return fb, None if pb is None else 0
 
 
 def plain_owners(tracks: list[Track], plain_member: list[int | None]) -> list[Track | None]:

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from ..rigid import nearest_rotation
+from .rotation import ratio_matches, sift_features
 
 log = logging.getLogger(__name__)
 REACH = 4  # a frame is matched to posed frames at most this many frames away
@@ -31,11 +32,6 @@ def relative_rotation(H: np.ndarray, K: np.ndarray) -> np.ndarray:
     M = np.linalg.inv(K) @ H @ K
     M = M / np.cbrt(np.linalg.det(M))
     return nearest_rotation(M)
-
-
-def _features(sift, image: np.ndarray, mask: np.ndarray | None):
-    g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
-    return sift.detectAndCompute(g, mask)
 
 
 def bridge(images: list[np.ndarray], masks: list[np.ndarray | None], K: np.ndarray, world_from_cam: np.ndarray,
@@ -54,20 +50,15 @@ def bridge(images: list[np.ndarray], masks: list[np.ndarray | None], K: np.ndarr
 
     def feats(t: int, masked: bool):
         if (t, masked) not in cache:
-            cache[t, masked] = _features(sift, images[t], masks[t] if masked else None)
+            cache[t, masked] = sift_features(sift, images[t], masks[t] if masked else None)
         return cache[t, masked]
 
     def homography(a: int, b: int, masked: bool) -> np.ndarray | None:
-        (ka, da), (kb, db) = feats(a, masked), feats(b, masked)
-        if da is None or db is None or len(ka) < 8 or len(kb) < 8:
+        pa, pb = ratio_matches(bf, feats(a, masked), feats(b, masked))
+        if len(pa) < MIN_INLIERS:
             return None
-        m = [p[0] for p in bf.knnMatch(da, db, k=2) if len(p) == 2 and p[0].distance < 0.75 * p[1].distance]
-        if len(m) < MIN_INLIERS:
-            return None
-        pa = np.float32([ka[x.queryIdx].pt for x in m])
-        pb = np.float32([kb[x.trainIdx].pt for x in m])
         H, inl = cv2.findHomography(pa, pb, cv2.RANSAC, 3.0)
-        if H is None or inl is None or inl.sum() < max(MIN_INLIERS, MIN_INLIER_RATIO * len(m)):
+        if H is None or inl is None or inl.sum() < max(MIN_INLIERS, MIN_INLIER_RATIO * len(pa)):
             return None
         return H
 

@@ -196,23 +196,34 @@ def rotation_dominance(images: list[np.ndarray], masks: list[np.ndarray | None])
 
     def feats(t):
         if t not in cache:
-            g = cv2.cvtColor(images[t], cv2.COLOR_BGR2GRAY) if images[t].ndim == 3 else images[t]
-            cache[t] = sift.detectAndCompute(g, masks[t])
+            cache[t] = sift_features(sift, images[t], masks[t])
         return cache[t]
 
     ratios = []
     for t in starts:
-        (k1, d1), (k2, d2) = feats(t), feats(t + PAIR_STEP)
-        if d1 is None or d2 is None or len(k1) < 2 or len(k2) < 2:
+        p1, p2 = ratio_matches(bf, feats(t), feats(t + PAIR_STEP))
+        if len(p1) < 30:
             continue
-        m = [p[0] for p in bf.knnMatch(d1, d2, k=2) if len(p) == 2 and p[0].distance < 0.75 * p[1].distance]
-        if len(m) < 30:
-            continue
-        p1 = np.float32([k1[a.queryIdx].pt for a in m])
-        p2 = np.float32([k2[a.trainIdx].pt for a in m])
         _, mh = cv2.findHomography(p1, p2, cv2.RANSAC, 2.0)
         _, mf = cv2.findFundamentalMat(p1, p2, cv2.FM_RANSAC, 1.0, 0.999)
         if mh is None or mf is None or mf.sum() == 0:
             continue
         ratios.append(float(mh.sum()) / float(mf.sum()))
     return (float(np.median(ratios)) if ratios else float("nan")), len(ratios)
+
+
+def sift_features(sift, image: np.ndarray, mask: np.ndarray | None) -> tuple:
+    """SIFT keypoints and descriptors of a BGR (or grey) image where ``mask`` allows."""
+    g = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    return sift.detectAndCompute(g, mask)
+
+
+def ratio_matches(bf, fa: tuple, fb: tuple, ratio: float = 0.75) -> tuple[np.ndarray, np.ndarray]:
+    """The matched points [N, 2] of two images' (keypoints, descriptors) that pass Lowe's ratio
+    test; empty where either image has too few features."""
+    (ka, da), (kb, db) = fa, fb
+    if da is None or db is None or len(ka) < 2 or len(kb) < 2:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
+    m = [p[0] for p in bf.knnMatch(da, db, k=2) if len(p) == 2 and p[0].distance < ratio * p[1].distance]
+    return (np.float32([ka[x.queryIdx].pt for x in m]).reshape(-1, 2),
+            np.float32([kb[x.trainIdx].pt for x in m]).reshape(-1, 2))

@@ -249,7 +249,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
 
         images_masks = images_masks or _images_and_masks(ws, frames)
         world_from_cam, bridged = bridge(*images_masks, poses.K, poses.world_from_cam, poses.registered)
-        report["bridged_by_rotation"] = int(bridged.sum())
+        report["bridged"] = int(bridged.sum())
     world_from_cam = interpolate_poses(world_from_cam, poses.registered | bridged)
 
     points, colours = model_points(rec)

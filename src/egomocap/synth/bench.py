@@ -32,6 +32,27 @@ PAPER = {"em": (73.14, 22.19, 5.33), "em+ec": (87.74, 30.09, 5.72), "em+et": (75
          "full": (66.03, 24.03, 1.82)}
 COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "W-MPJPE_true_S", "scale_error",
            "foot_skating", "stance_slide", "ground_penetration"]
+HEAD = {"PJE-P": "PJE-P px", "PJE-U": "PJE-U px", "smoothness": "smooth mm/f²", "MPJPE": "MPJPE mm",
+        "PA-MPJPE": "PA-MPJPE mm", "W-MPJPE": "W-MPJPE mm", "W-MPJPE_true_S": "W-MPJPE at true S mm",
+        "scale_error": "scale err", "foot_skating": "skate mm/f", "stance_slide": "stance slide mm/f",
+        "ground_penetration": "penetr. mm"}
+
+
+def cell(row: dict, column: str) -> str:
+    """A table cell: millimetre errors to the mm, the scale error to 0.001, the rest to 0.1; "–"
+    where there is no value (no frames of that kind)."""
+    v = row[column]
+    digits = 3 if column == "scale_error" else 0 if "MPJPE" in column else 1
+    return "–" if not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def mean_row(metrics: list[dict], columns=COLUMNS) -> dict[str, float]:
+    """Each column's mean over the sequences where it has a value (NaN where none has)."""
+    out = {}
+    for c in columns:
+        vals = [m[c] for m in metrics if np.isfinite(m.get(c, np.nan))]
+        out[c] = float(np.mean(vals)) if vals else float("nan")
+    return out
 
 
 def suite(quick: bool = False, motions: str | None = None) -> list[SynthSpec]:
@@ -99,14 +120,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
         log(f"{spec.interaction:12s} d={spec.distance:.1f} m  S_true={spec.scene_scale:.3f}  "
             + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
                         for meth, _ in rows_used))
-    rows = []
-    for method, label in rows_used:
-        ms = per_method[method]
-        row = {"method": method, "label": label}
-        for c in COLUMNS:
-            vals = [m[c] for m in ms if np.isfinite(m[c])]
-            row[c] = float(np.mean(vals)) if vals else float("nan")
-        rows.append(row)
+    rows = [{"method": method, "label": label, **mean_row(per_method[method])} for method, label in rows_used]
     result = {"suite": [asdict(s) for s in specs], "rows": rows, "per_sequence": per_method,
               "wall_s": time.perf_counter() - t0, "quick": quick,
               "fit": asdict(fit_cfg if fit_cfg is not None else FitConfig())}
@@ -118,15 +132,9 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
 
 
 def table_markdown(rows: list[dict]) -> str:
-    head = ("| method | PJE-P px | PJE-U px | smooth mm/f² | MPJPE mm | PA-MPJPE mm | W-MPJPE mm | "
-            "W-MPJPE at true S mm | scale err | skate mm/f | stance slide mm/f | penetr. mm | "
-            "paper PJE-P / PJE-U / smooth |")
-    lines = [head, "|" + "---|" * 13]
+    head = "| method | " + " | ".join(HEAD[c] for c in COLUMNS) + " | paper PJE-P / PJE-U / smooth |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
     for r in rows:
         p = PAPER.get(r["method"], ("–", "–", "–"))
-        f = lambda k, d=1: "–" if np.isnan(r[k]) else f"{r[k]:.{d}f}"  # noqa: E731  (no frames of that kind)
-        lines.append(f"| {r['label']} | {f('PJE-P')} | {f('PJE-U')} | {f('smoothness')} | "
-                     f"{f('MPJPE', 0)} | {f('PA-MPJPE', 0)} | {f('W-MPJPE', 0)} | {f('W-MPJPE_true_S', 0)} | "
-                     f"{f('scale_error', 3)} | {f('foot_skating')} | {f('stance_slide')} | {f('ground_penetration')} | "
-                     f"{p[0]} / {p[1]} / {p[2]} |")
+        lines.append(f"| {r['label']} | " + " | ".join(cell(r, c) for c in COLUMNS) + f" | {p[0]} / {p[1]} / {p[2]} |")
     return "\n".join(lines) + "\n"

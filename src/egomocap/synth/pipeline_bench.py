@@ -22,15 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import write_json, write_text
-from .bench import METHOD_ROWS
+from .bench import COLUMNS, HEAD, METHOD_ROWS, cell, mean_row
 from .motion import INTERACTIONS
 from .sequence import SynthSpec
 
 DISTANCES = (1.5, 2.5, 3.5)  # m: close (partial frames), conversational, across a room
-COLUMNS = ["PJE-P", "PJE-U", "smoothness", "MPJPE", "PA-MPJPE", "W-MPJPE", "W-MPJPE_true_S", "scale_error",
-           "foot_skating", "stance_slide", "ground_penetration"]
-HEAD = ["PJE-P px", "PJE-U px", "smooth mm/f²", "MPJPE mm", "PA-MPJPE mm", "W-MPJPE mm",
-        "W-MPJPE at true S mm (SfM worlds)", "scale err (SfM worlds)", "skate mm/f", "stance slide mm/f", "penetr. mm"]
+SFM_ONLY = ("W-MPJPE_true_S", "scale_error")  # given only where SfM posed the cameras (run_sequence)
 
 
 def pipeline_suite(quick: bool = False, motions: str | Path | None = None) -> list[SynthSpec]:
@@ -104,7 +101,7 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None) -> 
             continue
         m = evaluate_run(ws.root, syn / "gt.npz", fit_dir=name, write=False)
         if seq["mode"] != "sfm":  # a rotation world's cameras hardly move: no similarity says the true S
-            m["scale_error"] = m["W-MPJPE_true_S"] = float("nan")
+            m.update({c: float("nan") for c in SFM_ONLY})
         m["fit_s"] = time.perf_counter() - t1
         m["world_ok"] = bool((info.get("plausibility") or {}).get("ok", True))
         seq["methods"][method] = m
@@ -151,11 +148,7 @@ def method_rows(seqs: list[dict], interaction: str | None = None) -> list[dict]:
     for method, label in METHOD_ROWS:
         ms = [s["methods"][method] for s in seqs if method in s.get("methods", {})
               and "failed" not in s["methods"][method] and (interaction is None or s["interaction"] == interaction)]
-        row = {"method": method, "label": label, "sequences": len(ms)}
-        for c in COLUMNS + ["fit_s"]:
-            vals = [m[c] for m in ms if np.isfinite(m.get(c, np.nan))]
-            row[c] = float(np.mean(vals)) if vals else float("nan")
-        rows.append(row)
+        rows.append({"method": method, "label": label, "sequences": len(ms), **mean_row(ms, COLUMNS + ["fit_s"])})
     return rows
 
 
@@ -164,10 +157,10 @@ def _f(v: float, digits: int = 1) -> str:
 
 
 def methods_table(rows: list[dict]) -> str:
-    lines = ["| method | " + " | ".join(HEAD) + " | fit s |", "|---|" + "---|" * (len(HEAD) + 1)]
+    head = [HEAD[c] + (" (SfM worlds)" if c in SFM_ONLY else "") for c in COLUMNS]
+    lines = ["| method | " + " | ".join(head) + " | fit s |", "|---|" + "---|" * (len(head) + 1)]
     for r in rows:
-        cells = [_f(r[c], 3 if c == "scale_error" else 0 if "MPJPE" in c else 1) for c in COLUMNS]
-        lines.append(f"| {r['label']} | " + " | ".join(cells) + f" | {_f(r['fit_s'])} |")
+        lines.append(f"| {r['label']} | " + " | ".join(cell(r, c) for c in COLUMNS) + f" | {_f(r['fit_s'])} |")
     return "\n".join(lines) + "\n"
 
 

@@ -43,7 +43,7 @@ def collect(run: Path) -> dict[str, Any]:
     sfm = _load(ws.sfm_report)
     if sfm:
         keys = ("frames", "mode", "why_not_sfm", "h_over_f", "kept_attempt", "registered", "registration_rate",
-                "posed", "bridged", "bridged_by_rotation", "models", "mean_reprojection_error_px", "points3D", "parallax", "focal_px", "focal_source",
+                "posed", "bridged", "models", "mean_reprojection_error_px", "points3D", "parallax", "focal_px", "focal_source",
                 "gravity_from", "ground_from", "camera_height_m", "features_s", "matching_s", "mapping_s", "rotation_s")
         out["sfm"] = {k: sfm[k] for k in keys if sfm.get(k) is not None}
         if sfm.get("attempts"):
