@@ -235,6 +235,8 @@ def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_
 def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_on_the_ground(tmp_path):
     """The whole sfm stage on a rendered turning head with a partner's keypoints: no COLMAP, every
     frame posed by rotation, the world gravity-aligned (+Z up) with the camera at its height."""
+    import cv2
+
     from egomocap.scene.rotation import PIVOT_IN_CAMERA
     from egomocap.scene.stage import run_sfm
     from egomocap.body import joint_sets
@@ -272,6 +274,11 @@ def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_o
     # up-vector, which is level here: a constant pitch is not observable from the partner alone.)
     pitch = np.degrees(np.arcsin(cams.world_from_cam[:, 2, 2]))
     np.testing.assert_allclose(pitch, np.degrees(np.arcsin(np.stack(truth)[:, 2, 2])), atol=2.0)
+    # the stage again, in the same process (OpenCV's RANSAC has drawn from its global RNG since):
+    # the same cameras to the bit
+    cv2.randu(np.zeros((100, 1)), 0, 1)  # whatever an earlier caller drew
+    run_sfm(ws, cfg.sfm)
+    np.testing.assert_array_equal(CameraTrack.load(ws.cameras_npz).world_from_cam, cams.world_from_cam)
 
 
 @pytest.mark.slow

@@ -179,6 +179,12 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
 
 def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Path | None = None,
             trajectory: Path | None = None) -> dict[str, Any]:
+    import cv2
+
+    # OpenCV's RANSAC (the motion test, the rotation track, the bridge) draws from one global RNG:
+    # seeded here, the stage gives the same cameras whatever ran before it in the process (two
+    # rotation tracks of one clip in a row differed by 0.05 deg; tests/test_scene.py)
+    cv2.setRNGSeed(0)
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
     if trajectory is not None:
         return trajectory_world(ws, frames, cfg, Path(trajectory))
