@@ -11,7 +11,11 @@ export ANNY_CACHE_DIR ?= $(CURDIR)/.cache/anny
 install: $(STAMP)
 
 # torch is installed first and pinned: a looser requirement pulls a multi-GB CUDA build.
+# Open3D (the dense scene's TSDF fusion) loads libusb-1.0 from the system: Debian's package.
 $(STAMP): pyproject.toml
+	@ldconfig -p | grep -q libusb-1.0 || apt-get install -y -q libusb-1.0-0 > /dev/null 2>&1 \
+		|| (apt-get update -q > /dev/null 2>&1 && apt-get install -y -q libusb-1.0-0 > /dev/null 2>&1) \
+		|| echo "libusb-1.0 not installed: open3d will not import, and the scene stays the ground's height field"
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0

@@ -41,7 +41,7 @@ def _global_options(threads: Optional[int] = typer.Option(
 # -- shared options: declared once in cli_options, typed by the config ---------------------------
 PIPELINE = ("out", "config", "fps", "all_frames", "max_size", "max_frames", "source_fps", "force")
 DETECT = ("keypoints", "person", "detect_mode")
-SFM = ("colmap_model", "scene_mesh", "intrinsics", "matcher", "trajectory", "trajectory_offset")
+SFM = ("colmap_model", "scene_mesh", "intrinsics", "matcher", "dense", "trajectory", "trajectory_offset")
 FIT = ("body", "body_model_path", "method", "partner_height", "wearer_height")
 ConfigOpt = cli_options.parameter("config").default
 VerboseOpt = cli_options.parameter("verbose").default
@@ -239,6 +239,8 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
           motions: Optional[Path] = MotionsOpt,
           jobs: int = typer.Option(1, min=1, help="Pipeline level: sequences run at once, each in its own "
                                    "process with an equal share of the cores."),
+          dense: str = typer.Option("cpu", help="Pipeline level: the scene mesh, as sfm.dense (cpu, colmap or "
+                                    "none: the ground's height field), to measure one against another."),
           verbose: bool = VerboseOpt) -> None:
     """Score the method on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
@@ -247,9 +249,12 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
     if level == "pipeline":
         if config is not None:
             raise InputError("--config: the pipeline level runs the default settings (use --level keypoints)")
+        from .config import CHOICES
         from .synth.pipeline_bench import markdown, run_pipeline_bench
 
-        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo)
+        if dense not in CHOICES["sfm.dense"]:
+            raise InputError(f"--dense {dense}: expected one of {', '.join(CHOICES['sfm.dense'])}")
+        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, dense=dense)
         typer.echo(markdown(result))
     elif level == "keypoints":
         from .synth.bench import run_bench, table_markdown

@@ -51,6 +51,8 @@ OPTIONS: dict[str, Option] = {
     "intrinsics": Option("Fixed intrinsics fx,fy,cx,cy in pixels of the kept frames, or a JSON/YAML file with them "
                          "(or K).", type=Optional[str]),
     "matcher": Option("COLMAP matcher: sequential, exhaustive or vocabtree.", key="sfm.matcher"),
+    "dense": Option("Scene mesh beyond the ground: cpu (depth maps fused on the CPU), colmap (COLMAP's patch-match, "
+                    "needs CUDA) or none (the ground only).", key="sfm.dense"),
     "trajectory": Option("The headset's camera trajectory instead of SfM: TUM (t tx ty tz qx qy qz qw) or Aria MPS "
                          "closed_loop_trajectory.csv; metric, so S is 1.", type=Optional[Path]),
     "trajectory_offset": Option("The trajectory's time (its clock, seconds) at the video's first frame (default: "

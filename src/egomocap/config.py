@@ -87,6 +87,13 @@ class SfmConfig:
     frames give bit-identical cameras; with several, the bundle adjustment's sums run in another
     order each time and may start from another pair (tests/test_scene.py: the same frames registered,
     the same cameras up to SfM's similarity within 1% of the path)."""
+    dense: str = "cpu"
+    """The scene mesh beyond the ground: ``cpu`` (plane-sweep depth maps of keyframes fused by
+    Open3D's TSDF, :mod:`egomocap.scene.dense`), ``colmap`` (COLMAP's patch-match and Poisson;
+    needs pycolmap with CUDA, else the CPU path with a warning) or ``none`` (the ground's height
+    field only). Only where SfM gives the world: a camera that only turns sees no depth."""
+    dense_keyframes: int = 30
+    """Keyframes for the CPU dense step (its time grows linearly with them)."""
     retry: bool = True
     """When the first attempt leaves frames unregistered, try again: wider matching with a relaxed
     initialisation, then plain COLMAP's own settings (no masks), and keep the attempt that
@@ -194,13 +201,14 @@ CHOICES = {
     "detect.openpose_skeleton": ("auto", "body25", "body25b", "coco18"),
     "sfm.matcher": ("sequential", "exhaustive", "vocabtree"),
     "sfm.mapper": ("incremental", "global"),
+    "sfm.dense": ("cpu", "colmap", "none"),
     "sfm.trajectory_up": ("z", "y", "-y", "-z", "estimate"),
     "fit.body": ("anny", "smplx"),
     "fit.method": ("em", "em+ec", "em+et", "full"),
     "fit.contact": ("nearest", "all"),
 }
 POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
-            "sfm.max_features",
+            "sfm.max_features", "sfm.dense_keyframes",
             "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.outlier_px",
             "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")

@@ -203,12 +203,18 @@ class SceneMesh(NpzContainer):
 
     vertices: [N, 3], faces: [F, 3] int.
     ground: (4,) plane ``n . x + d = 0`` with unit normal n (+Z after alignment), or None.
+    face_kind: [F] int8 per face, or None (all ground): ``GROUND`` (the ground's height field,
+    which also fills the ground under the people) or ``DENSE`` (the fused depth maps: walls,
+    furniture, steps, and the ground where it was seen).
     """
 
     kind: ClassVar[str] = "scene"
+    GROUND: ClassVar[int] = 0
+    DENSE: ClassVar[int] = 1
     vertices: np.ndarray
     faces: np.ndarray
     ground: np.ndarray | None = None
+    face_kind: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.vertices = np.asarray(self.vertices, dtype=np.float64)
@@ -219,6 +225,10 @@ class SceneMesh(NpzContainer):
             raise ValueError(f"faces must be [F, 3], got {list(self.faces.shape)}")
         if self.ground is not None:
             self.ground = np.asarray(self.ground, dtype=np.float64)
+        if self.face_kind is not None:
+            self.face_kind = np.asarray(self.face_kind, dtype=np.int8)
+            if self.face_kind.shape != (len(self.faces),):
+                raise ValueError(f"face_kind must be [{len(self.faces)}], got {list(self.face_kind.shape)}")
 
 
 def metric_cameras(world_from_cam: np.ndarray, scale: float) -> np.ndarray:

@@ -272,11 +272,17 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         return rotation_world(ws, frames, cfg, report, why, images_masks)
     points = points @ A[:3, :3].T + A[:3, 3]
     ground = transform_plane(plane, A) if plane is not None else None
+    face_kind = None
     if given_mesh is not None:
         verts = given_mesh[0] @ A[:3, :3].T + A[:3, 3]
         faces = given_mesh[1]
+        n_ground = len(faces)
     elif ground is not None:
         verts, faces = height_field(points, tau, world_from_cam[:, :2, 3])
+        n_ground = len(faces)
+        verts, faces, face_kind = with_dense(ws, frames, cfg, poses, world_from_cam, points, images_masks, A,
+                                             report, verts, faces)
+        write_json(sfm / "report.json", report)
     else:
         raise EgomocapError(f"{sfm}: no ground plane among {len(points)} SfM points, so no scene mesh; "
                             "give one with --scene-mesh FILE")
@@ -286,7 +292,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered | bridged, pose_source=source,
                        frame_indices=frames.frame_indices, image_size=frames.image_size, dist=poses.dist)
     cams.save(ws.cameras_npz)
-    SceneMesh(vertices=verts, faces=faces, ground=ground).save(ws.scene_npz)
+    SceneMesh(vertices=verts, faces=faces, ground=ground, face_kind=face_kind).save(ws.scene_npz)
     _write_ply(ws.scene_ply, verts, faces)
     _write_points(sfm / "points.ply", points, colours)
     write_json(sfm / "aligned_from_sfm.json", {"aligned_from_sfm": A.tolist(),
@@ -294,12 +300,61 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     try:
         from ..viz.scene_plot import plot_scene
 
-        plot_scene(verts, faces, world_from_cam, points, sfm / "scene.png")
+        plot_scene(verts, faces[:n_ground], world_from_cam, points, sfm / "scene.png")  # the ground's height field
     except Exception as e:  # a picture is not worth failing the stage for
         log.warning("scene picture not written: %s", e)
     return {"registered": report["registered"], "registration_rate": rate, "mode": "sfm",
             "reprojection_error_px": report["mean_reprojection_error_px"], "models": report["models"],
-            "ground": ground is not None, "mesh_vertices": len(verts), **timings}
+            "ground": ground is not None, "mesh_vertices": len(verts), **timings,
+            **({"dense_faces": report["dense"].get("faces", 0)} if "dense" in report else {})}
+
+
+def with_dense(ws, frames: Frames, cfg: SfmConfig, poses, world_from_cam: np.ndarray, points: np.ndarray,
+               images_masks, A: np.ndarray, report: dict[str, Any], verts: np.ndarray, faces: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The ground's height field joined by the dense mesh (``sfm.dense``), and each face's kind.
+
+    The dense step failing (no depth range, Open3D missing) leaves the height field, with the
+    reason in the log and in ``sfm/report.json: dense``.
+    """
+    import time
+
+    if cfg.dense == "none":
+        return verts, faces, None
+    t0 = time.perf_counter()
+    try:
+        mode = cfg.dense
+        if mode == "colmap":
+            from .dense_colmap import available, colmap_dense_mesh
+
+            if available():
+                dv, df = colmap_dense_mesh(ws.sfm_dir / "model", ws.frames_dir, ws.sfm_dir / "dense")
+                dv = dv @ A[:3, :3].T + A[:3, 3]
+                rep = {"mode": "colmap", "faces": len(df)}
+            else:
+                log.warning("sfm.dense colmap: the installed pycolmap has no CUDA, which COLMAP's patch-match "
+                            "stereo needs; using the CPU dense step")
+                mode = "cpu"
+        if mode == "cpu":
+            from .dense import dense_mesh, undistorted
+
+            images, masks = images_masks or _images_and_masks(ws, frames)
+            images = undistorted(images, poses.K, poses.dist)
+            dv, df, rep = dense_mesh(images, masks, poses.K, world_from_cam, poses.registered, points,
+                                     cfg.dense_keyframes)
+            rep["mode"] = "cpu"
+    except (ValueError, ImportError, RuntimeError, OSError) as e:
+        log.warning("sfm: no dense scene mesh (%s); the scene is the ground's height field", e)
+        report["dense"] = {"mode": cfg.dense, "error": str(e)}
+        return verts, faces, None
+    rep["seconds"] = round(time.perf_counter() - t0, 1)
+    report["dense"] = rep
+    if not len(df):
+        log.warning("sfm: the dense step found no surface that two keyframes agree on (%d depth maps); the scene "
+                    "is the ground's height field", rep.get("depth_maps", 0))
+        return verts, faces, None
+    kind = np.r_[np.full(len(faces), SceneMesh.GROUND), np.full(len(df), SceneMesh.DENSE)]
+    return np.concatenate([verts, dv]), np.concatenate([faces, df + len(verts)]), kind
 
 
 # A head-mounted or hand-held camera filming a person is carried upright: its up-vector (the

@@ -57,7 +57,7 @@ def rendered(spec: SynthSpec, cache: Path, body=None) -> Path:
     return folder
 
 
-def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None) -> dict:
+def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str = "cpu") -> dict:
     """Render (or reuse), detect, pose the cameras, fit the four methods and score them."""
     from ..config import RunConfig
     from ..errors import EgomocapError
@@ -76,6 +76,7 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None) -> 
     cfg = RunConfig()
     cfg.video.fps = None
     cfg.sfm.threads = 1  # deterministic (module docstring)
+    cfg.sfm.dense = dense
     ws = Workspace(out_dir / "runs" / spec_key(spec))
     seq = {"sequence": f"{spec.interaction} {spec.distance:g} m", "interaction": spec.interaction,
            "distance": spec.distance, "render_s": render_s, "methods": {}}
@@ -110,7 +111,7 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None) -> 
 
 
 def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path | None = None, jobs: int = 1,
-                       log=print) -> dict:
+                       log=print, dense: str = "cpu") -> dict:
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
     the cores); writes ``bench.json`` and ``bench.md``."""
     import os
@@ -122,7 +123,7 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
     seqs: list[dict] = []
     if jobs <= 1:
         for spec in specs:
-            seqs.append(run_sequence(spec, out_dir))
+            seqs.append(run_sequence(spec, out_dir, dense=dense))
             log(sequence_line(seqs[-1]))
     else:
         share = max(1, (os.cpu_count() or 1) // jobs)
@@ -130,12 +131,12 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
 
         # spawned, not forked: a forked child inherits torch's and OpenMP's thread pools mid-state
         with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for s in pool.map(run_sequence, specs, [out_dir] * len(specs), [share] * len(specs)):
+            for s in pool.map(run_sequence, specs, [out_dir] * len(specs), [share] * len(specs), [dense] * len(specs)):
                 seqs.append(s)
                 log(sequence_line(s))
     rows = method_rows(seqs)
     result = {"level": "pipeline", "suite": [asdict(s) for s in specs], "sequences": seqs, "rows": rows,
-              "wall_s": time.perf_counter() - t0, "quick": quick, "jobs": jobs}
+              "wall_s": time.perf_counter() - t0, "quick": quick, "jobs": jobs, "dense": dense}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "bench.json", result)
     write_text(out_dir / "bench.md", markdown(result))

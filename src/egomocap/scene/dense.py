@@ -1,0 +1,344 @@
+"""A dense scene mesh on the CPU: plane-sweep depth maps for keyframes, fused by Open3D's TSDF.
+
+COLMAP's patch-match stereo needs CUDA, so the CPU path has its own dense step (issue 19):
+
+1. **Keyframes** evenly spaced over the posed frames; for each, **neighbours**: other posed
+   frames whose baseline makes an angle of ``MIN_ANGLE``-``MAX_ANGLE`` degrees at the scene's
+   median depth, the closest to ``BEST_ANGLE`` first (too small a baseline gives no depth
+   resolution, too wide a one changes the view too much to match).
+2. **Depth by plane sweep** (:func:`sweep`): for hypotheses of inverse depth, each neighbour is
+   warped into the keyframe through the hypothesis and compared by ZNCC over a small window;
+   the cost of a hypothesis is the mean of the best ``TOP_K`` neighbours (so one occluded view
+   does not veto a depth). Coarse to fine: a full sweep at ``COARSE_WIDTH`` px, then a narrow
+   per-pixel sweep around it at the kept frames' size, with a parabola through the best three
+   for sub-hypothesis depth. People are masked out (every tracked person's box).
+3. **Consistency**: a keyframe's depth is kept where at least ``MIN_AGREE`` other keyframes see
+   the same surface (their depth at the reprojected pixel within ``AGREE`` of it).
+4. **Fusion** (:func:`fuse`) with Open3D's scalable TSDF volume and marching cubes; components
+   below ``MIN_COMPONENT`` of the triangles are dropped and the mesh is decimated to
+   ``MAX_TRIANGLES``.
+
+Everything is in the SfM world's units; the voxel is a fraction of the median depth.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import cv2
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+MIN_ANGLE, BEST_ANGLE, MAX_ANGLE = 1.5, 6.0, 20.0  # degrees, at the median depth
+NEIGHBOURS = 4
+TOP_K = 2
+COARSE_WIDTH = 320
+COARSE_HYPOTHESES = 64
+FINE_HYPOTHESES = 9
+WINDOW = 7  # ZNCC window, pixels (at either level)
+MIN_ZNCC = 0.5
+AGREE = 0.02  # relative depth difference between keyframes that still agree
+MIN_AGREE = 2
+VOXEL = 1 / 200  # of the median depth
+MIN_COMPONENT = 0.01
+MIN_WEIGHT = 1.5  # a voxel is meshed where at least two depth maps saw it
+MIN_PIXELS = 100  # a depth map with fewer valid pixels is not fused
+MAX_TRIANGLES = 200_000
+
+
+def _gray(img: np.ndarray) -> np.ndarray:
+    g = img.astype(np.float32).mean(-1) if img.ndim == 3 else img.astype(np.float32)
+    return np.ascontiguousarray(g / 255.0, dtype=np.float32)
+
+
+def box(x: np.ndarray, w: int) -> np.ndarray:
+    """Mean over w x w windows of one image [H, W] (OpenCV's box filter: ten times torch's
+    avg_pool2d on 2 cores, measured)."""
+    return cv2.blur(x, (w, w), borderType=cv2.BORDER_REPLICATE)
+
+
+def ref_stats(ref: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reference image, its window means and window standard deviations."""
+    m = box(ref, w)
+    return ref, m, np.sqrt(np.maximum(box(ref * ref, w) - m * m, 0))
+
+
+def zncc(ref: tuple[np.ndarray, np.ndarray, np.ndarray], warped: np.ndarray, w: int) -> np.ndarray:
+    """ZNCC of the reference (``ref_stats``) against a warped image [H, W] over w x w windows."""
+    img, mr, sr = ref
+    m = box(warped, w)
+    sd = np.sqrt(np.maximum(box(warped * warped, w) - m * m, 0))
+    return (box(warped * img, w) - mr * m) / (sr * sd + EPS)
+
+
+EPS = 1e-4  # on the product of window standard deviations (intensities in 0-1): flat patches score ~0
+
+
+def pixel_rays(K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """[3, H*W] camera-frame rays (z = 1) through the pixel centres."""
+    w, h = size
+    xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    return np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)]).reshape(3, -1).astype(np.float32)
+
+
+def warp(src: np.ndarray, K_src: np.ndarray, src_from_ref: np.ndarray, rays: np.ndarray, depth: np.ndarray
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """The source image seen at each ref pixel through the depth [H, W]; and where that sample lies
+    inside the source image, in front of it."""
+    H, W = depth.shape
+    X = rays * depth.reshape(1, -1)
+    Xs = src_from_ref[:3, :3].astype(np.float32) @ X + src_from_ref[:3, 3:4].astype(np.float32)
+    z = np.maximum(Xs[2], 1e-6)
+    # remap samples at integer pixel positions: this package's pixel centres are at +0.5
+    u = (K_src[0, 0] * Xs[0] / z + K_src[0, 2] - 0.5).reshape(H, W).astype(np.float32)
+    v = (K_src[1, 1] * Xs[1] / z + K_src[1, 2] - 0.5).reshape(H, W).astype(np.float32)
+    h, w = src.shape
+    out = cv2.remap(src, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    ok = (Xs[2].reshape(H, W) > 0) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
+    return out, ok
+
+
+def sweep(ref: np.ndarray, srcs: list[np.ndarray], K: np.ndarray, src_from_ref: list[np.ndarray],
+          inv_depths: np.ndarray, K_srcs: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Best hypothesis per pixel among inverse depths [D, H, W] (or [D] for all pixels); the
+    sources' intrinsics are ``K_srcs`` (default: the reference's K).
+
+    Returns the inverse depth [H, W] (sub-hypothesis by a parabola through the best three) and
+    its score (mean ZNCC of the best ``TOP_K`` neighbours, -1 where no neighbour sees it).
+    """
+    H, W = ref.shape
+    if inv_depths.ndim == 1:
+        inv_depths = np.broadcast_to(inv_depths[:, None, None], (len(inv_depths), H, W))
+    D = inv_depths.shape[0]
+    rays = pixel_rays(K, (W, H))
+    k = min(TOP_K, len(srcs))
+    stats = ref_stats(ref, WINDOW)
+    cost = np.empty((D, H, W), np.float32)
+    scores = np.empty((len(srcs), H, W), np.float32)
+    for d in range(D):
+        depth = 1.0 / np.maximum(inv_depths[d], 1e-6)
+        for j, (src, m) in enumerate(zip(srcs, src_from_ref)):
+            img, ok = warp(src, K if K_srcs is None else K_srcs[j], m, rays, depth)
+            scores[j] = np.where(ok, zncc(stats, img, WINDOW), -1.0)
+        cost[d] = scores.mean(0) if k == len(srcs) else -np.partition(-scores, k - 1, axis=0)[:k].mean(0)
+    best = cost.argmax(0)
+    take = lambda a, i: np.take_along_axis(a, i[None], 0)[0]  # noqa: E731
+    score = take(cost, best)
+    # parabola through the best and its two neighbours, in hypothesis index
+    lo, hi = np.clip(best - 1, 0, D - 1), np.clip(best + 1, 0, D - 1)
+    c0, c2 = take(cost, lo), take(cost, hi)
+    denom = c0 - 2 * score + c2
+    inner = (best > 0) & (best < D - 1) & (denom < -1e-6)
+    offset = np.clip(np.where(inner, 0.5 * (c0 - c2) / np.where(inner, denom, 1.0), 0.0), -0.5, 0.5)
+    i0 = take(inv_depths, best)
+    step = np.where(offset >= 0, take(inv_depths, hi) - i0, i0 - take(inv_depths, lo))
+    return i0 + offset * step, score
+
+
+def depth_map(ref_img: np.ndarray, src_imgs: list[np.ndarray], K: np.ndarray, ref_from_world: np.ndarray,
+              src_from_world: list[np.ndarray], near: float, far: float, mask: np.ndarray | None = None,
+              K_srcs: list[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Depth [H, W] (0 where unknown) and score of one keyframe, coarse to fine (module docstring).
+    ``K_srcs``: the sources' intrinsics where they differ from the keyframe's (photos)."""
+    H, W = ref_img.shape[:2]
+    K_srcs = [K] * len(src_imgs) if K_srcs is None else list(K_srcs)
+    rel = [s @ np.linalg.inv(ref_from_world) for s in src_from_world]
+    f = min(1.0, COARSE_WIDTH / W)
+
+    def small(im: np.ndarray, Ki: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h, w = im.shape[:2]
+        wc, hc = max(8, round(w * f)), max(8, round(h * f))
+        return _gray(cv2.resize(im, (wc, hc), interpolation=cv2.INTER_AREA)), np.diag([wc / w, hc / h, 1.0]) @ Ki
+
+    ref_c, Kc = small(ref_img, K)
+    srcs_c = [small(im, Ki) for im, Ki in zip(src_imgs, K_srcs)]
+    hyps = np.linspace(1.0 / far, 1.0 / near, COARSE_HYPOTHESES, dtype=np.float32)
+    inv_c, _ = sweep(ref_c, [a for a, _ in srcs_c], Kc, rel, hyps, [k for _, k in srcs_c])
+    step = float(hyps[1] - hyps[0])
+    inv0 = cv2.resize(inv_c.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR) if f < 1.0 else inv_c
+    offsets = np.linspace(-1.5 * step, 1.5 * step, FINE_HYPOTHESES, dtype=np.float32)
+    fine = np.maximum(inv0[None] + offsets[:, None, None], 0.5 / far)
+    inv, score = sweep(_gray(ref_img), [_gray(s) for s in src_imgs], K, rel, fine, K_srcs)
+    depth = 1.0 / np.maximum(inv, 1e-6)
+    bad = (score < MIN_ZNCC) | (depth < near) | (depth > far)
+    if mask is not None:
+        bad |= ~mask.astype(bool)
+    depth[bad] = 0.0
+    return depth.astype(np.float32), score
+
+
+def undistorted(images: list[np.ndarray], K: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
+    """The images without the lens's radial distortion (COLMAP's k1, k2 are OpenCV's), same K."""
+    d = np.zeros(4)
+    d[:min(len(dist), 4)] = np.asarray(dist, float)[:4]
+    if not np.any(d):
+        return images
+    return [cv2.undistort(im, K, d) for im in images]
+
+
+def choose_keyframes(posed: np.ndarray, n: int) -> np.ndarray:
+    idx = np.flatnonzero(posed)
+    if len(idx) <= n:
+        return idx
+    return idx[np.unique(np.linspace(0, len(idx) - 1, n).round().astype(int))]
+
+
+def choose_neighbours(t: int, world_from_cam: np.ndarray, posed: np.ndarray, median_depth: float,
+                      n: int = NEIGHBOURS) -> list[int]:
+    """Up to n posed frames whose baseline to frame t subtends MIN-MAX_ANGLE deg at the median
+    depth, and whose optical axis is within 30 deg of t's; the closest to BEST_ANGLE first."""
+    c = world_from_cam[:, :3, 3]
+    z = world_from_cam[:, :3, 2]
+    cand = []
+    for s in np.flatnonzero(posed):
+        if s == t:
+            continue
+        ang = np.degrees(np.arctan2(np.linalg.norm(c[s] - c[t]), median_depth))
+        axis = np.degrees(np.arccos(np.clip(z[s] @ z[t], -1, 1)))
+        if MIN_ANGLE <= ang <= MAX_ANGLE and axis < 30:
+            cand.append((abs(ang - BEST_ANGLE), int(s)))
+    return [s for _, s in sorted(cand)[:n]]
+
+
+def depth_range(points: np.ndarray, cam_from_world: np.ndarray, K: np.ndarray, size) -> tuple[float, float, float] | None:
+    """Near, far and median depth of the SfM points seen by a camera (None: fewer than 20)."""
+    X = points @ cam_from_world[:3, :3].T + cam_from_world[:3, 3]
+    z = X[:, 2]
+    front = z > 0
+    uv = (X[front, :2] / z[front, None]) * K[[0, 1], [0, 1]] + K[:2, 2]
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < size[0]) & (uv[:, 1] >= 0) & (uv[:, 1] < size[1])
+    zz = z[front][inside]
+    if len(zz) < 20:
+        return None
+    lo, med, hi = np.percentile(zz, [2, 50, 98])
+    return float(lo * 0.7), float(hi * 1.5), float(med)
+
+
+def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np.ndarray) -> dict[int, np.ndarray]:
+    """Each keyframe's depth kept where at least MIN_AGREE other keyframes agree (module docstring);
+    ``Ks``: one K for all frames, or one per frame."""
+    out = {}
+    keys = list(depths)
+    Ks = per_frame(Ks, len(world_from_cam))
+    for t in keys:
+        d, K = depths[t], Ks[t]
+        H, W = d.shape
+        ys, xs = np.nonzero(d > 0)
+        if not len(xs):
+            out[t] = d
+            continue
+        z = d[ys, xs]
+        Xc = np.stack([(xs + 0.5 - K[0, 2]) / K[0, 0] * z, (ys + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
+        Xw = Xc @ world_from_cam[t, :3, :3].T + world_from_cam[t, :3, 3]
+        agree = np.zeros(len(z), int)
+        for s in keys:
+            if s == t:
+                continue
+            cfw = np.linalg.inv(world_from_cam[s])
+            Xs = Xw @ cfw[:3, :3].T + cfw[:3, 3]
+            zs = Xs[:, 2]
+            Hs, Ws = depths[s].shape
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = np.floor(Xs[:, 0] / zs * Ks[s, 0, 0] + Ks[s, 0, 2])
+                v = np.floor(Xs[:, 1] / zs * Ks[s, 1, 1] + Ks[s, 1, 2])
+            ok = (zs > 0) & (u >= 0) & (u < Ws) & (v >= 0) & (v < Hs)
+            u, v = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
+            ds = np.zeros(len(z))
+            ds[ok] = depths[s][v[ok], u[ok]]
+            agree += (ok & (ds > 0) & (np.abs(ds - zs) < AGREE * zs)).astype(int)
+        keep = np.zeros_like(d)
+        sel = agree >= min(MIN_AGREE, len(keys) - 1)
+        keep[ys[sel], xs[sel]] = d[ys[sel], xs[sel]]
+        out[t] = keep
+    return out
+
+
+def per_frame(K: np.ndarray, T: int) -> np.ndarray:
+    """[T, 3, 3]: one K for every frame, or the per-frame Ks as given."""
+    K = np.asarray(K, float)
+    return np.broadcast_to(K, (T, 3, 3)) if K.ndim == 2 else K
+
+
+def fuse(depths: dict[int, np.ndarray], images: list[np.ndarray], world_from_cam: np.ndarray, Ks: np.ndarray,
+         median_depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of the TSDF fusion of the depth maps (Open3D), cleaned and decimated."""
+    import open3d as o3d
+    from open3d.core import Tensor, float32, float64
+
+    voxel = VOXEL * median_depth
+    # the tensor VoxelBlockGrid: the legacy ScalableTSDFVolume of open3d-cpu 0.20 extracts no
+    # triangle at all (measured: a plane seen 5 times, 0 triangles; the uniform volume and this
+    # grid both mesh it)
+    vbg = o3d.t.geometry.VoxelBlockGrid(attr_names=("tsdf", "weight", "color"), attr_dtypes=(float32, float32, float32),
+                                        attr_channels=((1), (1), (3)), voxel_size=voxel, block_resolution=8,
+                                        block_count=50_000)
+    Ks = per_frame(Ks, len(world_from_cam))
+    integrated = 0
+    for t, d in depths.items():
+        if (d > 0).sum() < MIN_PIXELS:
+            continue
+        K = Ks[t]
+        # Open3D's pixel (u, v) is at x = (u - cx) / fx: this package's pixel centres are at +0.5
+        intr = Tensor([[K[0, 0], 0, K[0, 2] - 0.5], [0, K[1, 1], K[1, 2] - 0.5], [0, 0, 1.0]], float64)
+        far = float(d.max()) * 1.01
+        depth = o3d.t.geometry.Image(Tensor(np.ascontiguousarray(d, np.float32)))
+        colour = o3d.t.geometry.Image(Tensor(np.ascontiguousarray(images[t][:, :, ::-1], np.float32) / 255.0))
+        extr = Tensor(np.linalg.inv(world_from_cam[t]), float64)
+        blocks = vbg.compute_unique_block_coordinates(depth, intr, extr, 1.0, far)
+        vbg.integrate(blocks, depth, colour, intr, intr, extr, 1.0, far)
+        integrated += 1
+    if integrated < 2:  # nothing, or one view: no voxel reaches MIN_WEIGHT (and Open3D raises on an empty grid)
+        return np.zeros((0, 3)), np.zeros((0, 3), int)
+    mesh = vbg.extract_triangle_mesh(weight_threshold=MIN_WEIGHT).to_legacy()
+    if len(mesh.triangles) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3), int)
+    cluster, counts, _ = mesh.cluster_connected_triangles()
+    cluster, counts = np.asarray(cluster), np.asarray(counts)
+    small = counts[cluster] < MIN_COMPONENT * len(cluster)
+    mesh.remove_triangles_by_mask(small)
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.triangles) > MAX_TRIANGLES:
+        # vertex clustering: quadric decimation took 8.6 of 16 s on 12 keyframes, for the same F-score
+        cell = voxel * np.sqrt(len(mesh.triangles) / MAX_TRIANGLES)
+        mesh = mesh.simplify_vertex_clustering(cell)
+        mesh.remove_degenerate_triangles()
+        mesh.remove_unreferenced_vertices()
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.triangles, int)
+
+
+def dense_mesh(images: list[np.ndarray], masks: list[np.ndarray] | None, K: np.ndarray, world_from_cam: np.ndarray,
+               posed: np.ndarray, points: np.ndarray, keyframes: int = 30) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The scene mesh (vertices, faces) from the posed frames, and a report (module docstring).
+
+    ``K``: one [3, 3] for a video's frames, or [T, 3, 3] for photos of several cameras.
+    """
+    t0 = time.perf_counter()
+    Ks = per_frame(K, len(images))
+    keys = choose_keyframes(posed, keyframes)
+    ranges = {int(t): depth_range(points, np.linalg.inv(world_from_cam[t]), Ks[t], images[t].shape[1::-1])
+              for t in keys}
+    medians = [r[2] for r in ranges.values() if r is not None]
+    if not medians:
+        raise ValueError("no keyframe sees 20 SfM points: no depth range")
+    median = float(np.median(medians))
+    depths: dict[int, np.ndarray] = {}
+    for t in keys:
+        t = int(t)
+        nb = choose_neighbours(t, world_from_cam, posed, median)
+        if ranges[t] is None or not nb:
+            continue
+        near, far, _ = ranges[t]
+        cfw = [np.linalg.inv(world_from_cam[s]) for s in nb]
+        depths[t], _ = depth_map(images[t], [images[s] for s in nb], Ks[t], np.linalg.inv(world_from_cam[t]), cfw,
+                                 near, far, None if masks is None else masks[t], [Ks[s] for s in nb])
+    t1 = time.perf_counter()
+    kept = consistent(depths, world_from_cam, Ks) if len(depths) > 1 else depths
+    verts, faces = fuse(kept, images, world_from_cam, Ks, median)
+    t2 = time.perf_counter()
+    report = {"keyframes": len(keys), "depth_maps": len(depths),
+              "valid_fraction": round(float(np.mean([(d > 0).mean() for d in kept.values()])) if kept else 0.0, 3),
+              "depth_s_per_keyframe": round((t1 - t0) / max(len(depths), 1), 2), "fusion_s": round(t2 - t1, 2),
+              "vertices": len(verts), "faces": len(faces), "voxel": VOXEL * median}
+    return verts, faces, report

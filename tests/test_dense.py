@@ -1,0 +1,157 @@
+"""The CPU dense scene (scene/dense.py): plane-sweep depth, consistency, TSDF fusion, the stage's
+use of it, and the surface metrics of benchmarks/dense_scene.py."""
+
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from egomocap.eval.scene_metrics import sample_mesh, seen_by, surface_scores
+from egomocap.scene import dense
+from egomocap.synth.textured_scene import default_scene, render, walk_cameras
+from egomocap.types import SceneMesh
+
+W, H = 320, 240
+K = np.array([[250.0, 0, 160], [0, 250.0, 120], [0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def walk():
+    """Eight frames of a walk through the textured scene, with their true depth."""
+    cams = walk_cameras(8, step=0.3)
+    planes = default_scene(0)
+    out = [render(planes, c, K, (W, H), return_depth=True) for c in cams]
+    return cams, [o[0] for o in out], [o[1] for o in out]
+
+
+def _points_seen(cams, depths, n=3000):
+    """World points on the true surfaces (for the depth range), from the true depth maps."""
+    rng = np.random.default_rng(0)
+    pts = []
+    for c, d in zip(cams, depths):
+        ys, xs = np.nonzero(np.isfinite(d))
+        k = rng.choice(len(xs), n // len(cams))
+        z = d[ys[k], xs[k]]
+        X = np.stack([(xs[k] + 0.5 - K[0, 2]) / K[0, 0] * z, (ys[k] + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
+        pts.append(X @ c[:3, :3].T + c[:3, 3])
+    return np.concatenate(pts)
+
+
+def test_zncc_is_one_for_the_same_patch_and_minus_one_for_its_negative():
+    img = np.random.default_rng(0).random((40, 50)).astype(np.float32)
+    stats = dense.ref_stats(img, 7)
+    assert np.allclose(dense.zncc(stats, img.copy(), 7)[5:-5, 5:-5], 1.0, atol=1e-2)
+    assert np.allclose(dense.zncc(stats, 1.0 - img, 7)[5:-5, 5:-5], -1.0, atol=1e-2)
+
+
+def test_depth_map_of_a_rendered_walk_matches_the_true_depth(walk):
+    cams, images, depths = walk
+    t = 3
+    nb = dense.choose_neighbours(t, cams, np.ones(len(cams), bool), 4.0)
+    assert nb and t not in nb
+    near, far, _ = dense.depth_range(_points_seen(cams, depths), np.linalg.inv(cams[t]), K, (W, H))
+    d, score = dense.depth_map(images[t], [images[s] for s in nb], K, np.linalg.inv(cams[t]),
+                               [np.linalg.inv(cams[s]) for s in nb], near, far)
+    ok = (d > 0) & np.isfinite(depths[t])
+    assert ok.mean() > 0.5  # measured 0.70
+    rel = np.abs(d[ok] - depths[t][ok]) / depths[t][ok]
+    assert np.median(rel) < 0.01 and (rel < 0.03).mean() > 0.8  # measured 0.4%, 88%
+    # the same sweep with a neighbour's pose wrong by 20 cm sideways finds other depths
+    bad = np.linalg.inv(cams[nb[0]])
+    bad[:3, 3] += bad[:3, :3] @ np.array([0.0, 0.2, 0.0])
+    d2, _ = dense.depth_map(images[t], [images[nb[0]]], K, np.linalg.inv(cams[t]), [bad], near, far)
+    ok2 = (d2 > 0) & np.isfinite(depths[t])
+    assert (np.abs(d2[ok2] - depths[t][ok2]) / depths[t][ok2] < 0.03).mean() < 0.5
+
+
+def test_depth_that_other_keyframes_do_not_see_is_dropped():
+    d = np.full((30, 40), 2.0, np.float32)
+    cams = np.stack([np.eye(4)] * 4)
+    cams[:, 0, 3] = [0.0, 0.05, 0.1, 0.15]
+    bad = d.copy()
+    bad[:, :20] = 3.0  # half of this map sees a surface the others do not
+    kept = dense.consistent({0: d, 1: d.copy(), 2: d.copy(), 3: bad}, cams,
+                            np.array([[40.0, 0, 20], [0, 40.0, 15], [0, 0, 1]]))
+    assert (kept[3][:, :18] == 0).all() and (kept[3][:, 24:36] > 0).mean() > 0.9
+    # the good maps keep their depth where two others agree (all but the strip the others do not see)
+    assert (kept[1][:, 5:35] > 0).mean() > 0.9
+
+
+def test_fusion_of_a_plane_is_a_plane():
+    Kp = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
+    cams = np.stack([np.eye(4)] * 3)
+    cams[:, 0, 3] = [0.0, 0.1, 0.2]
+    depths = {k: np.full((120, 160), 2.0, np.float32) for k in range(3)}
+    images = [np.full((120, 160, 3), 128, np.uint8)] * 3
+    v, f, = dense.fuse(depths, images, cams, Kp, 2.0)
+    assert len(f) > 100
+    assert np.abs(v[:, 2] - 2.0).max() < 2 * dense.VOXEL * 2.0
+
+
+def test_the_stage_joins_the_dense_mesh_to_the_ground_and_labels_the_faces(walk, caplog):
+    from egomocap.config import SfmConfig
+    from egomocap.scene.stage import with_dense
+
+    cams, images, depths = walk
+    cfg = SfmConfig(dense="colmap", dense_keyframes=8)  # no CUDA here: the CPU step, with a warning
+    poses = SimpleNamespace(K=K, dist=np.zeros(0), registered=np.ones(len(cams), bool))
+    ground_v = np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0.0]])
+    ground_f = np.array([[0, 1, 2], [0, 2, 3]])
+    report: dict = {}
+    masks = [np.full((H, W), 255, np.uint8)] * len(cams)
+    with caplog.at_level(logging.WARNING):
+        v, f, kind = with_dense(None, None, cfg, poses, cams, _points_seen(cams, depths), (images, masks), np.eye(4),
+                                report, ground_v, ground_f)
+    assert "no CUDA" in caplog.text and report["dense"]["mode"] == "cpu"
+    assert kind is not None and (kind[:2] == SceneMesh.GROUND).all() and (kind[2:] == SceneMesh.DENSE).all()
+    assert len(f) == 2 + report["dense"]["faces"] and report["dense"]["faces"] > 1000
+    # the walls at y = +-4 m are in the mesh: dense vertices that high up and that far out
+    dv = v[np.unique(f[kind == SceneMesh.DENSE])]
+    wall = (dv[:, 2] > 0.5) & (np.abs(np.abs(dv[:, 1]) - 4.0) < 0.1)
+    assert wall.sum() > 100
+    # and nothing else changes with sfm.dense none
+    v0, f0, k0 = with_dense(None, None, SfmConfig(dense="none"), poses, cams, None, None, np.eye(4), {},
+                            ground_v, ground_f)
+    assert k0 is None and len(f0) == 2
+
+
+def test_scene_mesh_keeps_face_kinds_and_checks_their_length(tmp_path):
+    v = np.random.default_rng(0).random((4, 3))
+    f = np.array([[0, 1, 2], [1, 2, 3]])
+    SceneMesh(vertices=v, faces=f, face_kind=np.array([0, 1])).save(tmp_path / "s.npz")
+    assert SceneMesh.load(tmp_path / "s.npz").face_kind.tolist() == [0, 1]
+    with pytest.raises(ValueError, match="face_kind"):
+        SceneMesh(vertices=v, faces=f, face_kind=np.array([0]))
+
+
+def test_surface_scores_reward_the_surface_and_punish_an_offset():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    truth = sample_mesh(v, f, 20000, seed=1)
+    same = surface_scores(sample_mesh(v, f, 20000, seed=2), truth)
+    assert same["F@5cm"] > 0.99 and same["chamfer_cm"] < 1.0
+    shifted = surface_scores(sample_mesh(v + [0, 0, 0.1], f, 20000, seed=2), truth)
+    assert shifted["F@5cm"] == 0.0 and shifted["F@10cm"] < 0.6
+    half = surface_scores(sample_mesh(v * [0.5, 1, 1], f, 20000, seed=2), truth)
+    assert half["P@5cm"] > 0.99 and half["R@5cm"] < 0.6  # accurate but half complete
+
+
+def test_seen_by_counts_only_unhidden_points():
+    cams = np.stack([np.eye(4)] * 2)
+    Kp = np.array([[10.0, 0, 5], [0, 10.0, 5], [0, 0, 1]])
+    depth = np.full((10, 10), 2.0)
+    pts = np.array([[0, 0, 2.0], [0, 0, 3.0], [0, 0, -1.0]])  # on the surface, behind it, behind the camera
+    assert seen_by(pts, [depth, depth], cams, Kp).tolist() == [2, 0, 0]
+
+
+def test_sfm_dense_is_validated():
+    from egomocap.config import RunConfig, validate
+    from egomocap.errors import InputError
+
+    cfg = RunConfig()
+    cfg.sfm.dense = "gpu"
+    with pytest.raises(InputError, match="sfm.dense"):
+        validate(cfg)
