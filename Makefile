@@ -33,7 +33,7 @@ test: $(STAMP)
 ifeq ($(CHROMIUM),)
 	-(apt-get install -y -q chromium > /dev/null 2>&1 || (apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1)) || echo "chromium not installed: the report screenshot test will fail"
 endif
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=15
 
 clean:
 	rm -rf demo_out .pytest_cache

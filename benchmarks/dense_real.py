@@ -53,8 +53,7 @@ def photos_and_cameras(rec, folder: Path, names: list[str], max_size: int):
 
 
 def still(verts: np.ndarray, faces: np.ndarray, colours: np.ndarray, world_from_cam: np.ndarray, path: Path) -> None:
-    """Two views of the mesh: from behind the photographers (their mean pose, backed off) and
-    from the side, vertex-coloured (flat shading through the package's renderer is grey)."""
+    """Two views of the mesh: from the photographers' mean position and from the side, vertex-coloured (flat shading through the package's renderer is grey)."""
     import open3d as o3d
 
     mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(verts), o3d.utility.Vector3iVector(faces))
@@ -70,12 +69,12 @@ def still(verts: np.ndarray, faces: np.ndarray, colours: np.ndarray, world_from_
     centre = np.median(verts, axis=0)
     dist = np.linalg.norm(centre - c)
     side = np.cross(fwd, up)
-    eyes = [c - 0.3 * dist * fwd + 0.1 * dist * up, centre - 1.0 * dist * side + 0.2 * dist * up - 0.3 * dist * fwd]
+    eyes = [c, centre - 0.6 * dist * side + 0.1 * dist * up - 0.3 * dist * fwd]
     W, H = 640, 480
     out = []
     for eye in eyes:
         rays = o3d.t.geometry.RaycastingScene.create_rays_pinhole(
-            fov_deg=70, center=o3d.core.Tensor(centre.astype(np.float32)), eye=o3d.core.Tensor(eye.astype(np.float32)),
+            fov_deg=60, center=o3d.core.Tensor(centre.astype(np.float32)), eye=o3d.core.Tensor(eye.astype(np.float32)),
             up=o3d.core.Tensor(up.astype(np.float32)), width_px=W, height_px=H)
         hit = scene.cast_rays(rays)
         tri = hit["primitive_ids"].numpy()

@@ -9,7 +9,8 @@ stage with the dense step on; its mesh is then scored against the rendered scene
 completeness (cm), F-score at 5 and 10 cm (``eval/scene_metrics.py``), and the time per
 keyframe. Two rows per sequence: the dense step on the *true* cameras (the stereo alone), and on
 *SfM's* cameras as the product runs (the world aligned to the truth by the similarity of the
-camera centres). Issue 19's target: F-score@5 cm >= 0.7.
+camera centres). Issue 19's target: F-score@5 cm >= 0.7. Each SfM run's scene is also drawn
+(``DIR/<run>_scene.png``: the ground's height field green, the dense mesh grey, the cameras red).
 """
 
 from __future__ import annotations
@@ -47,6 +48,41 @@ def truth_points(planes, world_from_cam: np.ndarray, K: np.ndarray, size, min_vi
     small = (int(size[0] * f), int(size[1] * f))
     depths = [render(planes, m, Ks, small, return_depth=True)[1] for m in world_from_cam]
     return pts[seen_by(pts, depths, world_from_cam, Ks) >= min_views]
+
+
+def scene_still(scene, world_from_cam: np.ndarray, path: Path) -> None:
+    """Two views of a run's scene mesh (behind and above the camera path, and from the top):
+    the ground's height field green, the dense mesh grey, the camera path red."""
+    import cv2
+
+    from egomocap.look_at import look_at
+    from egomocap.types import SceneMesh
+    from egomocap.viz.render import Mesh, Renderer
+
+    c = world_from_cam[:, :3, 3]
+    fwd = world_from_cam[:, :3, 2].mean(0)
+    fwd[2] = 0
+    fwd /= np.linalg.norm(fwd)
+    h = float(np.median(c[:, 2]))
+    W, H = 800, 500
+    K = np.array([[500.0, 0, 400], [0, 500.0, 250], [0, 0, 1]])
+    views = [look_at(c.mean(0) - fwd * 2.5 * h + np.array([0, 0, 1.5 * h]), c.mean(0) + fwd * 3 * h),
+             look_at(c.mean(0) + np.array([0.01, 0, 6 * h]), c.mean(0) + fwd * 2 * h)]
+    kind = scene.face_kind if scene.face_kind is not None else np.zeros(len(scene.faces), int)
+    r = Renderer(W, H)
+    try:
+        out = []
+        for v in views:
+            cw = np.linalg.inv(v)
+            vc = scene.vertices @ cw[:3, :3].T + cw[:3, 3]
+            cc = c @ cw[:3, :3].T + cw[:3, 3]
+            meshes = [Mesh(vc, scene.faces[kind == SceneMesh.GROUND], (0.55, 0.75, 0.55, 1.0)),
+                      Mesh(vc, scene.faces[kind == SceneMesh.DENSE], (0.8, 0.75, 0.7, 1.0))]
+            rgba = r.draw(meshes, K, lines=[(np.stack([cc[:-1], cc[1:]], 1), (1, 0, 0, 1))], background=(40, 40, 60, 255))
+            out.append(rgba[..., 2::-1])
+    finally:
+        r.release()
+    cv2.imwrite(str(path), np.hstack(out))
 
 
 def main() -> None:
@@ -109,6 +145,7 @@ def main() -> None:
             rows.append(row)
             print(row, flush=True)
             continue
+        scene_still(scene, cams.world_from_cam, root / f"{ws.root.name}_scene.png")
         reg = cams.pose_source == "sfm"
         s, R, t = similarity_through_cameras(cams.world_from_cam[reg], gt["world_from_cam"][reg])
         dv = s * scene.vertices @ R.T + t

@@ -39,6 +39,9 @@ COARSE_HYPOTHESES = 64
 FINE_HYPOTHESES = 9
 WINDOW = 7  # ZNCC window, pixels (at either level)
 MIN_ZNCC = 0.5
+# a window flatter than this (standard deviation, intensities 0-1) has no depth: ZNCC of sky and
+# blank walls is noise (the shared sacre_coeur photos grew a blob out of the sky)
+MIN_TEXTURE = 0.01
 AGREE = 0.02  # relative depth difference between keyframes that still agree
 MIN_AGREE = 2
 VOXEL = 1 / 200  # of the median depth
@@ -160,9 +163,10 @@ def depth_map(ref_img: np.ndarray, src_imgs: list[np.ndarray], K: np.ndarray, re
     inv0 = cv2.resize(inv_c.astype(np.float32), (W, H), interpolation=cv2.INTER_LINEAR) if f < 1.0 else inv_c
     offsets = np.linspace(-1.5 * step, 1.5 * step, FINE_HYPOTHESES, dtype=np.float32)
     fine = np.maximum(inv0[None] + offsets[:, None, None], 0.5 / far)
-    inv, score = sweep(_gray(ref_img), [_gray(s) for s in src_imgs], K, rel, fine, K_srcs)
+    ref = _gray(ref_img)
+    inv, score = sweep(ref, [_gray(s) for s in src_imgs], K, rel, fine, K_srcs)
     depth = 1.0 / np.maximum(inv, 1e-6)
-    bad = (score < MIN_ZNCC) | (depth < near) | (depth > far)
+    bad = (score < MIN_ZNCC) | (depth < near) | (depth > far) | (ref_stats(ref, WINDOW)[2] < MIN_TEXTURE)
     if mask is not None:
         bad |= ~mask.astype(bool)
     depth[bad] = 0.0
