@@ -389,7 +389,7 @@ def test_blank_black_still_and_half_unmatchable_clips_end_in_a_world_or_one_line
             vw.write(f)
         vw.release()
     rc = {name: main(["run", str(tmp_path / f"{name}.mp4"), "-o", str(tmp_path / f"run_{name}"),
-                      "--keypoints", str(tmp_path / "keypoints.npz")]) for name in clips}
+                      "--keypoints", str(tmp_path / "keypoints.npz"), "--dense", "none"]) for name in clips}
     err = capsys.readouterr().err
     assert rc == {"black": 2, "blank_wall": 2, "still": 0, "pan_noisy_middle": 2}
     lines = [line for line in err.splitlines() if line.startswith("egomocap: error:")]

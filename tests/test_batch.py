@@ -105,6 +105,8 @@ def clips(tmp_path_factory):
         write_synthetic_run(root / f"s{i}", SynthSpec(interaction="touring", distance=2.5, frames=12,
                                                       scene_scale=0.5, seed=6 + i), render=True)
     (root / "broken.mp4").write_text("not a video\n")
+    # the dense scene is not what these tests check: the ground's height field keeps them fast
+    (root / "config.yaml").write_text("sfm:\n  dense: none\n")
     m = root / "clips.csv"
     m.write_text("video,name,source_fps,wearer_height\ns1/rgb,walk1,10,\ns2/rgb,walk2,10,1.75\nbroken.mp4,,,\n")
     return root
@@ -117,7 +119,7 @@ def _stages(run: Path) -> dict:
 @pytest.mark.slow
 def test_batch_on_two_ray_workers_is_resumable_and_isolates_failures(clips, capsys):
     out = clips / "out"
-    assert main(["batch", str(clips / "clips.csv"), "-o", str(out), "--jobs", "2"]) == 2  # one clip failed
+    assert main(["batch", str(clips / "clips.csv"), "-o", str(out), "-c", str(clips / "config.yaml"), "--jobs", "2"]) == 2  # one clip failed
     rows = {r["clip"]: r for r in csv.DictReader(open(out / "batch.csv"))}
     assert set(rows) == {"walk1", "walk2", "broken"}
     for name in ("walk1", "walk2"):
@@ -135,7 +137,7 @@ def test_batch_on_two_ray_workers_is_resumable_and_isolates_failures(clips, caps
     # the same command again: nothing new
     before = {n: _stages(out / n) for n in ("walk1", "walk2")}
     mtimes = {n: (out / n / "fit" / "bodies.npz").stat().st_mtime_ns for n in ("walk1", "walk2")}
-    assert main(["batch", str(clips / "clips.csv"), "-o", str(out), "--jobs", "2"]) == 2
+    assert main(["batch", str(clips / "clips.csv"), "-o", str(out), "-c", str(clips / "config.yaml"), "--jobs", "2"]) == 2
     assert "nothing to run" in capsys.readouterr().out
     assert {n: _stages(out / n) for n in before} == before
     assert {n: (out / n / "fit" / "bodies.npz").stat().st_mtime_ns for n in mtimes} == mtimes
@@ -146,7 +148,7 @@ def test_batch_on_two_ray_workers_is_resumable_and_isolates_failures(clips, caps
     import shutil
 
     shutil.rmtree(out / "walk1" / "fit")
-    assert main(["batch", str(clips / "clips.csv"), "-o", str(out)]) == 2
+    assert main(["batch", str(clips / "clips.csv"), "-o", str(out), "-c", str(clips / "config.yaml")]) == 2
     after = _stages(out / "walk1")
     for stage in ("frames", "detect", "sfm"):
         assert after[stage] == before["walk1"][stage]
@@ -158,7 +160,7 @@ def test_batch_on_two_ray_workers_is_resumable_and_isolates_failures(clips, caps
 @pytest.mark.slow
 def test_a_killed_worker_loses_nothing_finished_and_the_clip_completes_next_run(clips, tmp_path):
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "egomocap.cli", "batch", str(clips / "s1" / "rgb"), "-o", str(out)]
+    cmd = [sys.executable, "-m", "egomocap.cli", "batch", str(clips / "s1" / "rgb"), "-o", str(out), "-c", str(clips / "config.yaml")]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     driver = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     run = out / "rgb"

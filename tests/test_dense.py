@@ -118,6 +118,34 @@ def test_the_stage_joins_the_dense_mesh_to_the_ground_and_labels_the_faces(walk,
     assert k0 is None and len(f0) == 2
 
 
+def test_the_dense_mesh_is_the_same_surface_every_time(walk):
+    """Not bit for bit: Open3D's threads gave the same surface with a few vertices otherwise
+    (seen once in three runs of this test); within a millimetre everywhere."""
+    cams, images, depths = walk
+    pts = _points_seen(cams, depths)
+    a = dense.dense_mesh(images, None, K, cams, np.ones(len(cams), bool), pts, keyframes=6)
+    b = dense.dense_mesh(images, None, K, cams, np.ones(len(cams), bool), pts, keyframes=6)
+    assert len(a[1]) > 1000 and abs(len(a[1]) - len(b[1])) < 0.01 * len(a[1])
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(b[0]).query(a[0])
+    assert (d < 1e-3).mean() > 0.98
+
+
+def test_canonical_order_keeps_the_surface_and_its_orientation():
+    v = np.array([[1.0, 0, 0], [0, 0, 0], [0, 1, 0], [1, 1, 0]])
+    f = np.array([[1, 0, 3], [1, 3, 2]])
+    cv, cf = dense.canonical(v, f, 0.01)
+    n = lambda vv, ff: np.cross(vv[ff[:, 1]] - vv[ff[:, 0]], vv[ff[:, 2]] - vv[ff[:, 0]])  # noqa: E731
+    assert np.allclose(sorted(map(tuple, cv[cf].reshape(-1, 3))), sorted(map(tuple, v[f].reshape(-1, 3))))
+    assert (n(cv, cf)[:, 2] > 0).all() and (n(v, f)[:, 2] > 0).all()
+    perm = np.array([2, 0, 3, 1])  # the same mesh, its vertices in another order
+    inv = np.argsort(perm)
+    cv2_, cf2 = dense.canonical(v[perm], inv[f][::-1], 0.01)
+    np.testing.assert_array_equal(cv, cv2_)
+    np.testing.assert_array_equal(cf, cf2)
+
+
 def test_scene_mesh_keeps_face_kinds_and_checks_their_length(tmp_path):
     v = np.random.default_rng(0).random((4, 3))
     f = np.array([[0, 1, 2], [1, 2, 3]])

@@ -137,9 +137,25 @@ def test_sfm_recovers_known_cameras_and_the_ground(synthetic_sfm):
     assert np.degrees(np.arccos((R @ [0, 0, 1.0])[2])) < 2.0
     scene = SceneMesh.load(ws.scene_npz)
     np.testing.assert_allclose(scene.ground[:3], [0, 0, 1], atol=1e-9)
-    # the mesh lies on the true ground: true z of its vertices near 0 (in true units)
+    # the ground's height field lies on the true ground: true z of its vertices near 0 (true units)
     v_true = s * scene.vertices @ R.T + t
-    assert np.median(np.abs(v_true[:, 2])) < 0.05
+    ground = np.unique(scene.faces[scene.face_kind == SceneMesh.GROUND])
+    assert np.median(np.abs(v_true[ground, 2])) < 0.05
+    # the dense mesh (sfm.dense cpu, the default) lies on the true surfaces: the ground, the
+    # walls at y = +-4 m and the crates; most of its vertices within 10 cm of one of them
+    from egomocap.eval.scene_metrics import sample_mesh
+
+    dense_faces = scene.faces[scene.face_kind == SceneMesh.DENSE]
+    assert len(dense_faces) > 1000
+    planes = default_scene(0)
+    truth_pts = np.concatenate([sample_mesh(np.array([p.origin, p.origin + p.u, p.origin + p.u + p.v, p.origin + p.v]),
+                                            np.array([[0, 1, 2], [0, 2, 3]]), 20000, seed=k)
+                                for k, p in enumerate(planes)])
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(truth_pts).query(sample_mesh(v_true, dense_faces, 20000))
+    assert (d < 0.10).mean() > 0.8
+    assert (np.abs(np.abs(v_true[np.unique(dense_faces), 1]) - 4.0) < 0.1).sum() > 100  # a wall is there
     # camera heights above the estimated ground match the true eye heights (1.6 m, head bob)
     np.testing.assert_allclose(s * cams.world_from_cam[:, 2, 3], truth[:, 2, 3], atol=0.03)
     report = json.loads((ws.sfm_dir / "report.json").read_text())

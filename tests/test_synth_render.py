@@ -22,6 +22,7 @@ def test_demo_sequence_detection_and_registration(tmp_path):
     assert len(sorted((ws.root / "rgb").glob("*.png"))) == DEMO_SPEC.frames
     cfg = RunConfig()
     cfg.video.fps = None
+    cfg.sfm.dense = "none"  # detection and registration are checked here; the dense scene in test_dense.py
     run = Workspace(tmp_path / "run")
     report = run_stages(run, cfg, Inputs(video=ws.root / "rgb", source_fps=DEMO_SPEC.fps), until="sfm")
     det, sfm = report["detect"]["info"], report["sfm"]["info"]

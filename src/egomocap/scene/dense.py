@@ -309,7 +309,24 @@ def fuse(depths: dict[int, np.ndarray], images: list[np.ndarray], world_from_cam
         mesh = mesh.simplify_vertex_clustering(cell)
         mesh.remove_degenerate_triangles()
         mesh.remove_unreferenced_vertices()
-    return np.asarray(mesh.vertices, float), np.asarray(mesh.triangles, int)
+    return canonical(np.asarray(mesh.vertices, float), np.asarray(mesh.triangles, int), voxel)
+
+
+def canonical(verts: np.ndarray, faces: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh in an order that does not depend on Open3D's threads: vertices rounded to
+    1/1000 of a voxel and sorted, each face starting at its smallest index (orientation kept),
+    faces sorted. Open3D's parallel hash map gave the same surface in another order from one
+    run to the next, and the contact term's samples, so the fit, followed the order
+    (tests/test_pipeline_bench.py saw W-MPJPE 221.3 against 221.8 mm)."""
+    q = voxel / 1000.0
+    verts = np.round(verts / q) * q
+    order = np.lexsort(verts.T[::-1])
+    rank = np.empty(len(order), int)
+    rank[order] = np.arange(len(order))
+    f = rank[faces]
+    roll = f.argmin(1)
+    f = np.stack([f[np.arange(len(f)), (roll + k) % 3] for k in range(3)], 1)
+    return verts[order], f[np.lexsort(f.T[::-1])]
 
 
 def dense_mesh(images: list[np.ndarray], masks: list[np.ndarray] | None, K: np.ndarray, world_from_cam: np.ndarray,

@@ -8,7 +8,10 @@ against the truth in 2D and 3D. Beside each method's W-MPJPE it gives the W-MPJP
 bodies placed at the true S, so the world terms are seen apart from the scale (E_M has none).
 
 COLMAP runs on one thread here, so that a run of the suite gives the same numbers to the bit
-(its multi-threaded mapper does not: the pexels clip registered 11 and 2 frames in two runs).
+(its multi-threaded mapper does not: the pexels clip registered 11 and 2 frames in two runs)
+with ``--dense none``. With the dense scene (the default), Open3D's threads may give the same
+surface with a few vertices otherwise, and the fit moves by about 0.5 mm of W-MPJPE
+(tests/test_dense.py, tests/test_pipeline_bench.py).
 """
 
 from __future__ import annotations
