@@ -14,22 +14,21 @@ COLMAP's patch-match stereo needs CUDA, so the CPU path has its own dense step (
    for sub-hypothesis depth. People are masked out (every tracked person's box).
 3. **Consistency**: a keyframe's depth is kept where at least ``MIN_AGREE`` other keyframes see
    the same surface (their depth at the reprojected pixel within ``AGREE`` of it).
-4. **Fusion** (:func:`fuse`) with Open3D's scalable TSDF volume and marching cubes; components
-   below ``MIN_COMPONENT`` of the triangles are dropped and the mesh is decimated to
-   ``MAX_TRIANGLES``.
+4. **Fusion** (:func:`fuse`) with Open3D's TSDF voxel-block grid and marching cubes; components
+   below ``MIN_COMPONENT`` of the triangles are dropped and the mesh is simplified by vertex
+   clustering to at most ``MAX_TRIANGLES``, then put in a canonical order (:func:`canonical`).
 
-Everything is in the SfM world's units; the voxel is a fraction of the median depth.
+Everything is in the SfM world's units; the voxel is a fraction of the median depth. The
+measurements behind each choice: docs/decisions.md (*A dense scene mesh on the CPU*);
+accuracy on rendered truth: ``benchmarks/dense_scene.py``.
 """
 
 from __future__ import annotations
 
-import logging
 import time
 
 import cv2
 import numpy as np
-
-log = logging.getLogger(__name__)
 
 MIN_ANGLE, BEST_ANGLE, MAX_ANGLE = 1.5, 6.0, 20.0  # degrees, at the median depth
 NEIGHBOURS = 4
@@ -315,9 +314,9 @@ def fuse(depths: dict[int, np.ndarray], images: list[np.ndarray], world_from_cam
 def canonical(verts: np.ndarray, faces: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """The mesh in an order that does not depend on Open3D's threads: vertices rounded to
     1/1000 of a voxel and sorted, each face starting at its smallest index (orientation kept),
-    faces sorted. Open3D's parallel hash map gave the same surface in another order from one
-    run to the next, and the contact term's samples, so the fit, followed the order
-    (tests/test_pipeline_bench.py saw W-MPJPE 221.3 against 221.8 mm)."""
+    faces sorted. Open3D's threads give the surface in another order from one run to the next
+    (and now and then a few vertices otherwise), and the contact term's samples, so the fit,
+    followed the order (tests/test_pipeline_bench.py saw W-MPJPE 221.3 against 221.8 mm)."""
     q = voxel / 1000.0
     verts = np.round(verts / q) * q
     order = np.lexsort(verts.T[::-1])
