@@ -249,11 +249,12 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
     if level == "pipeline":
         if config is not None:
             raise InputError("--config: the pipeline level runs the default settings (use --level keypoints)")
-        from .config import CHOICES
+        from .config import validate
         from .synth.pipeline_bench import markdown, run_pipeline_bench
 
-        if dense not in CHOICES["sfm.dense"]:
-            raise InputError(f"--dense {dense}: expected one of {', '.join(CHOICES['sfm.dense'])}")
+        checked = RunConfig()
+        checked.sfm.dense = dense
+        validate(checked, flags={"sfm.dense": "--dense"})
         result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, dense=dense)
         typer.echo(markdown(result))
     elif level == "keypoints":

@@ -13,16 +13,11 @@ from scipy.spatial import cKDTree
 
 
 def sample_mesh(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int = 0) -> np.ndarray:
-    """n points drawn uniformly over a triangle mesh's area."""
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    rng = np.random.default_rng(seed)
-    pick = rng.choice(len(faces), n, p=area / area.sum())
-    u, v = rng.random((2, n))
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[pick]
-    return t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    """n points drawn uniformly over a triangle mesh's area (trimesh's sampler)."""
+    import trimesh
+
+    pts, _ = trimesh.sample.sample_surface(trimesh.Trimesh(vertices, faces, process=False), n, seed=seed)
+    return np.asarray(pts)
 
 
 def seen_by(points: np.ndarray, depths: list[np.ndarray], world_from_cam: np.ndarray, K: np.ndarray,
