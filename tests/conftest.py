@@ -34,3 +34,23 @@ def make_video(path: Path, n: int = 30, fps: float = 30.0, size=(160, 120)) -> P
 @pytest.fixture
 def video30(tmp_path) -> Path:
     return make_video(tmp_path / "clip.mp4")
+
+
+def short_fit_stages() -> list:
+    """The default schedule (the paper's three stages, same weights and rates) with a fifth of
+    the iterations: for tests of what runs around the fit (batch, the bench's cache, bad
+    inputs), not of its accuracy, which the fitting tests measure at the full schedule."""
+    import dataclasses
+
+    from egomocap.config import FitConfig
+
+    return [dataclasses.replace(s, iterations=s.iterations // 5) for s in FitConfig().stages]
+
+
+def short_fit_yaml(extra: str = "") -> str:
+    """A run config (YAML) with :func:`short_fit_stages`, and ``extra`` sections appended."""
+    import dataclasses
+
+    import yaml
+
+    return yaml.safe_dump({"fit": {"stages": [dataclasses.asdict(s) for s in short_fit_stages()]}}) + extra

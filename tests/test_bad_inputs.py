@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
-from conftest import make_video
+from conftest import make_video, short_fit_yaml
 from egomocap import stages
 from egomocap.cli import main
 from egomocap.errors import EgomocapError, InputError
@@ -388,8 +388,10 @@ def test_blank_black_still_and_half_unmatchable_clips_end_in_a_world_or_one_line
         for f in frames:
             vw.write(f)
         vw.release()
+    (tmp_path / "short_fit.yaml").write_text(short_fit_yaml())  # the still world is fitted, not scored
     rc = {name: main(["run", str(tmp_path / f"{name}.mp4"), "-o", str(tmp_path / f"run_{name}"),
-                      "--keypoints", str(tmp_path / "keypoints.npz"), "--dense", "none"]) for name in clips}
+                      "--keypoints", str(tmp_path / "keypoints.npz"), "--dense", "none",
+                      "--config", str(tmp_path / "short_fit.yaml")]) for name in clips}
     err = capsys.readouterr().err
     assert rc == {"black": 2, "blank_wall": 2, "still": 0, "pan_noisy_middle": 2}
     lines = [line for line in err.splitlines() if line.startswith("egomocap: error:")]

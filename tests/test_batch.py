@@ -16,7 +16,7 @@ from egomocap.batch.runner import Plan
 from egomocap.cli import main
 from egomocap.errors import InputError
 
-from conftest import make_video
+from conftest import make_video, short_fit_yaml
 
 
 def test_folders_globs_and_files_become_clips_with_unique_names(tmp_path):
@@ -106,7 +106,8 @@ def clips(tmp_path_factory):
                                                       scene_scale=0.5, seed=6 + i), render=True)
     (root / "broken.mp4").write_text("not a video\n")
     # the dense scene is not what these tests check: the ground's height field keeps them fast
-    (root / "config.yaml").write_text("sfm:\n  dense: none\n")
+    # the fit's accuracy neither: a fifth of its iterations
+    (root / "config.yaml").write_text(short_fit_yaml("sfm:\n  dense: none\n"))
     m = root / "clips.csv"
     m.write_text("video,name,source_fps,wearer_height\ns1/rgb,walk1,10,\ns2/rgb,walk2,10,1.75\nbroken.mp4,,,\n")
     return root

@@ -3,6 +3,8 @@ method scored, and the same numbers to the bit from a second, separate run."""
 
 import pytest
 
+from conftest import short_fit_stages
+from egomocap.config import RunConfig
 from egomocap.synth.pipeline_bench import pipeline_suite, rendered, run_sequence, spec_key
 from egomocap.synth.sequence import SynthSpec
 
@@ -17,7 +19,9 @@ def test_suite_covers_four_interactions_at_three_distances():
 @pytest.mark.slow
 def test_pipeline_sequence_is_cached_and_deterministic(tmp_path):
     spec = SynthSpec(interaction="touring", distance=2.5, frames=12, seed=11)
-    a = run_sequence(spec, tmp_path / "a", dense="none")
+    cfg = RunConfig()
+    cfg.fit.stages = short_fit_stages()  # caching and determinism, not accuracy
+    a = run_sequence(spec, tmp_path / "a", dense="none", cfg=cfg)
     assert "failed" not in a, a.get("failed")
     assert a["detected"] >= 0.9 and a["posed"] >= 0.9
     assert set(a["methods"]) == {"em", "em+ec", "em+et", "full"}
@@ -27,7 +31,7 @@ def test_pipeline_sequence_is_cached_and_deterministic(tmp_path):
     stamp = [p.stat().st_mtime_ns for p in frames]
     assert rendered(spec, tmp_path / "a" / "render") == frames[0].parent.parent
     assert [p.stat().st_mtime_ns for p in frames] == stamp  # not rendered again
-    b = run_sequence(spec, tmp_path / "b", dense="none")  # everything again, in another folder
+    b = run_sequence(spec, tmp_path / "b", dense="none", cfg=cfg)  # everything again, in another folder
     for method, m in a["methods"].items():
         for k in ("W-MPJPE", "MPJPE", "PA-MPJPE", "PJE-U", "scale_error"):
             assert b["methods"][method][k] == m[k], (method, k)

@@ -91,6 +91,7 @@ def test_a_trajectory_from_the_rendered_truth_gives_a_metric_world_with_s_one(tm
     K = gt["K"]
     run = tmp_path / "run"
     assert main(["run", str(ws.root / "rgb"), "--source-fps", str(spec.fps), "-o", str(run), "--trajectory", str(traj),
+                 "--dense", "none",
                  "--intrinsics", f"{K[0, 0]},{K[1, 1]},{K[0, 2]},{K[1, 2]}"]) == 0
     cams = CameraTrack.load(run / "cameras.npz")
     assert cams.metric and set(cams.pose_source.tolist()) == {"given"}

@@ -234,28 +234,30 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
                                     "cameras (fast, for the optimiser)."),
           quick: bool = typer.Option(False, help="The small suite used in CI."),
           config: Path | None = typer.Option(None, "--config", "-c",
-                                             help="A run config whose fit section is measured (keypoint level; "
-                                             "default settings otherwise)."),
+                                             help="A run config: every stage's settings at the pipeline level "
+                                             "(every rendered frame is kept and COLMAP runs on one thread "
+                                             "whatever it says), the fit section at the keypoint level."),
           motions: Optional[Path] = MotionsOpt,
           jobs: int = typer.Option(1, min=1, help="Pipeline level: sequences run at once, each in its own "
                                    "process with an equal share of the cores."),
-          dense: str = typer.Option("cpu", help="Pipeline level: the scene mesh, as sfm.dense (cpu, colmap or "
-                                    "none: the ground's height field), to measure one against another."),
+          dense: Optional[str] = typer.Option(None, help="Pipeline level: the scene mesh, as sfm.dense (cpu, colmap "
+                                              "or none: the ground's height field), to measure one against "
+                                              "another; default the config's (cpu)."),
           verbose: bool = VerboseOpt) -> None:
     """Score the method on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
     if motions is not None and not Path(motions).is_dir():
         raise InputError(f"{motions}: not a folder of BVH clips")
     if level == "pipeline":
-        if config is not None:
-            raise InputError("--config: the pipeline level runs the default settings (use --level keypoints)")
         from .config import validate
         from .synth.pipeline_bench import markdown, run_pipeline_bench
 
-        checked = RunConfig()
-        checked.sfm.dense = dense
-        validate(checked, flags={"sfm.dense": "--dense"})
-        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, dense=dense)
+        cfg = RunConfig.load(config) if config is not None else RunConfig()
+        if dense is not None:
+            cfg.sfm.dense = dense
+        validate(cfg, flags={"sfm.dense": "--dense"} if dense is not None else {})
+        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo,
+                                    dense=cfg.sfm.dense, cfg=cfg)
         typer.echo(markdown(result))
     elif level == "keypoints":
         from .synth.bench import run_bench, table_markdown

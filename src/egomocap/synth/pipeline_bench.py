@@ -16,6 +16,7 @@ surface with a few vertices otherwise, and the fit moves by about 0.5 mm of W-MP
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import time
@@ -60,8 +61,13 @@ def rendered(spec: SynthSpec, cache: Path, body=None) -> Path:
     return folder
 
 
-def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str = "cpu") -> dict:
-    """Render (or reuse), detect, pose the cameras, fit the four methods and score them."""
+def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str = "cpu",
+                 cfg=None) -> dict:
+    """Render (or reuse), detect, pose the cameras, fit the four methods and score them.
+
+    ``cfg``: the run config every stage uses (default settings when None); the bench's own
+    conventions override it: every rendered frame is kept, COLMAP runs on one thread, and
+    ``dense`` sets the scene mesh."""
     from ..config import RunConfig
     from ..errors import EgomocapError
     from ..eval.evaluate import evaluate_run
@@ -76,7 +82,7 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
     t0 = time.perf_counter()
     syn = rendered(spec, out_dir / "render")
     render_s = time.perf_counter() - t0
-    cfg = RunConfig()
+    cfg = copy.deepcopy(cfg) if cfg is not None else RunConfig()
     cfg.video.fps = None
     cfg.sfm.threads = 1  # deterministic (module docstring)
     cfg.sfm.dense = dense
@@ -114,7 +120,7 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
 
 
 def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path | None = None, jobs: int = 1,
-                       log=print, dense: str = "cpu") -> dict:
+                       log=print, dense: str = "cpu", cfg=None) -> dict:
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
     the cores); writes ``bench.json`` and ``bench.md``."""
     import os
@@ -126,7 +132,7 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
     seqs: list[dict] = []
     if jobs <= 1:
         for spec in specs:
-            seqs.append(run_sequence(spec, out_dir, dense=dense))
+            seqs.append(run_sequence(spec, out_dir, dense=dense, cfg=cfg))
             log(sequence_line(seqs[-1]))
     else:
         share = max(1, (os.cpu_count() or 1) // jobs)
@@ -134,7 +140,8 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
 
         # spawned, not forked: a forked child inherits torch's and OpenMP's thread pools mid-state
         with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            for s in pool.map(run_sequence, specs, [out_dir] * len(specs), [share] * len(specs), [dense] * len(specs)):
+            for s in pool.map(run_sequence, specs, [out_dir] * len(specs), [share] * len(specs),
+                                        [dense] * len(specs), [cfg] * len(specs)):
                 seqs.append(s)
                 log(sequence_line(s))
     rows = method_rows(seqs)

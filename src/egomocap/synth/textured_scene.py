@@ -7,6 +7,7 @@ Ray casting (numpy, per pixel) is exact for planes: no meshing, no rasteriser ne
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -32,10 +33,14 @@ class Plane:
         return self._pyramid
 
 
+@functools.lru_cache(maxsize=32)
 def noise_texture(size: int, seed: int, shapes_per_pixel: float = 0.02) -> np.ndarray:
     """A "dead leaves" texture: overlapping random discs and quads with sizes drawn from a power
     law, so that it has sharp corners at every scale (smooth noise gives SIFT too little: 74
-    ratio-test matches between frames 4 apart, measured, against thousands with this)."""
+    ratio-test matches between frames 4 apart, measured, against thousands with this).
+
+    Kept per process (read-only): a 2048 px texture takes seconds to draw, and every render
+    of a sequence, and every sequence of one seed, draws the same ones."""
     rng = np.random.default_rng(seed)
     base = rng.random((size // 64, size // 64, 3)).astype(np.float32)
     out = (cv2.resize(base, (size, size), interpolation=cv2.INTER_LINEAR) * 255).astype(np.uint8)
@@ -53,6 +58,7 @@ def noise_texture(size: int, seed: int, shapes_per_pixel: float = 0.02) -> np.nd
             ang = rng.uniform(0, 2 * np.pi) + np.array([0, 1.6, 3.1, 4.7]) + rng.uniform(-0.3, 0.3, 4)
             pts = (c + r * np.stack([np.cos(ang), np.sin(ang)], 1)).astype(np.int32)
             cv2.fillConvexPoly(out, pts, colour, cv2.LINE_AA)
+    out.flags.writeable = False
     return out
 
 
@@ -89,17 +95,25 @@ def default_scene(seed: int = 0) -> list[Plane]:
 
 
 def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size: tuple[int, int],
-           return_depth: bool = False):
+           return_depth: bool = False, windows: bool = True):
     """BGR image [H, W, 3] of the planes seen by one camera (pixel centres at +0.5), and with
-    ``return_depth`` the camera-frame z of each pixel (inf for the sky)."""
+    ``return_depth`` the camera-frame z of each pixel (inf for the sky). ``windows``: cast each
+    plane's rays only inside its projection's bounding box (the same image, much faster:
+    docs/decisions.md); False casts every pixel at every plane."""
     w, h = size
     xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     rays_cam = np.stack([(xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], np.ones_like(xs)], -1)
     R, c = world_from_cam[:3, :3], world_from_cam[:3, 3]
-    rays = rays_cam @ R.T
-    depth = np.full((h, w), np.inf)
-    out = np.full((h, w, 3), 200, np.uint8)  # sky
+    rays_all = rays_cam @ R.T
+    depth_all = np.full((h, w), np.inf)
+    out_all = np.full((h, w, 3), 200, np.uint8)  # sky
     for p in planes:
+        box = image_box(p, world_from_cam, K, size) if windows else (0, 0, w, h)
+        if box is None:
+            continue
+        # only the pixels inside the plane's projected bounding box can hit it (views, not copies)
+        win = np.s_[box[1]:box[3], box[0]:box[2]]
+        rays, depth, out = rays_all[win], depth_all[win], out_all[win]
         n = np.cross(p.u, p.v)
         denom = rays @ n
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -133,7 +147,34 @@ def render(planes: list[Plane], world_from_cam: np.ndarray, K: np.ndarray, size:
                                      borderMode=cv2.BORDER_REFLECT)[0]
             out[sel] = vals
         depth[ok] = t[ok]
-    return (out, depth) if return_depth else out  # rays have z = 1: t is the camera-frame z
+    return (out_all, depth_all) if return_depth else out_all  # rays have z = 1: t is the camera-frame z
+
+
+def image_box(p: Plane, world_from_cam: np.ndarray, K: np.ndarray, size) -> tuple[int, int, int, int] | None:
+    """Pixel bounds (x0, y0, x1, y1) of the plane's quad in the image, or None where none of it
+    is in view: the quad is clipped to the space in front of the camera (z > 1 mm) and its
+    corners projected; the projection of a convex polygon lies inside their bounding box."""
+    w, h = size
+    corners = np.stack([p.origin, p.origin + p.u, p.origin + p.u + p.v, p.origin + p.v])
+    R, c = world_from_cam[:3, :3], world_from_cam[:3, 3]
+    cam = (corners - c) @ R  # camera-frame corners
+    near = 1e-3
+    poly = []
+    for a, b in zip(cam, np.roll(cam, -1, axis=0)):  # Sutherland-Hodgman against z > near
+        if a[2] > near:
+            poly.append(a)
+        if (a[2] > near) != (b[2] > near):
+            poly.append(a + (b - a) * (near - a[2]) / (b[2] - a[2]))
+    if not poly:
+        return None
+    q = np.asarray(poly)
+    x = K[0, 0] * q[:, 0] / q[:, 2] + K[0, 2]
+    y = K[1, 1] * q[:, 1] / q[:, 2] + K[1, 2]
+    x0, x1 = max(0, int(np.floor(x.min())) - 1), min(w, int(np.ceil(x.max())) + 1)
+    y0, y1 = max(0, int(np.floor(y.min())) - 1), min(h, int(np.ceil(y.max())) + 1)
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return x0, y0, x1, y1
 
 
 def walk_cameras(n: int, eye: float = 1.6, step: float = 0.3, seed: int = 0) -> np.ndarray:
