@@ -323,3 +323,15 @@ def test_a_colmap_model_of_other_images_with_the_same_names_and_size_is_refused(
     run_sfm(ws3, cfg.sfm, colmap_model=ws.sfm_dir / "model")
     assert json.loads((ws3.sfm_dir / "report.json").read_text())["model_check_zncc"] > 0.6
     assert report["registered"] > 0
+
+
+def test_keyframes_are_spaced_where_most_pairs_first_have_parallax():
+    from egomocap.scene.colmap_sfm import stride_from_pairs
+
+    H, F = 6, 3  # PLANAR_OR_PANORAMIC, UNCALIBRATED
+    walk = [(1, F)] * 9 + [(1, H)]  # parallax between neighbours: no keyframes
+    assert stride_from_pairs(walk + [(2, F)] * 5, 40) == 1
+    forward = [(1, H)] * 20 + [(2, H)] * 8 + [(2, F)] * 2 + [(3, H)] * 4 + [(3, F)] * 6 + [(4, F)] * 9
+    assert stride_from_pairs(forward, 40) == 3  # the first gap where most pairs have it
+    assert stride_from_pairs(forward, 16) == 2  # 8 keyframes at most 2 apart: the gap with the most parallax
+    assert stride_from_pairs([(1, H)] * 10 + [(2, H)] * 4, 40) == 1  # none anywhere: no keyframes

@@ -41,6 +41,7 @@ class Attempt:
     masks: bool = True
     relaxed: bool = False  # smaller initial triangulation angle and fewer inliers (low parallax)
     overlap: int = 10  # sequential matching: neighbours per frame
+    keyframes: bool = False  # map keyframes spaced for parallax first, then register the rest into them
 
 
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
@@ -179,6 +180,17 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                                   verification_options=verification, device=pycolmap.Device.cpu)
     else:
         raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
+    keyframes = None
+    if attempt.keyframes:
+        stride = keyframe_stride(db, names)
+        if stride > 1:
+            keyframes = names[::stride]
+            log.info("sfm: keyframes every %d frames (%d): matching them among themselves", stride, len(keyframes))
+            match_keyframes(db, keyframes, attempt.overlap, work, matching, verification)
+        else:
+            raise EgomocapError(f"{work}: neighbouring frames already have parallax, or no frame gap up to "
+                                f"{max(1, (len(names) - 1) // (MIN_KEYFRAMES - 1))} has it: no keyframes to map first")
+        timings["keyframe_stride"] = float(stride)
     timings["matching_s"] = time.perf_counter() - t
 
     steps.update()
@@ -190,19 +202,21 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         shutil.rmtree(models_dir)
     models_dir.mkdir()
     if cfg.mapper == "incremental":
-        opts = pycolmap.IncrementalPipelineOptions()
-        opts.random_seed = 0
-        opts.num_threads = colmap_threads(cfg.threads)
-        opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
-        opts.triangulation.random_seed = 0
-        if attempt.relaxed:
-            for k, v in RELAXED.items():
-                setattr(opts.mapper, k, v)
-        if cfg.intrinsics is not None:
-            opts.ba_refine_focal_length = False
-            opts.ba_refine_principal_point = False
-            opts.ba_refine_extra_params = False
-        recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
+        opts = incremental_options(cfg, attempt)
+        if keyframes is not None:
+            key_dir = work / "keyframe_models"
+            shutil.rmtree(key_dir, ignore_errors=True)
+            key_dir.mkdir()
+            opts.image_names = keyframes
+            recs = pycolmap.incremental_mapping(db, image_dir, key_dir, options=opts)
+            if recs:  # every other frame registered into the keyframes' largest model
+                k = max(recs, key=lambda i: recs[i].num_reg_images())
+                log.info("sfm: %d of %d keyframes registered; registering the other frames",
+                         recs[k].num_reg_images(), len(keyframes))
+                recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=incremental_options(cfg, attempt),
+                                                    input_path=key_dir / str(k))
+        else:
+            recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
     elif cfg.mapper == "global":
         recs = pycolmap.global_mapping(db, image_dir, models_dir)
     else:
@@ -216,3 +230,84 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     sizes = sorted((r.num_reg_images() for r in recs.values()), reverse=True)
     best = max(recs.values(), key=lambda r: r.num_reg_images())
     return SfmOutput(best, len(recs), sizes, timings)
+
+
+def incremental_options(cfg: SfmConfig, attempt: Attempt):
+    import pycolmap
+
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.random_seed = 0
+    opts.num_threads = colmap_threads(cfg.threads)
+    opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
+    opts.triangulation.random_seed = 0
+    if attempt.relaxed:
+        for k, v in RELAXED.items():
+            setattr(opts.mapper, k, v)
+    if cfg.intrinsics is not None:
+        opts.ba_refine_focal_length = False
+        opts.ba_refine_principal_point = False
+        opts.ba_refine_extra_params = False
+    return opts
+
+
+# COLMAP's two-view configurations that a homography explains (no parallax to triangulate from)
+HOMOGRAPHY_CONFIGS = (4, 5, 6)  # PLANAR, PANORAMIC, PLANAR_OR_PANORAMIC
+MIN_KEYFRAMES = 8
+
+
+def keyframe_stride(db: Path, names: list[str], min_inliers: int = 15) -> int:
+    """The smallest frame gap at which most verified pairs have parallax (COLMAP did not label
+    them planar or panoramic), capped so that at least ``MIN_KEYFRAMES`` keyframes remain; 1
+    when the nearest pairs have it already or no gap has any.
+
+    A camera walking towards distant scenery moves too little between frames for the pair to
+    differ from a homography: the shared forward walk (pexels, 10 fps) had 90 of 119 pairs
+    labelled so, and the mapper registered 2 of its frames; every fourth frame alone, 19 of 19
+    (docs/decisions.md)."""
+    return stride_from_pairs(pair_configs(db, names, min_inliers), len(names))
+
+
+def stride_from_pairs(rows: list[tuple[int, int]], T: int) -> int:
+    """:func:`keyframe_stride` from (frame gap, two-view configuration) rows of ``T`` frames."""
+    cap = max(1, (T - 1) // (MIN_KEYFRAMES - 1))  # frames 0, cap, 2 cap, ...: MIN_KEYFRAMES of them
+    best, best_frac = 1, 0.0
+    for gap in sorted({g for g, _ in rows}):
+        if gap > cap:
+            break
+        labels = [c for g, c in rows if g == gap]
+        frac = sum(c not in HOMOGRAPHY_CONFIGS for c in labels) / len(labels)
+        if frac >= 0.5:
+            return gap
+        if frac > best_frac:
+            best, best_frac = gap, frac
+    return best
+
+
+def pair_configs(db: Path, names: list[str], min_inliers: int = 15) -> list[tuple[int, int]]:
+    """(frame gap, COLMAP two-view configuration) of every verified pair with enough inliers."""
+    import pycolmap
+
+    d = pycolmap.Database.open(db)
+    try:
+        ids, geoms = d.read_two_view_geometries()
+        index = {im.image_id: names.index(im.name) for im in d.read_all_images() if im.name in names}
+    finally:
+        d.close()
+    rows = []
+    for pid, g in zip(ids, geoms):
+        a, b = pycolmap.pair_id_to_image_pair(pid)
+        if a in index and b in index and len(g.inlier_matches) >= min_inliers:
+            rows.append((abs(index[a] - index[b]), int(g.config)))
+    return rows
+
+
+def match_keyframes(db: Path, keyframes: list[str], overlap: int, work: Path, matching, verification) -> None:
+    """Match each keyframe with its next ``overlap`` keyframes (COLMAP skips pairs it matched)."""
+    import pycolmap
+
+    pairs = work / "keyframe_pairs.txt"
+    pairs.write_text("".join(f"{a} {b}\n" for i, a in enumerate(keyframes) for b in keyframes[i + 1:i + 1 + overlap]))
+    opts = pycolmap.ImportedPairingOptions()
+    opts.match_list_path = pairs
+    pycolmap.match_image_pairs(db, matching_options=matching, pairing_options=opts,
+                               verification_options=verification, device=pycolmap.Device.cpu)

@@ -116,9 +116,12 @@ def attempts(cfg: SfmConfig, T: int) -> list:
     """The ways COLMAP is tried, in order, until one registers every frame.
 
     1. as configured (sequential matching, people masked);
-    2. wider matching (exhaustive up to ``EXHAUSTIVE_MAX`` frames, else 3x the sequential overlap)
+    2. keyframes first: where neighbouring frames are too close for parallax (a camera walking
+       towards distant scenery), the frames at the smallest gap whose pairs have it are mapped,
+       then the others registered into that model;
+    3. wider matching (exhaustive up to ``EXHAUSTIVE_MAX`` frames, else 3x the sequential overlap)
        with a relaxed initialisation, for a wearer who stands and turns (little parallax);
-    3. plain COLMAP's own settings, no masks: so the product never registers fewer frames than
+    4. plain COLMAP's own settings, no masks: so the product never registers fewer frames than
        the raw tool (measured by ``benchmarks/camera_real.py``).
     """
     from .colmap_sfm import Attempt
@@ -127,7 +130,9 @@ def attempts(cfg: SfmConfig, T: int) -> list:
     if not cfg.retry:
         return [first]
     wide = "exhaustive" if T <= EXHAUSTIVE_MAX else "sequential"
-    return [first, Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
+    return [first, Attempt("keyframes spaced for parallax, then the rest", matcher=cfg.matcher, masks=cfg.mask_person,
+                           keyframes=True),
+            Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30)]
 
 
