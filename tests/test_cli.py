@@ -90,3 +90,16 @@ def test_fit_on_a_folder_without_a_video_runs_the_pipelines_fit_stage_on_given_f
     os.utime(run / "keypoints.npz", (time.time() + 5, time.time() + 5))
     assert main(["fit", str(run), "--method", "em"]) == 0
     assert (run / "fit" / "bodies.npz").stat().st_mtime_ns != mtime
+
+
+def test_bench_reads_a_run_config_at_the_pipeline_level_and_dense_overrides_it(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("sfm: {dense: magic}\n")
+    assert main(["bench", "--out", str(tmp_path / "b"), "--config", str(cfg)]) == 2
+    assert "sfm.dense = 'magic'" in capsys.readouterr().err  # the file's value was read and checked
+    cfg.write_text("fit: {stages: [{name: data, iterations: -1, lr: 0.03}]}\n")
+    assert main(["bench", "--out", str(tmp_path / "b"), "--config", str(cfg), "--dense", "none"]) == 2
+    assert "iterations must be >= 0" in capsys.readouterr().err
+    assert main(["bench", "--out", str(tmp_path / "b"), "--dense", "magic"]) == 2
+    assert "--dense" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()
