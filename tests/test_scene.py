@@ -335,3 +335,30 @@ def test_keyframes_are_spaced_where_most_pairs_first_have_parallax():
     assert stride_from_pairs(forward, 40) == 3  # the first gap where most pairs have it
     assert stride_from_pairs(forward, 16) == 2  # 8 keyframes at most 2 apart: the gap with the most parallax
     assert stride_from_pairs([(1, H)] * 10 + [(2, H)] * 4, 40) == 1  # none anywhere: no keyframes
+
+
+@pytest.mark.parametrize("first_matched", [True, False])
+def test_the_keyframe_attempt_starts_from_the_first_attempts_matches(tmp_path, monkeypatch, first_matched):
+    from egomocap.scene import colmap_sfm, stage
+
+    seen = []
+
+    def no_model(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
+        seen.append(attempt)
+        work.mkdir(parents=True, exist_ok=True)
+        if len(seen) == 1:
+            (work / "database.db").write_bytes(b"features and matches")
+            if first_matched:  # the first attempt got as far as mapping
+                (work / "matched").touch()
+        raise EgomocapError(f"{work}: COLMAP could not reconstruct any model")
+
+    monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", no_model)
+    ws = Workspace(tmp_path / "run")
+    ws.sfm_dir.mkdir(parents=True)
+    with pytest.raises(EgomocapError, match="all 4 attempts failed"):
+        stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(20)], SfmConfig(mask_person=False))
+    assert [a.keyframes for a in seen] == [False, True, False, False]
+    assert seen[1].database == (str(ws.sfm_dir / "attempt0" / "database.db") if first_matched else None)
+    assert all(a.database is None for a in seen[2:])  # other matchers or masks match again
+    report = json.loads((ws.sfm_dir / "report.json").read_text())
+    assert [r["name"] for r in report["attempts"]][1] == "keyframes spaced for parallax, then the rest"

@@ -42,6 +42,7 @@ class Attempt:
     relaxed: bool = False  # smaller initial triangulation angle and fewer inliers (low parallax)
     overlap: int = 10  # sequential matching: neighbours per frame
     keyframes: bool = False  # map keyframes spaced for parallax first, then register the rest into them
+    database: str | None = None  # another attempt's matched database to start from: no features, no matching
 
 
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
@@ -119,8 +120,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     attempt = attempt or Attempt("as configured", matcher=cfg.matcher)
     work.mkdir(parents=True, exist_ok=True)
     db = work / "database.db"
-    if db.exists():
-        db.unlink()  # a half-written database from a killed run is not reused
+    for stale in (db, work / "matched"):  # a half-written database from a killed run is not reused
+        stale.unlink(missing_ok=True)
     timings: dict[str, float] = {}
     pycolmap.set_random_seed(0)
 
@@ -141,45 +142,18 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.sift.max_num_features = cfg.max_features
 
     steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
-    steps.set_postfix_str(f"features on {len(names)} frames")
-    t = time.perf_counter()
-    log.info("sfm: features on %d frames", len(names))
-    pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=(pycolmap.CameraMode.PER_IMAGE if per_image_cameras
-                                           else pycolmap.CameraMode.SINGLE),
-                              reader_options=reader, extraction_options=extraction,
-                              device=pycolmap.Device.cpu)
-    timings["features_s"] = time.perf_counter() - t
-
-    steps.update()
-    matcher = attempt.matcher
-    steps.set_postfix_str(f"{matcher} matching")
-    t = time.perf_counter()
-    log.info("sfm: %s matching", matcher)
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
     matching.num_threads = colmap_threads(cfg.threads)
     verification = pycolmap.TwoViewGeometryOptions()
-    if matcher == "sequential":
-        pairing = pycolmap.SequentialPairingOptions()
-        pairing.overlap = attempt.overlap
-        pairing.quadratic_overlap = True
-        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
-                                  verification_options=verification, device=pycolmap.Device.cpu)
-    elif matcher == "exhaustive":
-        pycolmap.match_exhaustive(db, matching_options=matching, verification_options=verification,
-                                  device=pycolmap.Device.cpu)
-    elif matcher == "vocabtree":
-        if not cfg.vocab_tree:
-            raise InputError("--matcher vocabtree needs a vocabulary tree file (sfm.vocab_tree); "
-                             "none ships with pycolmap and nothing is downloaded")
-        pairing = pycolmap.SequentialPairingOptions()
-        pairing.overlap = attempt.overlap
-        pairing.loop_detection = True
-        pairing.vocab_tree_path = str(cfg.vocab_tree)
-        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
-                                  verification_options=verification, device=pycolmap.Device.cpu)
+    if attempt.database is not None:
+        log.info("sfm: features and matches from %s", attempt.database)
+        shutil.copyfile(attempt.database, db)
+        steps.update()
     else:
-        raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
+        extract_and_match(db, image_dir, names, cfg, attempt, reader, extraction, matching, verification,
+                          per_image_cameras, steps, timings)
+    t = time.perf_counter()
     keyframes = None
     if attempt.keyframes:
         stride = keyframe_stride(db, names)
@@ -191,7 +165,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
             raise EgomocapError(f"{work}: neighbouring frames already have parallax, or no frame gap up to "
                                 f"{max(1, (len(names) - 1) // (MIN_KEYFRAMES - 1))} has it: no keyframes to map first")
         timings["keyframe_stride"] = float(stride)
-    timings["matching_s"] = time.perf_counter() - t
+        timings["keyframe_matching_s"] = time.perf_counter() - t
 
     steps.update()
     steps.set_postfix_str(f"{cfg.mapper} mapping")
@@ -311,3 +285,47 @@ def match_keyframes(db: Path, keyframes: list[str], overlap: int, work: Path, ma
     opts.match_list_path = pairs
     pycolmap.match_image_pairs(db, matching_options=matching, pairing_options=opts,
                                verification_options=verification, device=pycolmap.Device.cpu)
+
+
+def extract_and_match(db: Path, image_dir: Path, names: list[str], cfg: SfmConfig, attempt: Attempt, reader,
+                      extraction, matching, verification, per_image_cameras: bool, steps, timings: dict) -> None:
+    """SIFT features on every frame, then the attempt's matching, into ``db``."""
+    import pycolmap
+
+    steps.set_postfix_str(f"features on {len(names)} frames")
+    t = time.perf_counter()
+    log.info("sfm: features on %d frames", len(names))
+    pycolmap.extract_features(db, image_dir, image_names=names, camera_mode=(pycolmap.CameraMode.PER_IMAGE if per_image_cameras
+                                           else pycolmap.CameraMode.SINGLE),
+                              reader_options=reader, extraction_options=extraction,
+                              device=pycolmap.Device.cpu)
+    timings["features_s"] = time.perf_counter() - t
+
+    steps.update()
+    matcher = attempt.matcher
+    steps.set_postfix_str(f"{matcher} matching")
+    t = time.perf_counter()
+    log.info("sfm: %s matching", matcher)
+    if matcher == "sequential":
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = attempt.overlap
+        pairing.quadratic_overlap = True
+        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
+                                  verification_options=verification, device=pycolmap.Device.cpu)
+    elif matcher == "exhaustive":
+        pycolmap.match_exhaustive(db, matching_options=matching, verification_options=verification,
+                                  device=pycolmap.Device.cpu)
+    elif matcher == "vocabtree":
+        if not cfg.vocab_tree:
+            raise InputError("--matcher vocabtree needs a vocabulary tree file (sfm.vocab_tree); "
+                             "none ships with pycolmap and nothing is downloaded")
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = attempt.overlap
+        pairing.loop_detection = True
+        pairing.vocab_tree_path = str(cfg.vocab_tree)
+        pycolmap.match_sequential(db, matching_options=matching, pairing_options=pairing,
+                                  verification_options=verification, device=pycolmap.Device.cpu)
+    else:
+        raise InputError(f"--matcher {cfg.matcher}: expected sequential, exhaustive or vocabtree")
+    timings["matching_s"] = time.perf_counter() - t
+    (Path(db).parent / "matched").touch()  # complete: another attempt may start from this database

@@ -10,6 +10,7 @@ frames register writes its report and model, then stops with an error before the
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from pathlib import Path
 from typing import Any
@@ -155,8 +156,13 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     records: list[dict[str, Any]] = []
     best, best_record, timings = None, None, {}
     last_error: EgomocapError | None = None
-    for k, a in enumerate(attempts(cfg, len(names))):
+    tried = attempts(cfg, len(names))
+    same = lambda a, b: (a.matcher, a.masks, a.overlap) == (b.matcher, b.masks, b.overlap)  # noqa: E731
+    for k, a in enumerate(tried):
         work = sfm / f"attempt{k}"
+        first = sfm / "attempt0"
+        if k > 0 and a.keyframes and same(a, tried[0]) and (first / "matched").exists():
+            a = dataclasses.replace(a, database=str(first / "database.db"))  # its features and matches, not again
         log.info("sfm: attempt %d, %s", k, a.name)
         try:
             out = run_colmap_isolated(ws.frames_dir, names, work, cfg, mask_dir if a.masks else None,
