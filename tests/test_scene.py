@@ -338,7 +338,9 @@ def test_keyframes_are_spaced_where_most_pairs_first_have_parallax():
 
 
 @pytest.mark.parametrize("first_matched", [True, False])
-def test_the_keyframe_attempt_starts_from_the_first_attempts_matches(tmp_path, monkeypatch, first_matched):
+def test_later_attempts_start_from_an_earlier_attempts_features_and_matches(tmp_path, monkeypatch, first_matched):
+    """Every attempt that fails: each later one starts from the latest completed database with the
+    same masks whose pairs its own matching includes, and matches only what that one did not."""
     from egomocap.scene import colmap_sfm, stage
 
     seen = []
@@ -346,19 +348,34 @@ def test_the_keyframe_attempt_starts_from_the_first_attempts_matches(tmp_path, m
     def no_model(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
         seen.append(attempt)
         work.mkdir(parents=True, exist_ok=True)
-        if len(seen) == 1:
-            (work / "database.db").write_bytes(b"features and matches")
-            if first_matched:  # the first attempt got as far as mapping
-                (work / "matched").touch()
+        (work / "database.db").write_bytes(b"features and matches")
+        if first_matched and not attempt.keyframes:  # got as far as mapping; keyframe matches are not marked
+            (work / "matched").touch()
         raise EgomocapError(f"{work}: COLMAP could not reconstruct any model")
 
     monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", no_model)
     ws = Workspace(tmp_path / "run")
     ws.sfm_dir.mkdir(parents=True)
+    names = [f"{i:04d}.png" for i in range(20)]
     with pytest.raises(EgomocapError, match="all 4 attempts failed"):
-        stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(20)], SfmConfig(mask_person=False))
-    assert [a.keyframes for a in seen] == [False, True, False, False]
-    assert seen[1].database == (str(ws.sfm_dir / "attempt0" / "database.db") if first_matched else None)
-    assert all(a.database is None for a in seen[2:])  # other matchers or masks match again
+        stage.reconstruct(ws, None, names, SfmConfig(mask_person=False))
     report = json.loads((ws.sfm_dir / "report.json").read_text())
-    assert [r["name"] for r in report["attempts"]][1] == "keyframes spaced for parallax, then the rest"
+    assert [r["name"] for r in report["attempts"]] == [  # no masks: plain sequential is the first attempt
+        "as configured", "keyframes spaced for parallax, then the rest", "exhaustive, relaxed init",
+        "plain COLMAP (exhaustive, no masks)"]
+    db = lambda k: str(ws.sfm_dir / f"attempt{k}" / "database.db") if first_matched else None  # noqa: E731
+    assert [a.database for a in seen] == [None, db(0), db(0), db(2)]
+    assert [a.match_more for a in seen] == ([False, False, True, False] if first_matched else [False] * 4)
+
+
+def test_the_attempts_are_plain_colmap_last_and_never_twice_the_same():
+    from egomocap.scene.stage import attempts
+
+    masked = attempts(SfmConfig(), 30)
+    assert [(a.matcher, a.masks, a.relaxed, a.keyframes) for a in masked] == [
+        ("sequential", True, False, False), ("sequential", True, False, True), ("exhaustive", True, True, False),
+        ("sequential", False, False, False), ("exhaustive", False, False, False)]
+    assert masked[3].overlap == 10  # plain's own sequential matching (benchmarks/camera_real.py)
+    assert len(attempts(SfmConfig(mask_person=False), 30)) == 4
+    assert [a.matcher for a in attempts(SfmConfig(), 200)][-1] == "sequential"  # too many frames for every pair
+    assert len(attempts(SfmConfig(retry=False), 30)) == 1

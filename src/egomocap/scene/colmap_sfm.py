@@ -42,7 +42,17 @@ class Attempt:
     relaxed: bool = False  # smaller initial triangulation angle and fewer inliers (low parallax)
     overlap: int = 10  # sequential matching: neighbours per frame
     keyframes: bool = False  # map keyframes spaced for parallax first, then register the rest into them
-    database: str | None = None  # another attempt's matched database to start from: no features, no matching
+    database: str | None = None  # another attempt's matched database to start from: no features extracted again
+    match_more: bool = False  # with ``database``: this attempt's own matching on top (COLMAP skips matched pairs)
+
+    def covers(self, other: "Attempt") -> bool:
+        """Whether this attempt's matching pairs every two frames that ``other``'s pairs (so the
+        union of both is this one's own, and ``other``'s database can be its start)."""
+        if self.matcher == "exhaustive":
+            return other.matcher in ("exhaustive", "sequential")
+        if self.matcher == other.matcher == "sequential":
+            return self.overlap >= other.overlap  # quadratic overlap: o1 <= o2 pairs a subset
+        return (self.matcher, self.overlap) == (other.matcher, other.overlap)
 
 
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
@@ -150,6 +160,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         log.info("sfm: features and matches from %s", attempt.database)
         shutil.copyfile(attempt.database, db)
         steps.update()
+        if attempt.match_more:
+            match(db, cfg, attempt, matching, verification, steps, timings)
     else:
         extract_and_match(db, image_dir, names, cfg, attempt, reader, extraction, matching, verification,
                           per_image_cameras, steps, timings)
@@ -300,8 +312,14 @@ def extract_and_match(db: Path, image_dir: Path, names: list[str], cfg: SfmConfi
                               reader_options=reader, extraction_options=extraction,
                               device=pycolmap.Device.cpu)
     timings["features_s"] = time.perf_counter() - t
-
     steps.update()
+    match(db, cfg, attempt, matching, verification, steps, timings)
+
+
+def match(db: Path, cfg: SfmConfig, attempt: Attempt, matching, verification, steps, timings: dict) -> None:
+    """The attempt's matching and geometric verification into ``db``; marks it complete."""
+    import pycolmap
+
     matcher = attempt.matcher
     steps.set_postfix_str(f"{matcher} matching")
     t = time.perf_counter()

@@ -122,8 +122,10 @@ def attempts(cfg: SfmConfig, T: int) -> list:
        then the others registered into that model;
     3. wider matching (exhaustive up to ``EXHAUSTIVE_MAX`` frames, else 3x the sequential overlap)
        with a relaxed initialisation, for a wearer who stands and turns (little parallax);
-    4. plain COLMAP's own settings, no masks: so the product never registers fewer frames than
-       the raw tool (measured by ``benchmarks/camera_real.py``).
+    4. and 5. plain COLMAP's own settings, no masks, with the configured matcher and then the
+       wider one: so the product never registers fewer frames than the raw tool run either way
+       (measured by ``benchmarks/camera_real.py``; on the shared rugby clip plain sequential
+       matching registered 17 of 30 frames where every masked attempt stopped at 15).
     """
     from .colmap_sfm import Attempt
 
@@ -131,10 +133,25 @@ def attempts(cfg: SfmConfig, T: int) -> list:
     if not cfg.retry:
         return [first]
     wide = "exhaustive" if T <= EXHAUSTIVE_MAX else "sequential"
-    return [first, Attempt("keyframes spaced for parallax, then the rest", matcher=cfg.matcher, masks=cfg.mask_person,
-                           keyframes=True),
-            Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
-            Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30)]
+    tried = [first, Attempt("keyframes spaced for parallax, then the rest", matcher=cfg.matcher, masks=cfg.mask_person,
+                            keyframes=True),
+             Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
+             Attempt(f"plain COLMAP ({cfg.matcher}, no masks)", matcher=cfg.matcher, masks=False),
+             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30)]
+    key = lambda a: (a.masks, a.relaxed, a.keyframes, a.matcher, a.overlap if a.matcher != "exhaustive" else 0)  # noqa: E731
+    return [a for k, a in enumerate(tried) if key(a) not in map(key, tried[:k])]  # e.g. no masks configured
+
+
+def start_from(a, k: int, tried: list, sfm: Path):
+    """Attempt ``a`` (the k-th) started from the latest earlier attempt's database that holds the
+    same features (same masks) and a subset of its pairs, completed (``matched``): no features
+    extracted again, only the pairs that one did not match; ``a`` itself when there is none."""
+    for j in range(k - 1, -1, -1):
+        b, db = tried[j], sfm / f"attempt{j}" / "database.db"
+        if b.masks == a.masks and not b.keyframes and a.covers(b) and (db.parent / "matched").exists():
+            same = b.covers(a)
+            return dataclasses.replace(a, database=str(db), match_more=not same)
+    return a
 
 
 def _rank(a: dict) -> tuple:
@@ -157,12 +174,9 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     best, best_record, timings = None, None, {}
     last_error: EgomocapError | None = None
     tried = attempts(cfg, len(names))
-    same = lambda a, b: (a.matcher, a.masks, a.overlap) == (b.matcher, b.masks, b.overlap)  # noqa: E731
     for k, a in enumerate(tried):
         work = sfm / f"attempt{k}"
-        first = sfm / "attempt0"
-        if k > 0 and a.keyframes and same(a, tried[0]) and (first / "matched").exists():
-            a = dataclasses.replace(a, database=str(first / "database.db"))  # its features and matches, not again
+        a = start_from(a, k, tried, sfm)
         log.info("sfm: attempt %d, %s", k, a.name)
         try:
             out = run_colmap_isolated(ws.frames_dir, names, work, cfg, mask_dir if a.masks else None,
