@@ -140,3 +140,37 @@ def test_stature_fast_equals_mesh_extent_and_prior_is_an_adult(body64):
     assert float(body64.phenotypes(shapes[:1])[0, 1]) > 2 / 3  # older than anny's 'young' anchor
     # the code round-trips through the phenotypes
     torch.testing.assert_close(body64.shape_code(body64.phenotypes(shapes)), shapes, atol=1e-6, rtol=0)
+
+
+def test_our_target_reader_gives_annys_tensors(tmp_path):
+    """The fast reader of anny's first build (``body.anny_targets``) against anny's own, on a
+    spread of anny's target files (empty ones included), and on what a file could hold."""
+    import glob
+    import gzip
+    import os
+
+    import anny
+
+    from egomocap.body.anny_targets import annys_own_reader, load_blend_shape
+
+    class Decimetres:  # anny's world transformation: any linear map of the offsets
+        def apply(self, x):
+            return x * 0.1
+
+    files = sorted(glob.glob(os.path.join(os.path.dirname(anny.__file__), "data", "**", "*.target.gz"), recursive=True))
+    assert len(files) > 1000
+    empty = [f for f in files if gzip.open(f).read().strip() == b""][:1]
+    assert empty
+    own = annys_own_reader()
+    for f in files[::97] + empty:
+        for dtype in (torch.float32, torch.float64):
+            assert torch.equal(load_blend_shape(f, 20000, Decimetres(), dtype), own(f, 20000, Decimetres(), dtype)), f
+    twice = tmp_path / "twice.target.gz"  # a vertex listed twice: its last row, as anny's reader leaves it
+    with gzip.open(twice, "wt") as g:
+        g.write("3 0.1 0.2 0.3\n1 1 2 3\n3 -0.5 0.25 7e-3\n")
+    assert torch.equal(load_blend_shape(twice, 5, Decimetres(), torch.float64), own(twice, 5, Decimetres(), torch.float64))
+    bad = tmp_path / "bad.target.gz"
+    with gzip.open(bad, "wt") as g:
+        g.write("7 0.1 0.2 0.3\n")
+    with pytest.raises(ValueError, match="bad.target.gz: vertex ids outside 0..4"):
+        load_blend_shape(bad, 5, Decimetres(), torch.float64)

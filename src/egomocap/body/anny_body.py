@@ -74,6 +74,9 @@ def _load_anny(dtype: torch.dtype):
     import anny
     from anny.paths import set_anny_cache_path
 
+    from .anny_targets import install
+
+    install()  # a first build (no cache yet) in ~15 s instead of ~130 s
     set_anny_cache_path(default_cache_dir())
     model = anny.Anny()
     model = model.to(dtype)
