@@ -242,9 +242,9 @@ def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_
     one = [cameras(1, k) for k in range(2)]  # one thread: bit-identical
     np.testing.assert_array_equal(one[0], one[1])
     # all cores: every frame again, and the same cameras up to the gauge (SfM's similarity)
-    every = cameras(-1, 0)
-    s, R, t = similarity_through_cameras(every, one[0])
-    c0, c1 = s * every[:, :3, 3] @ R.T + t, one[0][:, :3, 3]
+    every = [cameras(-1, k) for k in range(2)]
+    s, R, t = similarity_through_cameras(every[0], every[1])
+    c0, c1 = s * every[0][:, :3, 3] @ R.T + t, every[1][:, :3, 3]
     assert np.linalg.norm(c0 - c1, axis=1).max() < 0.01 * np.ptp(c1, axis=0).max()
 
 

@@ -49,18 +49,15 @@ def noise_texture(size: int, seed: int, shapes_per_pixel: float = 0.02) -> np.nd
     # radius density ~ r^-3 (scale-invariant dead leaves), sampled by inverting its CDF
     u = rng.random(n)
     radii = 1.0 / np.sqrt((1 - u) / r_min**2 + u / r_max**2)
-    # every shape's draws at once (drawing them shape by shape took 1.8 s of a 2048 px texture's 2 s)
-    centres = rng.integers(0, size, (n, 2))
-    colours = rng.integers(0, 256, (n, 3))
-    disc = rng.random(n) < 0.5
-    ang = rng.uniform(0, 2 * np.pi, (n, 1)) + np.array([0, 1.6, 3.1, 4.7]) + rng.uniform(-0.3, 0.3, (n, 4))
-    quads = (centres[:, None] + radii[:, None, None] * np.stack([np.cos(ang), np.sin(ang)], -1)).astype(np.int32)
-    centres, colours, r_px = centres.tolist(), colours.tolist(), radii.astype(int).tolist()
-    for i in np.argsort(-radii).tolist():  # large first, so small ones stay visible
-        if disc[i]:
-            cv2.circle(out, centres[i], r_px[i], colours[i], -1, cv2.LINE_AA)
+    for r in radii[np.argsort(-radii)]:  # large first, so small ones stay visible
+        c = rng.integers(0, size, 2)
+        colour = tuple(int(x) for x in rng.integers(0, 256, 3))
+        if rng.random() < 0.5:
+            cv2.circle(out, (int(c[0]), int(c[1])), int(r), colour, -1, cv2.LINE_AA)
         else:
-            cv2.fillConvexPoly(out, quads[i], colours[i], cv2.LINE_AA)
+            ang = rng.uniform(0, 2 * np.pi) + np.array([0, 1.6, 3.1, 4.7]) + rng.uniform(-0.3, 0.3, 4)
+            pts = (c + r * np.stack([np.cos(ang), np.sin(ang)], 1)).astype(np.int32)
+            cv2.fillConvexPoly(out, pts, colour, cv2.LINE_AA)
     out.flags.writeable = False
     return out
 
