@@ -29,11 +29,13 @@ demo: $(STAMP)
 # to a non-root user; CI runs as root and installs it).
 CHROMIUM := $(shell command -v chromium 2>/dev/null)
 
+# Two workers (pytest-xdist), one test file each at a time (a file's fixtures are built once):
+# 502 s instead of 793 s on this 2-core machine (docs/decisions.md, *The suite's time*).
 test: $(STAMP)
 ifeq ($(CHROMIUM),)
 	-(apt-get install -y -q chromium > /dev/null 2>&1 || (apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1)) || echo "chromium not installed: the report screenshot test will fail"
 endif
-	$(PY) -m pytest -q --durations=15
+	$(PY) -m pytest -q -n 2 --dist loadfile --durations=15
 
 clean:
 	rm -rf demo_out .pytest_cache

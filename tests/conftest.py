@@ -7,8 +7,13 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = ROOT.parent / "shared" / "data"
-# anny fills a cache on its first model build (about a minute); keep it in one stable place.
+# anny fills a cache on its first model build (about 25 s); keep it in one stable place.
 os.environ.setdefault("ANNY_CACHE_DIR", str(ROOT / ".cache" / "anny"))
+# the suite runs on two workers (the Makefile's ``-n 2``) beside each other's torch and COLMAP:
+# OpenMP threads that wait sleep soon rather than spin (egomocap.threads), set before torch loads
+from egomocap.threads import short_spins  # noqa: E402
+
+short_spins()
 
 
 def shared(rel: str) -> Path:

@@ -20,6 +20,7 @@ Two evaluation paths give the same points:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
@@ -76,13 +77,34 @@ def _load_anny(dtype: torch.dtype):
 
     from .anny_targets import install
 
-    install()  # a first build (no cache yet) in ~15 s instead of ~130 s
-    set_anny_cache_path(default_cache_dir())
-    model = anny.Anny()
+    install()  # a first build (no cache yet) in ~25 s instead of ~135 s
+    cache = default_cache_dir()
+    set_anny_cache_path(cache)
+    with _build_lock(cache):  # one process builds the cache; the others then read it
+        model = anny.Anny()
     model = model.to(dtype)
     model.requires_grad_(False)
     coco = anny.KeypointsRegressor.coco(model)
     return model, coco
+
+
+@contextlib.contextmanager
+def _build_lock(cache: Path):
+    """Held while anny builds or reads its cache: processes that start together on a fresh
+    machine (``egomocap batch``'s workers, parallel tests) would otherwise write the same cache
+    files at once, or read one half-written."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        yield
+        return
+    cache.mkdir(parents=True, exist_ok=True)
+    with open(cache / ".build.lock", "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 class _PointBasis(torch.nn.Module):
