@@ -328,7 +328,12 @@ def test_a_colmap_model_of_other_images_with_the_same_names_and_size_is_refused(
 
 
 def test_keyframes_are_spaced_where_most_pairs_first_have_parallax():
-    from egomocap.scene.colmap_sfm import stride_from_pairs
+    import pycolmap
+
+    from egomocap.scene.colmap_sfm import HOMOGRAPHY_CONFIGS, stride_from_pairs
+
+    T = pycolmap.TwoViewGeometryConfiguration
+    assert HOMOGRAPHY_CONFIGS == (int(T.PLANAR), int(T.PANORAMIC), int(T.PLANAR_OR_PANORAMIC))
 
     H, F = 6, 3  # PLANAR_OR_PANORAMIC, UNCALIBRATED
     walk = [(1, F)] * 9 + [(1, H)]  # parallax between neighbours: no keyframes

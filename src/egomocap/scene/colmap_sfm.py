@@ -236,8 +236,10 @@ def incremental_options(cfg: SfmConfig, attempt: Attempt):
     return opts
 
 
-# COLMAP's two-view configurations that a homography explains (no parallax to triangulate from)
-HOMOGRAPHY_CONFIGS = (4, 5, 6)  # PLANAR, PANORAMIC, PLANAR_OR_PANORAMIC
+# COLMAP's two-view configurations that a homography explains (no parallax to triangulate from):
+# pycolmap.TwoViewGeometryConfiguration's PLANAR, PANORAMIC, PLANAR_OR_PANORAMIC (tests/test_scene.py
+# checks these numbers against pycolmap's; kept as numbers so that this module loads without it)
+HOMOGRAPHY_CONFIGS = (4, 5, 6)
 MIN_KEYFRAMES = 8
 
 
@@ -256,11 +258,14 @@ def keyframe_stride(db: Path, names: list[str], min_inliers: int = 15) -> int:
 def stride_from_pairs(rows: list[tuple[int, int]], T: int) -> int:
     """:func:`keyframe_stride` from (frame gap, two-view configuration) rows of ``T`` frames."""
     cap = max(1, (T - 1) // (MIN_KEYFRAMES - 1))  # frames 0, cap, 2 cap, ...: MIN_KEYFRAMES of them
+    by_gap: dict[int, list[int]] = {}
+    for g, c in rows:
+        by_gap.setdefault(g, []).append(c)
     best, best_frac = 1, 0.0
-    for gap in sorted({g for g, _ in rows}):
+    for gap in sorted(by_gap):
         if gap > cap:
             break
-        labels = [c for g, c in rows if g == gap]
+        labels = by_gap[gap]
         frac = sum(c not in HOMOGRAPHY_CONFIGS for c in labels) / len(labels)
         if frac >= 0.5:
             return gap
@@ -276,7 +281,8 @@ def pair_configs(db: Path, names: list[str], min_inliers: int = 15) -> list[tupl
     d = pycolmap.Database.open(db)
     try:
         ids, geoms = d.read_two_view_geometries()
-        index = {im.image_id: names.index(im.name) for im in d.read_all_images() if im.name in names}
+        order = {n: i for i, n in enumerate(names)}
+        index = {im.image_id: order[im.name] for im in d.read_all_images() if im.name in order}
     finally:
         d.close()
     rows = []
