@@ -386,3 +386,39 @@ def test_the_attempts_are_plain_colmap_last_and_never_twice_the_same():
     assert len(attempts(SfmConfig(mask_person=False), 30)) == 4
     assert [a.matcher for a in attempts(SfmConfig(), 200)][-1] == "sequential"  # too many frames for every pair
     assert len(attempts(SfmConfig(retry=False), 30)) == 1
+
+
+def test_an_attempt_with_every_frame_but_an_implausible_focal_length_does_not_end_the_attempts(tmp_path, monkeypatch):
+    """pexels, 30 frames: the first attempt registered 30 of 30 at a 104 px focal length (a 156
+    deg field of view), the stage then called it degenerate, and no other attempt had run."""
+    from types import SimpleNamespace
+
+    from egomocap.scene import colmap_sfm, stage
+
+    class Model:
+        def __init__(self, focal, registered):
+            self.cameras = {1: SimpleNamespace(mean_focal_length=lambda: focal, width=960, height=540)}
+            self.registered = registered
+
+        def num_reg_images(self):
+            return self.registered
+
+        def num_points3D(self):
+            return 500
+
+    focals = iter([(104.0, 20), (900.0, 20), (900.0, 20)])
+    seen = []
+
+    def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
+        seen.append(attempt.name)
+        f, n = next(focals)
+        return colmap_sfm.SfmOutput(Model(f, n), 1, [n], {"mapping_s": 1.0})
+
+    monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", colmap)
+    ws = Workspace(tmp_path / "run")
+    ws.sfm_dir.mkdir(parents=True)
+    rec, best, _, records = stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(20)], SfmConfig(mask_person=False))
+    assert len(seen) == 2 and best["index"] == 1  # on past the degenerate one; the first plausible complete one kept
+    assert [(r["focal_px"], r["focal_plausible"]) for r in records] == [(104.0, False), (900.0, True)]
+    # a plausible model that registered fewer frames still ranks above a degenerate complete one
+    assert stage._rank({**records[0], "registered": 20}) < stage._rank({**records[1], "registered": 5})

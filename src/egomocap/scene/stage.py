@@ -155,7 +155,19 @@ def start_from(a, k: int, tried: list, sfm: Path):
 
 
 def _rank(a: dict) -> tuple:
-    return (a.get("registered", -1), a.get("points3D", 0) > 0, -a.get("index", 0))
+    # a model whose focal length is implausible is degenerate however many frames it registered
+    # (pexels, 30 frames: 30 registered at a 104 px focal length, a 156 deg field of view)
+    return (a.get("focal_plausible", True), a.get("registered", -1), a.get("points3D", 0) > 0, -a.get("index", 0))
+
+
+def focal_of(rec) -> tuple[float, bool]:
+    """The model's (first) camera's mean focal length in pixels, and whether its field of view
+    lies in the plausible range (``rotation.FOV_RANGE``)."""
+    from .rotation import FOV_RANGE, field_of_view_deg
+
+    cam = next(iter(rec.cameras.values()))
+    f = float(cam.mean_focal_length())
+    return f, bool(FOV_RANGE[0] <= field_of_view_deg(f, (cam.width, cam.height)) <= FOV_RANGE[1])
 
 
 def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
@@ -186,13 +198,15 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
             last_error = e
             continue
         rec = out.reconstruction
+        focal, plausible = focal_of(rec)
         r = {"index": k, "name": a.name, "registered": int(rec.num_reg_images()), "points3D": int(rec.num_points3D()),
+             "focal_px": round(focal, 1), "focal_plausible": plausible,
              "models": out.num_models, "model_sizes": out.model_sizes,
              **{key: round(v, 2) for key, v in out.timings.items()}}
         records.append(r)
         if best is None or _rank(r) > _rank(best_record):
             best, best_record, timings = rec, r, out.timings
-        if r["registered"] == len(names) and r["points3D"] > 0:
+        if r["registered"] == len(names) and r["points3D"] > 0 and plausible:
             break
         shutil.rmtree(work / "models", ignore_errors=True)
     write_json(sfm / "report.json", {"frames": len(names), "attempts": records})
