@@ -256,8 +256,7 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
         if dense is not None:
             cfg.sfm.dense = dense
         validate(cfg, flags={"sfm.dense": "--dense"} if dense is not None else {})
-        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo,
-                                    dense=cfg.sfm.dense, cfg=cfg)
+        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, cfg=cfg)
         typer.echo(markdown(result))
     elif level == "keypoints":
         from .synth.bench import run_bench, table_markdown

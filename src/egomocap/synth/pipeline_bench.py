@@ -61,13 +61,13 @@ def rendered(spec: SynthSpec, cache: Path, body=None) -> Path:
     return folder
 
 
-def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str = "cpu",
+def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str | None = None,
                  cfg=None) -> dict:
     """Render (or reuse), detect, pose the cameras, fit the four methods and score them.
 
     ``cfg``: the run config every stage uses (default settings when None); the bench's own
-    conventions override it: every rendered frame is kept, COLMAP runs on one thread, and
-    ``dense`` sets the scene mesh."""
+    conventions override it: every rendered frame is kept and COLMAP runs on one thread.
+    ``dense``, when given, replaces the config's ``sfm.dense`` (the scene mesh)."""
     from ..config import RunConfig
     from ..errors import EgomocapError
     from ..eval.evaluate import evaluate_run
@@ -85,7 +85,8 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
     cfg = copy.deepcopy(cfg) if cfg is not None else RunConfig()
     cfg.video.fps = None
     cfg.sfm.threads = 1  # deterministic (module docstring)
-    cfg.sfm.dense = dense
+    if dense is not None:
+        cfg.sfm.dense = dense
     ws = Workspace(out_dir / "runs" / spec_key(spec))
     seq = {"sequence": f"{spec.interaction} {spec.distance:g} m", "interaction": spec.interaction,
            "distance": spec.distance, "render_s": render_s, "methods": {}}
@@ -120,9 +121,12 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
 
 
 def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path | None = None, jobs: int = 1,
-                       log=print, dense: str = "cpu", cfg=None) -> dict:
+                       log=print, dense: str | None = None, cfg=None) -> dict:
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
-    the cores); writes ``bench.json`` and ``bench.md``."""
+    the cores); writes ``bench.json`` and ``bench.md``. ``cfg``: the run config of every
+    sequence (defaults when None); ``dense``, when given, replaces its ``sfm.dense``."""
+    from ..config import RunConfig
+
     import os
     from concurrent.futures import ProcessPoolExecutor
 
@@ -146,7 +150,8 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
                 log(sequence_line(s))
     rows = method_rows(seqs)
     result = {"level": "pipeline", "suite": [asdict(s) for s in specs], "sequences": seqs, "rows": rows,
-              "wall_s": time.perf_counter() - t0, "quick": quick, "jobs": jobs, "dense": dense}
+              "wall_s": time.perf_counter() - t0, "quick": quick, "jobs": jobs,
+              "dense": dense if dense is not None else (cfg or RunConfig()).sfm.dense}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "bench.json", result)
     write_text(out_dir / "bench.md", markdown(result))
