@@ -88,7 +88,7 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     focal = float(K[0, 0]) if K is not None else float(np.median(focals)) if focals else float("nan")
     focal_source = "given" if K is not None else "homographies"
     fov = field_of_view_deg(focal, (w, h)) if np.isfinite(focal) else float("nan")
-    if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not FOV_RANGE[0] <= fov <= FOV_RANGE[1]):
+    if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not plausible_fov(fov)):
         # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
         # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
         # (26 deg) where SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420
@@ -136,6 +136,11 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
 def field_of_view_deg(focal: float, size) -> float:
     """The field of view along the image's long side, degrees."""
     return float(np.degrees(2 * np.arctan(max(size) / (2 * focal))))
+
+
+def plausible_fov(fov_deg: float) -> bool:
+    """Whether a field of view (degrees; NaN is not) lies in ``FOV_RANGE``."""
+    return FOV_RANGE[0] <= fov_deg <= FOV_RANGE[1]
 
 
 def _still_track(T: int, keep: np.ndarray, K: np.ndarray | None, w: int, h: int) -> RotationTrack:

@@ -24,7 +24,7 @@ from ..types import CameraTrack, Frames, Keypoints2D, SceneMesh
 from .cameras import interpolate_poses, poses_from_model
 from .ground import fit_ground, gravity_alignment, transform_plane
 from .mesh import height_field
-from .rotation import FOV_RANGE, field_of_view_deg
+from .rotation import FOV_RANGE, field_of_view_deg, plausible_fov
 
 log = logging.getLogger(__name__)
 MASK_GROW = 0.15  # the partner's keypoint box grows by this much per side for the feature mask
@@ -163,11 +163,9 @@ def _rank(a: dict) -> tuple:
 def focal_of(rec) -> tuple[float, bool]:
     """The model's (first) camera's mean focal length in pixels, and whether its field of view
     lies in the plausible range (``rotation.FOV_RANGE``)."""
-    from .rotation import FOV_RANGE, field_of_view_deg
-
     cam = next(iter(rec.cameras.values()))
     f = float(cam.mean_focal_length())
-    return f, bool(FOV_RANGE[0] <= field_of_view_deg(f, (cam.width, cam.height)) <= FOV_RANGE[1])
+    return f, plausible_fov(field_of_view_deg(f, (cam.width, cam.height)))
 
 
 def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
@@ -452,7 +450,7 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size) -> str | None:
     if report["points3D"] == 0:
         return "COLMAP kept no 3D points"
     fov = field_of_view_deg(report["K"][0][0], size)
-    if not FOV_RANGE[0] <= fov <= FOV_RANGE[1]:
+    if not plausible_fov(fov):
         # seen on 30 frames of the pexels walk: 30/30 registered with a 107 px focal length (155
         # deg), the partner upside down in that world
         return (f"COLMAP's focal length {report['K'][0][0]:.0f} px gives a {fov:.0f} deg field of view (outside "
@@ -466,7 +464,7 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size) -> str | None:
 def warn_focal(K: np.ndarray, size) -> None:
     fov = field_of_view_deg(K[0, 0], size)
     lo, hi = FOV_RANGE
-    if not lo <= fov <= hi:
+    if not plausible_fov(fov):
         log.warning("sfm: the focal length %.0f px gives a %.0f deg field of view along the long side (outside %g-%g); "
                     "give --intrinsics if you know the camera", K[0, 0], fov, lo, hi)
 

@@ -125,10 +125,10 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
     the cores); writes ``bench.json`` and ``bench.md``. ``cfg``: the run config of every
     sequence (defaults when None); ``dense``, when given, replaces its ``sfm.dense``."""
-    from ..config import RunConfig
-
     import os
     from concurrent.futures import ProcessPoolExecutor
+
+    from ..config import RunConfig
 
     out_dir = Path(out_dir)
     specs = pipeline_suite(quick, motions)
