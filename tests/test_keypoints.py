@@ -363,6 +363,32 @@ def test_a_person_alone_whom_a_head_turn_throws_across_the_image_stays_one_track
     assert sorted(len(tr.frames) for tr in build_tracks(crowd, looks)) == [6, 10, 16]
 
 
+def test_a_walker_crossing_in_front_of_the_partner_does_not_take_over_their_track():
+    """Plain MediaPipe's one box a frame jumps to a nearer walker crossing in front of the
+    partner and back (as in the rendered crowds): by box overlap alone the partner's track
+    continues on the walker; their looks keep the two apart (``LOOK_GATE``)."""
+    from egomocap.keypoints.tracking import build_tracks, look_distance
+
+    def look(v):
+        h = np.zeros((16, 8, 1), np.float32)
+        h[v] = 1.0
+        return h
+
+    partner, walker = np.array([280.0, 100, 360, 320]), lambda t: np.array([100.0 + 25 * t, 80, 200 + 25 * t, 350])
+    boxes, looks = [], []
+    for t in range(16):
+        on_walker = 6 <= t <= 9  # the walker overlaps the partner and plain follows them
+        boxes.append([walker(t) if on_walker else partner.copy()])
+        looks.append([look(12) if on_walker else look(3)])
+    assert look_distance(look(3), look(12)) == 1.0
+    blind = build_tracks(boxes)  # no looks: one track through both people
+    assert len(blind) == 1 and len(blind[0].frames) == 16
+    tracks = build_tracks(boxes, looks)
+    assert sorted(len(tr.frames) for tr in tracks) == [4, 12]
+    partner_track = max(tracks, key=lambda tr: len(tr.frames))
+    assert all(np.allclose(b, partner) for b in partner_track.boxes)
+
+
 def test_a_person_alone_who_leaves_the_view_and_comes_back_stays_one_track():
     """A standing wearer turned away for 18 frames (a rendered +-60 deg head turn): the partner
     comes back larger and elsewhere, a two-frame ghost on the wall in between. One track, so the

@@ -1,7 +1,8 @@
 """Person tracks over a video from per-frame detections, and the choice of the partner.
 
 Detections are boxes (from keypoints). Tracks are built greedily frame by frame: each detection
-joins the live track whose last box overlaps it most (IoU at least ``MIN_IOU``), a track lives
+joins the live track whose last box overlaps it most (IoU at least ``MIN_IOU``) and that looks
+like it (torso colours within ``LOOK_GATE``), a track lives
 through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new track. Track
 ids count up in order of first appearance, so ``--person ID`` names the same person on a rerun.
 
@@ -39,6 +40,12 @@ LINK_DISTANCE = 0.75
 # away (median 0.52-0.74): the "alone" condition keeps crowds out of this rule.
 LINK_APPEARANCE = 0.45
 LOOKS_COMPARED = 3
+# A detection never joins a track, nor a track another, whose looks (the nearest of the last
+# ``LOOKS_COMPARED``) are farther apart than LOOK_GATE: in rendered crowds a walker crossing in
+# front of the partner took over the partner's track by box overlap (benchmarks/detect_crowd.py,
+# docs/decisions.md: label changes inside tracks 30 -> 16 on 8 crowd renders). 0.5 split the
+# walker of davis-lucia in two; the partner's look moves 0.05-0.33 (median) frame to frame.
+LOOK_GATE = 0.6
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
 # (a head or a pair of legs fitted as a whole person) and are dropped.
 MIN_TRACK_FRAMES = 3
@@ -144,6 +151,8 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
                 gap = b.frames[0] - a.frames[-1]
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
+                if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]):
+                    continue
                 v = iou(a.boxes[-1], b.boxes[0])
                 if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and near(a.boxes[-1], b.boxes[0]))
                         or alike_and_alone(a, b, tracks)) and \
@@ -158,6 +167,13 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
             tracks.remove(b)
             changed = True
     return tracks
+
+
+def looks_apart(a: list[np.ndarray | None], b: list[np.ndarray | None]) -> bool:
+    """Whether the nearest of two lists of looks are farther apart than ``LOOK_GATE`` (False
+    where either side has no look: no evidence against)."""
+    d = [look_distance(x, y) for x in a for y in b if x is not None and y is not None]
+    return bool(d) and min(d) > LOOK_GATE
 
 
 def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
@@ -183,7 +199,8 @@ def associate(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]
                         for j, b in enumerate(frame_boxes)), reverse=True)
         used_t, used_d = set(), set()
         for v, k, j in pairs:
-            if v < MIN_IOU or k in used_t or j in used_d:
+            if v < MIN_IOU or k in used_t or j in used_d or \
+                    looks_apart(live[k].looks[-LOOKS_COMPARED:], [frame_looks[j]]):
                 continue
             used_t.add(k)
             used_d.add(j)

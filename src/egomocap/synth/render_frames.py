@@ -20,10 +20,12 @@ CLOTHES = (0.2, 0.3, 0.55, 1.0)
 
 
 def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
-    """Ground around the action, four walls 7 m out, and crates kept clear of both people's paths."""
+    """Ground around the action, four walls 7 m out, and crates kept clear of everyone's paths."""
     rng = np.random.default_rng(seed)
     paths = np.concatenate([gt["world_from_cam"][:, :2, 3], gt["joints_world"][:, 0, :2]])
     c = paths.mean(0)
+    if "distractor_joints_world" in gt and len(gt["distractor_joints_world"]):  # the crowd's too (not the centre)
+        paths = np.concatenate([paths, gt["distractor_joints_world"][:, :, 0, :2].reshape(-1, 2)])
     planes = [Plane(np.array([c[0] - 15, c[1] - 15, 0.0]), np.array([30.0, 0, 0]), np.array([0, 30.0, 0]),
                     noise_texture(2048, seed))]
     # each wall its own texture: with one for all four, a head that turned from one wall to the
@@ -42,9 +44,27 @@ def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
     return planes
 
 
-def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed: int = 0) -> list[Path]:
-    """One PNG per frame into ``out_dir``; returns their paths."""
-    from ..viz.render import Mesh, Renderer
+def body_meshes(v_world: np.ndarray, faces: np.ndarray, c2w: np.ndarray, clothes, skin) -> list:
+    """A two-tone body in the camera frame: below the shoulders clothes, above skin (detectors
+    like contrast)."""
+    from ..viz.render import Mesh
+
+    v_cam = v_world @ c2w[:3, :3].T + c2w[:3, 3]
+    head = v_world[:, 2] > np.percentile(v_world[:, 2], 82)
+    return [Mesh(v_cam, faces[~head[faces].all(1)], clothes), Mesh(v_cam, faces[head[faces].all(1)], skin)]
+
+
+def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed: int = 0,
+                    crowd: list = (), crowd_vertices: list = (), people: Path | None = None) -> list[Path]:
+    """One PNG per frame into ``out_dir``; returns their paths.
+
+    ``crowd``/``crowd_vertices``: other people (``crowd.py``), drawn in their own colours.
+    ``people``: where to write each person's silhouette per frame (``people.npz``; row 0 the
+    partner, then the crowd): ``silhouette_px`` (pixels of the body in the image, whatever is in
+    front), ``visible_px`` (those nothing is in front of) and their boxes ``silhouette_box`` and
+    ``visible_box`` (x0, y0, x1, y1; NaN where none).
+    """
+    from ..viz.render import Renderer
 
     out_dir.mkdir(parents=True, exist_ok=True)
     planes = scene_for(gt, seed)
@@ -52,23 +72,43 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
     K = gt["K"]
     r = Renderer(W, H)
     paths = []
-    # two-tone body: below the shoulders "clothes", above "skin" (detectors like contrast)
-    V = gt["vertices_world"]
+    bodies = [(gt["vertices_world"], CLOTHES, SKIN)] + [(v, d.clothes, d.skin) for d, v in zip(crowd, crowd_vertices)]
+    T, n = len(gt["vertices_world"]), len(bodies)
+    sil_px, vis_px = np.zeros((n, T), int), np.zeros((n, T), int)
+    sil_box, vis_box = np.full((n, T, 4), np.nan), np.full((n, T, 4), np.nan)
     try:
-        for t in range(len(V)):
+        for t in range(T):
             w2c = gt["world_from_cam"][t]
-            bg, bg_depth = render(planes, w2c, K, (W, H), return_depth=True)
+            bg, zbuf = render(planes, w2c, K, (W, H), return_depth=True)
             c2w = np.linalg.inv(w2c)
-            v_cam = V[t] @ c2w[:3, :3].T + c2w[:3, 3]
-            head = V[t][:, 2] > np.percentile(V[t][:, 2], 82)
-            meshes = [Mesh(v_cam, faces[~head[faces].all(1)], CLOTHES), Mesh(v_cam, faces[head[faces].all(1)], SKIN)]
-            rgba, z = r.draw(meshes, K, depth=True)
-            front = (rgba[..., 3] > 0) & (z < bg_depth)
             img = bg.copy()
-            img[front] = rgba[front][:, 2::-1]
+            label = np.full((H, W), -1)
+            masks = []
+            for k, (V, clothes, skin) in enumerate(bodies):
+                rgba, z = r.draw(body_meshes(V[t], faces, c2w, clothes, skin), K, depth=True)
+                drawn = rgba[..., 3] > 0
+                front = drawn & (z < zbuf)
+                img[front] = rgba[front][:, 2::-1]
+                zbuf = np.where(front, z, zbuf)
+                label[front] = k
+                masks.append(drawn)
+            for k, drawn in enumerate(masks):
+                sil_px[k, t], sil_box[k, t] = _box(drawn)
+                vis_px[k, t], vis_box[k, t] = _box(label == k)
             p = out_dir / f"{t:06d}.png"
             cv2.imwrite(str(p), img)
             paths.append(p)
     finally:
         r.release()
+    if people is not None:
+        from ..atomic import write_npz
+
+        write_npz(people, silhouette_px=sil_px, visible_px=vis_px, silhouette_box=sil_box, visible_box=vis_box)
     return paths
+
+
+def _box(mask: np.ndarray) -> tuple[int, np.ndarray]:
+    ys, xs = np.nonzero(mask)
+    if not len(xs):
+        return 0, np.full(4, np.nan)
+    return len(xs), np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], float)

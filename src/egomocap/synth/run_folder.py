@@ -12,7 +12,8 @@ from .sequence import Sequence, SynthSpec, make_sequence
 def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: bool = False
                         ) -> tuple[Workspace, Sequence]:
     """A run folder with the keypoint-level sequence and its truth; with ``render``, also the
-    RGB frames in ``rgb/`` (for the whole pipeline: ``egomocap run DIR/rgb --source-fps FPS``)."""
+    RGB frames in ``rgb/`` (for the whole pipeline: ``egomocap run DIR/rgb --source-fps FPS``)
+    and every person's silhouette per frame in ``people.npz`` (``render_frames.render_sequence``)."""
     import torch
 
     from ..body.anny_body import AnnyBody
@@ -28,5 +29,6 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: boo
     if render:
         from .render_frames import render_sequence
 
-        render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed)
+        render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed,
+                        crowd=seq.crowd, crowd_vertices=seq.crowd_vertices, people=ws.root / "people.npz")
     return ws, seq

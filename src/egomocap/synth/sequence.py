@@ -12,7 +12,7 @@ outside the image has confidence 0 unless the detector model reports it inside t
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +61,9 @@ class SynthSpec:
     ``../shared/data/mocap/bandai1``); None: the procedural motion of ``motion.py``."""
     wearer: str = "interaction"
     """the wearer's head motion (``wearer.WEARER_MOTIONS``); ``interaction``: the interaction's own."""
+    distractors: int = 0
+    """other people in the renders (``crowd.py``): walkers crossing in front of and behind the
+    partner, bystanders standing; the keypoints stay the partner's alone."""
     eye_height: float | None = None
     """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
     adult population (``population.sample_eye_height``, from its own seeded stream)."""
@@ -78,6 +81,8 @@ class Sequence:
     cameras: CameraTrack  # noisy, SfM frame
     scene: SceneMesh  # SfM frame
     gt: dict[str, np.ndarray]
+    crowd: list = field(default_factory=list)  # crowd.Distractor of each other person
+    crowd_vertices: list = field(default_factory=list)  # [T, V, 3] world vertices of each (renders only)
 
     def save_gt(self, path: str | Path) -> None:
         write_npz(path, **self.gt, spec=np.array(repr(asdict(self.spec))))
@@ -123,6 +128,38 @@ def with_mocap(m, body, shape: torch.Tensor, spec: SynthSpec, rng: np.random.Gen
     return replace(m, body_pose=pose, global_orient=orient, transl=transl, eye=eye, source=source)
 
 
+def stand_on_ground(body, pose: torch.Tensor, heading: np.ndarray, root_xy: np.ndarray, shape: torch.Tensor,
+                    joint_set: str) -> tuple[np.ndarray, np.ndarray]:
+    """global_orient [T, 3] and root [T, 3] of a body turned by ``heading`` about +Z, over
+    ``root_xy``, with its lowest contact vertex (a sole) on z = 0 in every frame."""
+    T = len(heading)
+    R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
+                     for h in heading])
+    zero = torch.zeros(T, 3, dtype=body.dtype)
+    with torch.no_grad():
+        local = body(BodyParams(zero, zero, pose, shape), joint_set)
+    contact_w = np.einsum("tij,tnj->tni", R_wb, local.contact.double().numpy())
+    root = np.concatenate([root_xy, -contact_w[..., 2].min(1, keepdims=True)], 1)
+    return roma.rotmat_to_rotvec(torch.as_tensor(R_wb)).numpy(), root
+
+
+def crowd_in_world(spec: SynthSpec, body, eye: np.ndarray, partner_xy: np.ndarray):
+    """The sequence's distractors (``crowd.py``), their world joints [n, T, J, 3] and vertices."""
+    from .crowd import draw_crowd
+
+    crowd = draw_crowd(spec.distractors, spec.seed, eye, partner_xy, spec.fps, body)
+    joints, verts = [], []
+    for d in crowd:
+        pose = torch.as_tensor(d.body_pose, dtype=body.dtype)
+        orient, root = stand_on_ground(body, pose, d.heading, d.root_xy, d.shape, spec.joint_set)
+        with torch.no_grad():
+            out = body(BodyParams(torch.as_tensor(orient, dtype=body.dtype), torch.as_tensor(root, dtype=body.dtype),
+                                  pose, d.shape), spec.joint_set, full_mesh=True)
+        joints.append(out.joints.double().numpy())
+        verts.append(out.vertices.float().numpy())
+    return crowd, np.stack(joints) if joints else np.zeros((0, spec.frames, 0, 3)), verts
+
+
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
@@ -138,15 +175,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     if m.transl is not None:
         orient, root = m.global_orient, m.transl
     else:
-        R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
-                         for h in m.heading])
-        zero = torch.zeros(T, 3, dtype=dt)
-        with torch.no_grad():
-            local = body(BodyParams(zero, zero, pose, shape), spec.joint_set)
-        # stand on the ground: the lowest contact vertex (a sole) touches z = 0 in every frame
-        contact_w = np.einsum("tij,tnj->tni", R_wb, local.contact.double().numpy())
-        root = np.concatenate([m.root_xy, -contact_w[..., 2].min(1, keepdims=True)], 1)
-        orient = roma.rotmat_to_rotvec(torch.as_tensor(R_wb)).numpy()
+        orient, root = stand_on_ground(body, pose, m.heading, m.root_xy, shape, spec.joint_set)
     params_world = BodyParams(torch.as_tensor(orient, dtype=dt), torch.as_tensor(root, dtype=dt), pose,
                               shape)
     with torch.no_grad():
@@ -224,4 +253,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "shape": shape.double().numpy(), "stature": np.array(stature),
           "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
           "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source)}
-    return Sequence(spec, kps, cams, scene, gt)
+    crowd, crowd_vertices = [], []
+    if spec.distractors:
+        crowd, gt["distractor_joints_world"], crowd_vertices = crowd_in_world(spec, body, m.eye, pelvis[:, :2])
+    return Sequence(spec, kps, cams, scene, gt, crowd, crowd_vertices)
