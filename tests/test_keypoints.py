@@ -389,6 +389,43 @@ def test_a_walker_crossing_in_front_of_the_partner_does_not_take_over_their_trac
     assert all(np.allclose(b, partner) for b in partner_track.boxes)
 
 
+def test_a_scan_detection_on_plains_joints_is_plains_person_whatever_its_box():
+    """Plain's box of a person seen side-on can be half as wide as the scan's of the same person
+    (one arm found, or not): the joints say they are one; someone overlapping is not."""
+    from egomocap.keypoints.stage import frame_detections, same_person
+
+    rng = np.random.default_rng(0)
+    plain = np.zeros((75, 3))
+    plain[:33, 0] = rng.uniform(300, 340, 33)
+    plain[:33, 1] = rng.uniform(70, 250, 33)
+    plain[:33, 2] = 0.9
+    scan = plain[:33].copy()
+    scan[:, :2] += rng.normal(0, 3, (33, 2))
+    scan[15, 0], scan[16, 0] = 250.0, 395.0  # the wrists, reaching out: a box twice as wide
+    other = plain[:33].copy()
+    other[:, 0] += 25  # someone just beside them, their boxes overlapping
+    assert same_person(plain[:33], scan) and not same_person(plain[:33], other)
+    boxes, member = frame_detections(plain, [scan, other])
+    assert member == 0 and len(boxes) == 2
+
+
+def test_looks_like_compares_with_the_tracks_usual_look_not_an_occluders():
+    from egomocap.keypoints.stage import looks_like
+    from egomocap.keypoints.tracking import Track
+
+    def look(v, w=1.0):
+        h = np.zeros((16, 8, 1), np.float32)
+        h[v] = w
+        h[v + 1] = 1.0 - w
+        return h
+
+    # the partner's look over 12 frames, two of them an occluder's torso
+    tr = Track(id=0, looks=[look(3, 0.9)] * 5 + [look(12)] * 2 + [look(3, 0.8)] * 5)
+    assert looks_like(look(3, 0.85), tr)
+    assert not looks_like(look(12), tr)  # the occluder is not the partner, though the track held them
+    assert not looks_like(None, tr) and not looks_like(look(3), Track(id=1))
+
+
 def test_a_person_alone_who_leaves_the_view_and_comes_back_stays_one_track():
     """A standing wearer turned away for 18 frames (a rendered +-60 deg head turn): the partner
     comes back larger and elsewhere, a two-frame ghost on the wall in between. One track, so the

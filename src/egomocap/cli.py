@@ -206,6 +206,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           motions: Optional[Path] = MotionsOpt,
           wearer: str = typer.Option("interaction", help="The wearer's head motion: interaction (the interaction's "
                                      "own), standing, turning, sitting or walk_stop_look."),
+          distractors: int = typer.Option(0, help="Other people in the renders: walkers crossing in front of and "
+                                          "behind the partner, bystanders (people.npz: each one's silhouette)."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -216,7 +218,10 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
         if eye_height is not None:
             check_height(eye_height, "--eye-height")
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
-                         eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer)
+                         eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
+                         distractors=distractors)
+        if distractors < 0:
+            raise ValueError(f"--distractors must be 0 or more, got {distractors}")
         ws, seq = write_synthetic_run(out, spec, render=render)
     except ValueError as e:
         raise InputError(str(e)) from None

@@ -27,7 +27,8 @@ from ..errors import EgomocapError, InputError
 from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
-from .tracking import MIN_IOU, Track, appearance, box_of, build_tracks, choose_partner, iou
+from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, box_of, build_tracks, choose_partner, iou,
+                       look_distance)
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -72,7 +73,8 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
        person), or by size and centrality when it followed nobody for long, or ``--person``.
     4. Per frame: plain's detection where it is on the partner; else Holistic on a crop
        around the partner's box with the others painted out; else plain's detection where it
-       matches no other person. So a frame where plain found the partner always has them.
+       matches no other person, or looks like the partner where the partner's track is not
+       elsewhere (:func:`looks_like`). So a frame where plain found the partner has them.
 
     Measured on the shared real clips: ``python benchmarks/detect_real.py`` (docs/decisions.md).
     """
@@ -123,6 +125,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                         continue
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
                     continue  # plain's detection is nobody's track (too brief to be one): kept
+                if plain_member[i] is not None and (box is None or iou(boxes[i][plain_member[i]], box) >= MIN_IOU) \
+                        and looks_like(looks[i][plain_member[i]], partner):
+                    continue  # where the partner's track is not elsewhere, plain's look is theirs: kept
                 if (plain[i, :, 2] > 0).any():
                     rejected += 1  # plain was on someone else, and the crop found nobody
                 xyc[i], face[i], source[i] = 0.0, 0.0, "none"
@@ -143,6 +148,25 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
 
 
 DUPLICATE_IOU = 0.5  # a scan box overlapping plain's box this much is the same person
+# ... as is one whose joints lie on plain's: median distance over the joints both see within this
+# fraction of the box height (plain's box of a person seen side-on was half as wide as the scan's,
+# IoU 0.45, and the two boxes became two tracks of one person in the rendered crowds)
+DUPLICATE_JOINTS = 0.1
+
+
+def same_person(a: np.ndarray, b: np.ndarray, min_conf: float = 0.1) -> bool:
+    """Whether two detections [33, 3] are of one person: their boxes overlap by DUPLICATE_IOU,
+    or the joints both see lie within DUPLICATE_JOINTS box heights of each other (median)."""
+    ba, bb = box_of(a, min_conf), box_of(b, min_conf)
+    if ba is None or bb is None:
+        return False
+    if iou(ba, bb) >= DUPLICATE_IOU:
+        return True
+    both = (a[:, 2] > min_conf) & (b[:, 2] > min_conf)
+    if both.sum() < 4:
+        return False
+    h = max(ba[3] - ba[1], bb[3] - bb[1])
+    return bool(np.median(np.linalg.norm(a[both, :2] - b[both, :2], axis=1)) <= DUPLICATE_JOINTS * h)
 
 
 def frame_detections(plain_t: np.ndarray, people_t: list[np.ndarray]) -> tuple[list[np.ndarray], int | None]:
@@ -152,7 +176,7 @@ def frame_detections(plain_t: np.ndarray, people_t: list[np.ndarray]) -> tuple[l
     fb = [] if pb is None else [pb]
     for p in people_t:
         b = box_of(p)
-        if b is not None and not (pb is not None and iou(b, pb) >= DUPLICATE_IOU):
+        if b is not None and not (pb is not None and same_person(plain_t[:33], p)):
             fb.append(b)
     return fb, None if pb is None else 0
 
@@ -182,6 +206,25 @@ def choose_partner_by_plain(tracks: list[Track], followed: list[int], image_size
         best = max(range(len(tracks)), key=lambda k: (followed[k], tracks[k].score(image_size)))
         return tracks[best], "the person plain MediaPipe followed most"
     return choose_partner(tracks, image_size), "largest and most central over time (sum of box area x centrality)"
+
+
+def looks_like(look: np.ndarray | None, track: Track) -> bool:
+    """Whether a detection's look is the track's: within ``LINK_APPEARANCE`` of the medoid of its
+    looks (robust to the few frames an occluder's torso stood in for it).
+
+    For frames where plain MediaPipe's detection went to another track but is the partner, and
+    the partner's track is not elsewhere (it has no box there, or one that plain's overlaps): a walker crossing close in front hides the partner for a few
+    frames, and the tracks of the two swap or break there (rendered crowds,
+    ``benchmarks/detect_crowd.py``: after the crossing, plain was back on the partner in 6-8
+    frames that the product dropped). Where the partner's track is elsewhere it is not asked: on
+    glamr-basketball the other player looks like the partner, and 23 frames went to them."""
+    seen = [x for x in track.looks if x is not None]
+    if look is None or not seen:
+        return False
+    step = max(1, len(seen) // 20)  # the medoid of at most ~20 looks spread over the track
+    seen = seen[::step]
+    medoid = seen[int(np.argmin([sum(look_distance(a, b) for b in seen) for a in seen]))]
+    return look_distance(look, medoid) <= LINK_APPEARANCE
 
 
 def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:
