@@ -4,8 +4,8 @@ Each sequence is one of the rendered suite's interactions with 3-8 distractors (
 walkers crossing in front of and behind the partner, bystanders), rendered once into
 ``--out/render`` (cached by spec). On the rendered frames it runs the product's detect stage as
 ``egomocap run`` does and plain MediaPipe Pose (video mode), and scores both against every
-person's rendered silhouette (``people.npz``): a frame's detection is on the person whose
-silhouette box it overlaps most (box IoU >= 0.3), else on nobody.
+person's rendered silhouette (``people.npz``; ``egomocap.eval.crowd``): a frame's detection is
+on the person whose silhouette box it overlaps most (box IoU >= 0.3), else on nobody.
 
 Columns, over the frames where the partner is visible (at least half of their silhouette
 unoccluded, and 1000 px of them):
@@ -18,7 +18,7 @@ unoccluded, and 1000 px of them):
 
 Targets (issue 17): on partner >= 95%, precision >= 98%, at most one switch per sequence.
 
-    python benchmarks/detect_crowd.py [--out DIR] [--quick]
+    python benchmarks/detect_crowd.py [--out DIR] [--quick] [--seed N]
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from egomocap.config import RunConfig  # noqa: E402
-from egomocap.keypoints.tracking import box_of, iou  # noqa: E402
+from egomocap.eval.crowd import on_whom, partner_visible, score  # noqa: E402
 from egomocap.synth.motion import INTERACTIONS  # noqa: E402
 from egomocap.synth.pipeline_bench import rendered, spec_key  # noqa: E402
 from egomocap.synth.sequence import SynthSpec  # noqa: E402
@@ -44,36 +44,15 @@ from egomocap.stages import Inputs, run_stages  # noqa: E402
 from egomocap.types import Keypoints2D  # noqa: E402
 from egomocap.workspace import Workspace  # noqa: E402
 
-MATCH_IOU = 0.3
-VISIBLE_FRACTION, VISIBLE_PX = 0.5, 1000
 
-
-def crowd_suite(quick: bool = False) -> list[SynthSpec]:
-    """Each interaction with 3 distractors at 2.5 m and with 8 at 3 m (quick: two sequences)."""
+def crowd_suite(quick: bool = False, seed: int = 600) -> list[SynthSpec]:
+    """Each interaction with 3 distractors at 2.5 m and with 8 at 3 m (quick: two sequences),
+    seeded ``seed``, ``seed + 1``, ..."""
     pairs = [(i, 2.5, 3) for i in INTERACTIONS] + [(i, 3.0, 8) for i in INTERACTIONS]
     if quick:
         pairs = [("greeting", 2.5, 3), ("touring", 3.0, 8)]
-    return [SynthSpec(interaction=i, distance=d, frames=30, seed=600 + k, distractors=n)
+    return [SynthSpec(interaction=i, distance=d, frames=30, seed=seed + k, distractors=n)
             for k, (i, d, n) in enumerate(pairs)]
-
-
-def on_whom(kp: np.ndarray | None, boxes: np.ndarray) -> int:
-    """The person (row of ``boxes`` [n, 4], NaN where unseen) a detection is on; -1: nobody; -2: no detection."""
-    b = None if kp is None else box_of(kp[:33])
-    if b is None:
-        return -2
-    ious = [iou(b, x) if np.isfinite(x).all() else 0.0 for x in boxes]
-    k = int(np.argmax(ious))
-    return k if ious[k] >= MATCH_IOU else -1
-
-
-def score(labels: list[int], visible: np.ndarray) -> dict:
-    lab = np.array(labels)
-    given = lab != -2
-    seq = lab[given]
-    return {"visible": int(visible.sum()), "on_partner": int(((lab == 0) & visible).sum()),
-            "given_visible": int((given & visible).sum()),
-            "switches": int((seq[1:] != seq[:-1]).sum()) if len(seq) > 1 else 0}
 
 
 def measure(spec: SynthSpec, out: Path) -> dict:
@@ -82,7 +61,7 @@ def measure(spec: SynthSpec, out: Path) -> dict:
 
     syn = rendered(spec, out / "render")
     people = np.load(syn / "people.npz")
-    vis = (people["visible_px"][0] >= VISIBLE_FRACTION * people["silhouette_px"][0]) & (people["visible_px"][0] >= VISIBLE_PX)
+    vis = partner_visible(people)
     boxes = people["silhouette_box"]  # [n, T, 4]
     cfg = RunConfig()
     cfg.video.fps = None
@@ -109,10 +88,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=None, help="renders and run folders (kept; renders are reused)")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--seed", type=int, default=600, help="the first sequence's seed (600: the suite "
+                    "the tracker's thresholds were chosen on; others: held out)")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="detect_crowd_"))
     rows = []
-    for spec in crowd_suite(args.quick):
+    for spec in crowd_suite(args.quick, args.seed):
         rows.append(measure(spec, out))
         r = rows[-1]
         print(f"{r['sequence']}: product {pct(r['product']['on_partner'], r['product']['visible'])}, "

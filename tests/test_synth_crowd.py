@@ -67,3 +67,59 @@ def test_people_npz_counts_each_persons_silhouette_and_what_is_in_front(body, tm
     assert a["silhouette_px"].shape == (1, 4)
     np.testing.assert_array_equal(a["silhouette_px"][0], sil[0])
     assert (a["visible_px"][0] >= vis[0]).all()
+
+
+def test_on_whom_and_score_count_frames_on_the_partner_and_switches():
+    from egomocap.eval.crowd import NO_DETECTION, NOBODY, on_whom, score
+
+    boxes = np.array([[100.0, 50, 200, 300], [400, 60, 480, 280], [np.nan] * 4])
+    kp = np.zeros((33, 3))
+    kp[:, 2] = 1.0
+    kp[:, 0], kp[:, 1] = np.linspace(105, 195, 33), np.linspace(60, 290, 33)
+    assert on_whom(kp, boxes) == 0
+    kp[:, 0] += 300
+    assert on_whom(kp, boxes) == 1
+    kp[:, 0] += 600
+    assert on_whom(kp, boxes) == NOBODY and on_whom(None, boxes) == NO_DETECTION
+    s = score([0, 0, NO_DETECTION, 1, 0, NOBODY], np.array([1, 1, 1, 1, 0, 1], bool))
+    assert s == {"visible": 5, "on_partner": 2, "given_visible": 4, "switches": 3}
+
+
+@pytest.mark.slow
+def test_detect_stays_on_the_partner_among_walkers_at_least_as_often_as_plain_mediapipe(tmp_path):
+    """The crowd benchmark's first sequence (benchmarks/detect_crowd.py: greeting at 2.5 m, three
+    others; measured 29 of 30 visible frames on the partner, plain MediaPipe 28)."""
+    import cv2
+    import mediapipe as mp
+
+    from egomocap.config import RunConfig
+    from egomocap.eval.crowd import on_whom, partner_visible, score
+    from egomocap.keypoints.mediapipe_detector import landmarks_to_pixels
+    from egomocap.stages import Inputs, run_stages
+    from egomocap.synth.run_folder import write_synthetic_run
+    from egomocap.types import Keypoints2D
+    from egomocap.workspace import Workspace
+
+    spec = SynthSpec(interaction="greeting", distance=2.5, frames=30, seed=600, distractors=3)
+    syn, _ = write_synthetic_run(tmp_path / "syn", spec, render=True)
+    people = dict(np.load(syn.root / "people.npz"))
+    vis, boxes = partner_visible(people), people["silhouette_box"]
+    cfg = RunConfig()
+    cfg.video.fps = None
+    run = Workspace(tmp_path / "run")
+    run_stages(run, cfg, Inputs(video=syn.root / "rgb", source_fps=spec.fps), until="detect")
+    kps = Keypoints2D.load(run.keypoints_npz)
+    product = score([on_whom(kps.xyc[t], boxes[:, t]) for t in range(spec.frames)], vis)
+    labels = []
+    with mp.solutions.pose.Pose(static_image_mode=False, model_complexity=1) as pose:
+        for t, p in enumerate(sorted((syn.root / "rgb").glob("*.png"))):
+            rgb = cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB)
+            r = pose.process(rgb)
+            kp = None if r.pose_landmarks is None else landmarks_to_pixels(r.pose_landmarks, *spec.image_size)
+            labels.append(on_whom(kp, boxes[:, t]))
+    plain = score(labels, vis)
+    print("product", product, "plain", plain)
+    assert product["visible"] >= 25
+    assert product["on_partner"] >= plain["on_partner"]
+    assert product["on_partner"] >= 0.9 * product["visible"]
+    assert product["on_partner"] >= 0.95 * product["given_visible"]
