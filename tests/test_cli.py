@@ -59,13 +59,19 @@ def test_synth_takes_the_wearers_eye_height_or_draws_it(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_fit_dir_writes_a_second_fit_beside_the_pipelines(tmp_path, capsys):
+    import numpy as np
+
     from egomocap.types import BodySequence
 
     run = tmp_path / "s"
     assert main(["synth", "-o", str(run), "--frames", "4", "--seed", "2"]) == 0
     assert main(["fit", str(run), "--fit-dir", "fit_em", "--method", "em"]) == 0
     assert f"wrote {run / 'fit_em'}: method em" in capsys.readouterr().out
-    assert len(BodySequence.load(run / "fit_em" / "bodies.npz")) == 4 and not (run / "fit").exists()
+    bodies = BodySequence.load(run / "fit_em" / "bodies.npz")
+    assert len(bodies) == 4 and not (run / "fit").exists()
+    # the synthetic keypoints carry no face landmarks: no head direction, one NaN per frame
+    assert bodies.looks_at_wearer_deg.shape == (4,) and np.isnan(bodies.looks_at_wearer_deg).all()
+    assert bodies.head_forward_world.shape == (4, 3)
     assert main(["fit", str(run), "--fit-dir", "fit"]) == 2
     assert "--fit-dir fit: give a new folder name" in capsys.readouterr().err
 

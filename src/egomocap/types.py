@@ -257,6 +257,9 @@ class BodySequence(NpzContainer):
     frame_indices: [T] int.
     filled: [T] bool, True where the partner was not detected and the body was placed between its
     detected neighbours (or held), not fitted to keypoints of its own.
+    head_forward_world: [T, 3] unit vector out of the partner's face in the world (from the face
+    landmarks, ``keypoints/head_pose.py``; NaN where no face), and looks_at_wearer_deg: [T] the
+    angle between it and the direction from the head to the wearer's camera.
     """
 
     kind: ClassVar[str] = "bodies"
@@ -270,6 +273,8 @@ class BodySequence(NpzContainer):
     frame_indices: np.ndarray
     world_from_cam: np.ndarray | None = None
     filled: np.ndarray | None = None
+    head_forward_world: np.ndarray | None = None
+    looks_at_wearer_deg: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.model = str(self.model)
@@ -293,7 +298,8 @@ class BodySequence(NpzContainer):
             self, params={k: per_frame(v) for k, v in self.params.items()},
             joints_world=self.joints_world[frames], joints_cam=self.joints_cam[frames],
             keypoints_world=self.keypoints_world[frames], frame_indices=self.frame_indices[frames],
-            world_from_cam=per_frame(self.world_from_cam), filled=per_frame(self.filled))
+            world_from_cam=per_frame(self.world_from_cam), filled=per_frame(self.filled),
+            head_forward_world=per_frame(self.head_forward_world), looks_at_wearer_deg=per_frame(self.looks_at_wearer_deg))
 
     # -- the metric world: the one place that divides SfM units by S --------------------------
     def metric_world_from_cam(self, world_from_cam: np.ndarray | None = None) -> np.ndarray:

@@ -86,15 +86,19 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
 
 
 def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
+    from ..keypoints.head_pose import head_directions
     from .optimise import MIN_FOUND
     from .plausibility import check_world
 
     out = Path(out_dir) if out_dir is not None else ws.fit_dir
     out.mkdir(parents=True, exist_ok=True)
     detected = (kps.xyc[..., 2] > 0).sum(1) >= MIN_FOUND
+    cams = ws.cameras()  # the intrinsics the fit used (it corrects the poses only)
+    head = head_directions(kps.face, cams.K, r.world_from_cam, dist=cams.dist, frames=len(kps))
     seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
                        keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,
-                       frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam, filled=~detected)
+                       frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam, filled=~detected,
+                       head_forward_world=head["head_forward_world"], looks_at_wearer_deg=head["looks_at_wearer_deg"])
     seq.save(out / "bodies.npz")
     world = None
     if not diverged:
