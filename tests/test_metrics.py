@@ -91,3 +91,22 @@ def test_w_mpjpe_at_the_true_scale_separates_placement_from_scale():
     fit = {"world_from_cam": sfm, "keypoints_cam": kc}
     assert w_mpjpe_at_scale(fit, gt, S) == pytest.approx(0.0, abs=1e-6)
     assert w_mpjpe_at_scale(fit, gt, 2 * S) > 100.0  # half the distances: metres off
+
+
+def test_pa_breakdown_puts_an_error_in_its_part_and_its_visibility():
+    from egomocap.eval.evaluate import pa_breakdown
+
+    rng = np.random.default_rng(0)
+    gt = rng.normal(0, 0.3, (6, 25, 3)) + [0, 0, 3.0]
+    pred = gt.copy()
+    pred[:, 4] += [0.0, 0.05, 0]  # the right wrist (body25 index 4) 5 cm off in every frame
+    in_view = np.ones((6, 25), bool)
+    in_view[:, 4] = False  # ... and outside the image
+    out = pa_breakdown(pred, gt, in_view, "body25")
+    err = metrics.pa_errors(pred, gt)
+    assert abs(err.mean() - metrics.pa_mpjpe(pred, gt)) < 1e-9
+    assert out["PA-MPJPE_wrists"] > 15 and out["PA-MPJPE_out_of_view"] > 30
+    assert out["PA-MPJPE_in_view"] < out["PA-MPJPE_out_of_view"] / 5
+    assert out["PA-MPJPE_knees"] < out["PA-MPJPE_wrists"] / 3
+    none_out = pa_breakdown(gt, gt, np.ones((6, 25), bool), "body25")
+    assert np.isnan(none_out["PA-MPJPE_out_of_view"]) and none_out["PA-MPJPE_in_view"] < 1e-6

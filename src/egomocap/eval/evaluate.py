@@ -13,6 +13,22 @@ from . import metrics
 
 # the foot points whose world speed in stance is the foot skating
 FOOT_PARTS = ("ankle", "heel", "bigtoe", "foot_index")
+# PA-MPJPE by body part (issue 18, deliverable 6: where the remaining error is)
+BODY_PARTS = {"head": ("nose", "eye", "ear", "neck"), "shoulders_hips": ("shoulder", "hip", "midhip"),
+              "elbows": ("elbow",), "wrists": ("wrist",), "knees": ("knee",),
+              "feet": ("ankle", "heel", "bigtoe", "smalltoe", "foot_index")}
+
+
+def pa_breakdown(pred_cam: np.ndarray, gt_cam: np.ndarray, in_view: np.ndarray, joint_set: str) -> dict[str, float]:
+    """PA-MPJPE (mm) of the joints whose true projection is in the image and of those outside it
+    (or behind the camera), and per body part (``BODY_PARTS``); NaN where there are none."""
+    err = metrics.pa_errors(pred_cam, gt_cam)
+    mean = lambda m: float(err[m].mean()) if m.any() else float("nan")  # noqa: E731
+    out = {"PA-MPJPE_in_view": mean(in_view), "PA-MPJPE_out_of_view": mean(~in_view)}
+    for part, words in BODY_PARTS.items():
+        idx = joint_sets.part_indices(joint_set, *words)
+        out[f"PA-MPJPE_{part}"] = float(err[:, idx].mean()) if idx else float("nan")
+    return out
 
 
 def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
@@ -53,6 +69,7 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "stance_slide": metrics.stance_slide(aligned[:, feet]) if feet else float("nan"),
         "gt_stance_slide": metrics.stance_slide(gt["keypoints_world"][:, feet]) if feet else float("nan"),
         "partial_frames": float(partial.mean()),
+        **pa_breakdown(fit["keypoints_cam"], gt["keypoints_cam"], visible, js),
     }
     return out
 

@@ -44,13 +44,18 @@ def procrustes(x: np.ndarray, y: np.ndarray, scale: bool = True) -> tuple[float,
     return similarity(x, y, scale)
 
 
-def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
-    """MPJPE (mm) after a per-frame similarity (Procrustes) alignment."""
+def pa_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """[T, K] each joint's error (mm) after its frame's similarity (Procrustes) alignment."""
     errs = []
     for p, g in zip(pred, gt):
         s, R, t = procrustes(p, g)
-        errs.append(np.linalg.norm(s * p @ R.T + t - g, axis=-1).mean())
-    return float(1000 * np.mean(errs))
+        errs.append(np.linalg.norm(s * p @ R.T + t - g, axis=-1))
+    return 1000 * np.asarray(errs)
+
+
+def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
+    """MPJPE (mm) after a per-frame similarity (Procrustes) alignment."""
+    return float(pa_errors(pred, gt).mean())
 
 
 def align_through_cameras(world_from_cam_pred: np.ndarray, world_from_cam_gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
