@@ -264,6 +264,32 @@ def test_mediapipe_finds_the_walker_and_follows_image_shifts(tmp_path):
 
 
 @pytest.mark.slow
+def test_on_pose2sim_the_product_is_on_the_hand_labelled_partner_in_every_kept_frame(tmp_path):
+    """The shared two-person clip (a static camera): the man in the swim cap moving in the middle
+    is the partner, a woman stands still at the left edge. Boxes labelled by hand on the kept
+    frames (540 x 960, 10 fps): the woman within x 0-50, y 140-400 in all 17; the man within
+    x 40-540, y 100-700 (his arms reach out to x 530 in the last frames)."""
+    from egomocap.config import RunConfig
+    from egomocap.keypoints.tracking import box_of, iou
+    from egomocap.stages import Inputs, run_stages
+    from egomocap.types import Keypoints2D
+    from egomocap.workspace import Workspace
+
+    clip = shared("openpose_json/pose2sim_cam01.mp4")
+    ws = Workspace(tmp_path / "run")
+    run_stages(ws, RunConfig(), Inputs(video=clip), until="detect")
+    kps = Keypoints2D.load(ws.keypoints_npz)
+    assert tuple(kps.image_size) == (540, 960) and len(kps) == 17
+    woman, man = np.array([0.0, 140, 50, 400]), np.array([40.0, 100, 540, 700])
+    for t in range(len(kps)):
+        b = box_of(kps.xyc[t, :33])
+        assert b is not None, f"frame {t}: nobody"
+        inside = lambda p: man[0] <= p[0] <= man[2] and man[1] <= p[1] <= man[3]  # noqa: E731
+        assert inside(b[:2]) and inside(b[2:]), f"frame {t}: {b.round()} not on the man"
+        assert iou(b, woman) < 0.05, f"frame {t}: {b.round()} on the woman"
+
+
+@pytest.mark.slow
 def test_two_people_in_view_one_track_and_person_picks_the_other(tmp_path):
     """Two people side by side: full-frame MediaPipe finds neither; the scan finds both."""
     a = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 6)
