@@ -23,6 +23,9 @@ def test_demo_sequence_detection_and_registration(tmp_path):
     cfg = RunConfig()
     cfg.video.fps = None
     cfg.sfm.dense = "none"  # detection and registration are checked here; the dense scene in test_dense.py
+    # COLMAP on one thread: its multi-threaded mapper is not deterministic, and beside the other
+    # test worker one clean-clone run reconstructed this walk 1.8 m off (the next, 0.3%)
+    cfg.sfm.threads = 1
     run = Workspace(tmp_path / "run")
     report = run_stages(run, cfg, Inputs(video=ws.root / "rgb", source_fps=DEMO_SPEC.fps), until="sfm")
     det, sfm = report["detect"]["info"], report["sfm"]["info"]
@@ -47,5 +50,6 @@ def test_demo_sequence_detection_and_registration(tmp_path):
     s, R, t = similarity_through_cameras(cams.world_from_cam, gt)
     c = s * cams.world_from_cam[:, :3, 3] @ R.T + t
     extent = np.linalg.norm(gt[:, :3, 3] - gt[:, :3, 3].mean(0), axis=1).max()
+    print(f"camera centres off by {np.linalg.norm(c - gt[:, :3, 3], axis=1).max() / extent:.2%} of the path")
     assert np.linalg.norm(c - gt[:, :3, 3], axis=1).max() / extent < 0.02
     assert np.degrees(np.arccos(np.clip((R @ [0, 0, 1.0])[2], -1, 1))) < 2.0  # ground up is true up
