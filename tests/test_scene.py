@@ -225,7 +225,11 @@ def test_sacre_coeur_photos_all_register(tmp_path):
 
 @pytest.mark.slow
 def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_path):
-    """Seeded mapper and triangulation (COLMAP's own default draws a new seed every run)."""
+    """Seeded mapper and triangulation (COLMAP's own default draws a new seed every run): on one
+    thread, bit-identical cameras. On all cores COLMAP's mapper is not deterministic: both runs
+    register every frame, but their cameras need not agree (a clean-clone run beside the other
+    test worker: centres up to 8.3 m apart after the best similarity, over a 9.2 m path; other
+    runs within 1%), which is why the bench and the rendered-frames tests run it on one thread."""
     from egomocap.scene.colmap_sfm import run_colmap_isolated
 
     ws, _, _ = synthetic_sfm
@@ -241,11 +245,9 @@ def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_
 
     one = [cameras(1, k) for k in range(2)]  # one thread: bit-identical
     np.testing.assert_array_equal(one[0], one[1])
-    # all cores: every frame again, and the same cameras up to the gauge (SfM's similarity)
+    # all cores: every frame registered again (``cameras`` asserts it), twice
     every = [cameras(-1, k) for k in range(2)]
-    s, R, t = similarity_through_cameras(every[0], every[1])
-    c0, c1 = s * every[0][:, :3, 3] @ R.T + t, every[1][:, :3, 3]
-    assert np.linalg.norm(c0 - c1, axis=1).max() < 0.01 * np.ptp(c1, axis=0).max()
+    assert all(np.isfinite(w).all() for w in every)
 
 
 @pytest.mark.slow
