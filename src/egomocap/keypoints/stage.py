@@ -213,11 +213,13 @@ def looks_like(look: np.ndarray | None, track: Track) -> bool:
     looks (robust to the few frames an occluder's torso stood in for it).
 
     For frames where plain MediaPipe's detection went to another track but is the partner, and
-    the partner's track is not elsewhere (it has no box there, or one that plain's overlaps): a walker crossing close in front hides the partner for a few
-    frames, and the tracks of the two swap or break there (rendered crowds,
-    ``benchmarks/detect_crowd.py``: after the crossing, plain was back on the partner in 6-8
-    frames that the product dropped). Where the partner's track is elsewhere it is not asked: on
-    glamr-basketball the other player looks like the partner, and 23 frames went to them."""
+    the partner's track is not elsewhere (it has no box there, or one that plain's overlaps): a
+    walker crossing close in front hides the partner for a few frames, and the tracks of the two
+    swap or break there (rendered crowds, ``benchmarks/detect_crowd.py``: after the crossing,
+    plain was back on the partner in 6-8 frames that the product dropped). Where the partner's
+    track has a box elsewhere, plain is on someone else and it is not asked (measured on the
+    crowd renders: asked everywhere, 196 frames on the partner and 25 switches; as kept, 195
+    and 23; the real clips the same either way)."""
     seen = [x for x in track.looks if x is not None]
     if look is None or not seen:
         return False
