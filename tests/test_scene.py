@@ -113,6 +113,7 @@ def synthetic_sfm(tmp_path_factory):
     truth = walk_cameras(24, step=0.3)  # see walk_cameras on why 0.3 m per frame
     ws, cfg = _rendered_run(root, truth, K_SYN)
     cfg.sfm.mask_person = False
+    cfg.sfm.threads = 1  # deterministic (COLMAP's multi-threaded mapper is not: see the test below)
     ws.mark_done("detect", "none", 0.0)  # no person in these frames: detection is not needed
     from egomocap.scene.stage import run_sfm
 
