@@ -436,7 +436,7 @@ def test_a_scan_detection_on_plains_joints_is_plains_person_whatever_its_box():
 
 
 def test_looks_like_compares_with_the_tracks_usual_look_not_an_occluders():
-    from egomocap.keypoints.stage import looks_like
+    from egomocap.keypoints.stage import looks_like, typical_look
     from egomocap.keypoints.tracking import Track
 
     def look(v, w=1.0):
@@ -447,9 +447,9 @@ def test_looks_like_compares_with_the_tracks_usual_look_not_an_occluders():
 
     # the partner's look over 12 frames, two of them an occluder's torso
     tr = Track(id=0, looks=[look(3, 0.9)] * 5 + [look(12)] * 2 + [look(3, 0.8)] * 5)
-    assert looks_like(look(3, 0.85), tr)
-    assert not looks_like(look(12), tr)  # the occluder is not the partner, though the track held them
-    assert not looks_like(None, tr) and not looks_like(look(3), Track(id=1))
+    assert looks_like(look(3, 0.85), typical_look(tr))
+    assert not looks_like(look(12), typical_look(tr))  # the occluder is not the partner, though the track held them
+    assert not looks_like(None, typical_look(tr)) and not looks_like(look(3), typical_look(Track(id=1)))
 
 
 def test_a_person_alone_who_leaves_the_view_and_comes_back_stays_one_track():

@@ -10,6 +10,17 @@ from __future__ import annotations
 MIN_DEPTH = 0.01  # metres
 
 
+def opencv_distortion(dist):
+    """OpenCV's (k1, k2, p1, p2) from this package's ``dist`` (COLMAP's model order: radial k1,
+    k2 first, as OpenCV's); zeros where there is none."""
+    import numpy as np
+
+    d = np.zeros(4)
+    if dist is not None:
+        d[:min(len(dist), 4)] = np.asarray(dist, float)[:4]
+    return d
+
+
 def project(points_cam, K):
     """[..., 3] camera-frame points -> [..., 2] pixels; ``points_cam`` and ``K`` both NumPy or
     both torch (differentiable)."""

@@ -77,15 +77,15 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
     except FitDivergedError as e:
         # kept for inspection, never at the normal path: fit/diverged/ (or FIT_DIR/diverged/)
         where = (Path(out_dir) if out_dir is not None else ws.fit_dir) / "diverged"
-        _write(ws, fitter.result(), kps, cfg, fitter, diverged=True, out_dir=where)
+        _write(ws, fitter.result(), kps, cams, cfg, fitter, diverged=True, out_dir=where)
         raise FitDivergedError(f"{ws.keypoints_npz}: {e}; the diverged state is in {where}") from None
     finally:
         for b in bars.values():
             b.close()
-    return _write(ws, result, kps, cfg, fitter, out_dir=out_dir)
+    return _write(ws, result, kps, cams, cfg, fitter, out_dir=out_dir)
 
 
-def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
+def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
     from ..keypoints.head_pose import head_directions
     from .optimise import MIN_FOUND
     from .plausibility import check_world
@@ -93,7 +93,7 @@ def _write(ws, r, kps, cfg, fitter, diverged: bool = False, out_dir=None) -> dic
     out = Path(out_dir) if out_dir is not None else ws.fit_dir
     out.mkdir(parents=True, exist_ok=True)
     detected = (kps.xyc[..., 2] > 0).sum(1) >= MIN_FOUND
-    cams = ws.cameras()  # the intrinsics the fit used (it corrects the poses only)
+    # the intrinsics the fit used (it corrects the poses only)
     head = head_directions(kps.face, cams.K, r.world_from_cam, dist=cams.dist, frames=len(kps))
     seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
                        keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,

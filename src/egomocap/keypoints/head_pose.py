@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..projection import opencv_distortion
+
 FACE_LANDMARKS = (1, 152, 33, 263, 61, 291)
 FACE_MODEL_MM = np.array([[0.0, 0.0, 0.0],          # nose tip
                           [0.0, -330.0, -65.0],     # chin
@@ -28,15 +30,6 @@ FACE_MODEL_MM = np.array([[0.0, 0.0, 0.0],          # nose tip
 FORWARD = np.array([0.0, 0.0, 1.0])  # out of the face, in the model
 # a fit whose six points reproject worse than this fraction of the eye-to-eye distance is not trusted
 MAX_REPROJECTION = 0.15
-
-
-def _dist(dist) -> np.ndarray | None:
-    """COLMAP's radial k1, k2 (this package's ``dist`` order) are OpenCV's first two."""
-    if dist is None or not len(dist):
-        return None
-    d = np.zeros(4)
-    d[:min(len(dist), 4)] = np.asarray(dist, float)[:4]
-    return d
 
 
 def head_rotation(face_xy: np.ndarray, K: np.ndarray, dist=None) -> tuple[np.ndarray, np.ndarray, float] | None:
@@ -51,7 +44,7 @@ def head_rotation(face_xy: np.ndarray, K: np.ndarray, dist=None) -> tuple[np.nda
     eyes = np.linalg.norm(pts[2] - pts[3])
     if eyes < 2.0:
         return None
-    d = _dist(dist)
+    d = opencv_distortion(dist)
     ok, rvec, tvec = cv2.solvePnP(FACE_MODEL_MM, pts, np.asarray(K, np.float64), d, flags=cv2.SOLVEPNP_SQPNP)
     if not ok:
         return None
@@ -74,8 +67,7 @@ def head_directions(face: np.ndarray | None, K: np.ndarray, world_from_cam: np.n
     T = len(face) if face is not None else int(frames or 0)
     fwd = np.full((T, 3), np.nan)
     angle = np.full(T, np.nan)
-    for t in range(T if face is not None else 0):
-        f = face[t]
+    for t, f in enumerate(face if face is not None else []):
         if f.shape[-1] > 2 and (f[list(FACE_LANDMARKS), 2] <= min_conf).any():
             continue
         sol = head_rotation(f, K, dist)

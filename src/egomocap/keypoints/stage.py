@@ -113,6 +113,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         source = np.where((plain[:, :, 2] > 0).any(1), "plain", "none").astype(object)
         rejected = 0
         if len(tracks) > 1 and partner is not None:
+            partner_look = typical_look(partner)
             for i in bar(range(T), desc="detect:partner", unit="frame", leave=False):
                 if owner[i] is partner:
                     continue
@@ -126,7 +127,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
                     continue  # plain's detection is nobody's track (too brief to be one): kept
                 if plain_member[i] is not None and (box is None or iou(boxes[i][plain_member[i]], box) >= MIN_IOU) \
-                        and looks_like(looks[i][plain_member[i]], partner):
+                        and looks_like(looks[i][plain_member[i]], partner_look):
                     continue  # where the partner's track is not elsewhere, plain's look is theirs: kept
                 if (plain[i, :, 2] > 0).any():
                     rejected += 1  # plain was on someone else, and the crop found nobody
@@ -208,9 +209,19 @@ def choose_partner_by_plain(tracks: list[Track], followed: list[int], image_size
     return choose_partner(tracks, image_size), "largest and most central over time (sum of box area x centrality)"
 
 
-def looks_like(look: np.ndarray | None, track: Track) -> bool:
-    """Whether a detection's look is the track's: within ``LINK_APPEARANCE`` of the medoid of its
-    looks (robust to the few frames an occluder's torso stood in for it).
+def typical_look(track: Track) -> np.ndarray | None:
+    """The medoid of a track's looks (robust to the few frames an occluder's torso stood in for
+    it), of at most ~20 spread over the track; None where it has none."""
+    seen = [x for x in track.looks if x is not None]
+    if not seen:
+        return None
+    seen = seen[::max(1, len(seen) // 20)]
+    return seen[int(np.argmin([sum(look_distance(a, b) for b in seen) for a in seen]))]
+
+
+def looks_like(look: np.ndarray | None, typical: np.ndarray | None) -> bool:
+    """Whether a detection's look is a track's: within ``LINK_APPEARANCE`` of its
+    :func:`typical_look`.
 
     For frames where plain MediaPipe's detection went to another track but is the partner, and
     the partner's track is not elsewhere (it has no box there, or one that plain's overlaps): a
@@ -220,13 +231,7 @@ def looks_like(look: np.ndarray | None, track: Track) -> bool:
     track has a box elsewhere, plain is on someone else and it is not asked (measured on the
     crowd renders: asked everywhere, 196 frames on the partner and 25 switches; as kept, 195
     and 23; the real clips the same either way)."""
-    seen = [x for x in track.looks if x is not None]
-    if look is None or not seen:
-        return False
-    step = max(1, len(seen) // 20)  # the medoid of at most ~20 looks spread over the track
-    seen = seen[::step]
-    medoid = seen[int(np.argmin([sum(look_distance(a, b) for b in seen) for a in seen]))]
-    return look_distance(look, medoid) <= LINK_APPEARANCE
+    return look is not None and typical is not None and look_distance(look, typical) <= LINK_APPEARANCE
 
 
 def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:

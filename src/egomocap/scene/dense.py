@@ -174,8 +174,9 @@ def depth_map(ref_img: np.ndarray, src_imgs: list[np.ndarray], K: np.ndarray, re
 
 def undistorted(images: list[np.ndarray], K: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
     """The images without the lens's radial distortion (COLMAP's k1, k2 are OpenCV's), same K."""
-    d = np.zeros(4)
-    d[:min(len(dist), 4)] = np.asarray(dist, float)[:4]
+    from ..projection import opencv_distortion
+
+    d = opencv_distortion(dist)
     if not np.any(d):
         return images
     return [cv2.undistort(im, K, d) for im in images]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .motion import _gait, _pose_index
+from .motion import _gait, relaxed_pose
 from .population import sample_adult_shape
 
 WALKER_CHANCE = 0.7
@@ -46,15 +46,6 @@ class Distractor:
     walking: bool
 
 
-def _relaxed(pose_names: list[str], T: int) -> tuple[np.ndarray, dict]:
-    idx = _pose_index(pose_names)
-    pose = np.zeros((T, len(pose_names), 3))
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        pose[:, idx[f"upperarm01.{side}"], 1] = sign * 0.35
-        pose[:, idx[f"lowerarm01.{side}"], 0] = 0.3
-    return pose, idx
-
-
 def draw_distractor(k: int, seed: int, eye: np.ndarray, partner_xy: np.ndarray, fps: float,
                     pose_names: list[str], body) -> Distractor:
     """Distractor ``k`` of the sequence seeded ``seed`` (its own stream), given the wearer's eye
@@ -71,7 +62,7 @@ def draw_distractor(k: int, seed: int, eye: np.ndarray, partner_xy: np.ndarray, 
     shape, _ = sample_adult_shape(body, rng)
     clothes = (*PALETTE[rng.integers(len(PALETTE))], 1.0)
     skin = (*SKINS[rng.integers(len(SKINS))], 1.0)
-    pose, idx = _relaxed(pose_names, T)
+    pose, idx = relaxed_pose(pose_names, T)
     root = None
     for _ in range(200):
         if walking:

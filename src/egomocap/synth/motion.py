@@ -53,17 +53,23 @@ def _gait(pose: np.ndarray, idx: dict, phase: np.ndarray, amp: float) -> None:
     pose[:, idx["spine03"], 2] = 0.08 * amp * s  # counter-rotation of the trunk
 
 
+def relaxed_pose(pose_names: list[str], T: int) -> tuple[np.ndarray, dict]:
+    """[T, P, 3] the relaxed standing pose (rest is an A-pose: the arms brought down a little,
+    the elbows bent) and the pose joints' index by name."""
+    idx = _pose_index(pose_names)
+    pose = np.zeros((T, len(pose_names), 3))
+    for side, sign in (("L", 1.0), ("R", -1.0)):
+        pose[:, idx[f"upperarm01.{side}"], 1] = sign * 0.35
+        pose[:, idx[f"lowerarm01.{side}"], 0] = 0.3
+    return pose, idx
+
+
 def make_motion(interaction: str, distance: float, T: int, fps: float, pose_names: list[str],
                 rng: np.random.Generator, eye_height: float = 1.65) -> Motion:
     if interaction not in INTERACTIONS:
         raise ValueError(f"unknown interaction '{interaction}'; known: {', '.join(INTERACTIONS)}")
-    idx = _pose_index(pose_names)
     t = np.arange(T) / fps
-    pose = np.zeros((T, len(pose_names), 3))
-    # relaxed arms: rest is an A-pose; bring the arms down a little and bend the elbows
-    for side, sign in (("L", 1.0), ("R", -1.0)):
-        pose[:, idx[f"upperarm01.{side}"], 1] = sign * 0.35
-        pose[:, idx[f"lowerarm01.{side}"], 0] = 0.3
+    pose, idx = relaxed_pose(pose_names, T)
     speed = {"greeting": 1.1, "touring": 1.2, "jogging": 2.6, "throw_catch": 0.0}[interaction]
     step_hz = {"greeting": 1.8, "touring": 1.8, "jogging": 2.8, "throw_catch": 1.8}[interaction]
     amp = 1.6 if interaction == "jogging" else 1.0

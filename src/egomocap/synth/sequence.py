@@ -144,7 +144,8 @@ def stand_on_ground(body, pose: torch.Tensor, heading: np.ndarray, root_xy: np.n
 
 
 def crowd_in_world(spec: SynthSpec, body, eye: np.ndarray, partner_xy: np.ndarray):
-    """The sequence's distractors (``crowd.py``), their world joints [n, T, J, 3] and vertices."""
+    """The sequence's distractors (``crowd.py``; ``spec.distractors`` > 0), their world joints
+    [n, T, J, 3] and vertices."""
     from .crowd import draw_crowd
 
     crowd = draw_crowd(spec.distractors, spec.seed, eye, partner_xy, spec.fps, body)
@@ -157,7 +158,7 @@ def crowd_in_world(spec: SynthSpec, body, eye: np.ndarray, partner_xy: np.ndarra
                                   pose, d.shape), spec.joint_set, full_mesh=True)
         joints.append(out.joints.double().numpy())
         verts.append(out.vertices.float().numpy())
-    return crowd, np.stack(joints) if joints else np.zeros((0, spec.frames, 0, 3)), verts
+    return crowd, np.stack(joints), verts
 
 
 def make_sequence(spec: SynthSpec, body) -> Sequence:
