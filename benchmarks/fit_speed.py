@@ -3,6 +3,10 @@
 
     python benchmarks/fit_speed.py [--frames 300] [--loop-frames 10]
 
+Then the full method on the same motion in MediaPipe's joint set with hands, the fingers moving,
+fitted with the fingers straight (``fit.fingers: false``) and with them fitted: the fingers'
+share of the fit's time (issue 20's target: at most 1.5x).
+
 The per-frame loop is timed on ``--loop-frames`` frames and extrapolated to ``--frames``
 (running it on all 300 would take the better part of an hour here). Prints one table.
 """
@@ -45,12 +49,20 @@ def main():
         Fitter(body, kp, cam, seq.scene, FitConfig(method="em")).run()
     loop = (time.perf_counter() - t0) / args.loop_frames * args.frames
     rows.append((f"em, per-frame loop, {args.frames} frames (extrapolated)", loop))
+    hands = make_sequence(SynthSpec(interaction="touring", frames=args.frames, seed=1, joint_set="mediapipe33+hands",
+                                    fingers=True), body)
+    for fingers in (False, True):
+        t0 = time.perf_counter()
+        Fitter(body, hands.keypoints, hands.cameras, hands.scene, FitConfig(fingers=fingers)).run()
+        rows.append((f"full, mediapipe33+hands, fingers {'fitted' if fingers else 'straight'}, {args.frames} frames",
+                     time.perf_counter() - t0))
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads")
     print("| run | wall s |")
     print("|---|---:|")
     for name, s in rows:
         print(f"| {name} | {s:.1f} |")
     print(f"per-frame em loop / batched em: {loop / rows[0][1]:.1f}x")
+    print(f"fingers fitted / straight: {rows[-1][1] / rows[-2][1]:.2f}x")
 
 
 if __name__ == "__main__":

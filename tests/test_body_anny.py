@@ -174,3 +174,64 @@ def test_our_target_reader_gives_annys_tensors(tmp_path):
         g.write("7 0.1 0.2 0.3\n")
     with pytest.raises(ValueError, match="bad.target.gz: vertex ids outside 0..4"):
         load_blend_shape(bad, 5, Decimetres(), torch.float64)
+
+
+def _finger_pose(body, B, seed=0):
+    """Random fingers within their ranges: (flexion, twist, side) drawn per joint."""
+    from egomocap.body.anny_hands import anatomical_to_rotvec
+
+    g = torch.Generator().manual_seed(seed)
+    local = torch.zeros(B, body.num_hand_joints, 3, dtype=torch.float64)
+    local[..., 0] = 1.2 * torch.rand(B, body.num_hand_joints, generator=g, dtype=torch.float64)
+    local[..., 2] = 0.1 * torch.randn(B, body.num_hand_joints, generator=g, dtype=torch.float64)
+    return anatomical_to_rotvec(body.hand_limits, local)
+
+
+def test_fingers_fast_path_equals_full_mesh_and_none_is_straight(body64):
+    p = _random_params(body64, 3, seed=4)
+    straight = body64(p, "mediapipe33+hands")
+    p.hand_pose = torch.zeros(3, body64.num_hand_joints, 3, dtype=torch.float64)
+    torch.testing.assert_close(body64(p, "mediapipe33+hands").keypoints, straight.keypoints, atol=1e-7, rtol=0)
+    p.hand_pose = _finger_pose(body64, 3)
+    fast, full = body64(p, "mediapipe33+hands"), body64(p, "mediapipe33+hands", full_mesh=True)
+    torch.testing.assert_close(fast.keypoints, full.keypoints, atol=1e-5, rtol=0)
+    torch.testing.assert_close(fast.joints, full.joints, atol=1e-5, rtol=0)
+    names = joint_sets.names("mediapipe33+hands")
+    tips = [names.index(f"{s}_hand_f{f}_tip") for s in ("left", "right") for f in range(1, 6)]
+    moved = (fast.keypoints[:, tips] - straight.keypoints[:, tips]).norm(dim=-1)
+    assert moved.min() > 0.005  # every finger tip moved by more than 5 mm
+    # (not the wrists: their regressed points take in vertices the finger bones move)
+    body = [names.index(n) for n in ("left_shoulder", "right_elbow", "left_hip", "right_knee")]
+    torch.testing.assert_close(fast.keypoints[:, body], straight.keypoints[:, body], atol=1e-7, rtol=0)
+
+
+def test_flexion_curls_the_fingers_into_the_palm(body64):
+    """Each knuckle's flexion moves its finger tip to the palm's side of the hand; a fist brings
+    every tip nearer the wrist and costs more under the fingers' prior than the relaxed hand."""
+    from egomocap.body.anny_hands import HAND_BONES, anatomical_to_rotvec, palm_direction
+
+    names = joint_sets.names("mediapipe33+hands")
+    heads = {n: body64._rest_bone_heads[i].double() for i, n in enumerate(body64._labels)}
+    p = body64.zero_params(1, torch.float64)
+    straight = body64(p, "mediapipe33+hands").keypoints[0]
+
+    def posed(local):
+        p.hand_pose = anatomical_to_rotvec(body64.hand_limits, local)
+        return body64(p, "mediapipe33+hands").keypoints[0]
+
+    for side, s in (("left", "L"), ("right", "R")):
+        palm = palm_direction(heads, s)
+        for f in range(2, 6):
+            local = torch.zeros(1, body64.num_hand_joints, 3, dtype=torch.float64)
+            local[0, HAND_BONES.index(f"finger{f}-1.{s}"), 0] = 1.2
+            k = names.index(f"{side}_hand_f{f}_tip")
+            assert float((posed(local)[k] - straight[k]) @ palm) > 0.02
+    local = torch.zeros(1, body64.num_hand_joints, 3, dtype=torch.float64)
+    local[..., 0] = 1.2
+    fist = posed(local)
+    for side in ("left", "right"):
+        wrist = straight[names.index(f"{side}_hand_wrist")]
+        for f in range(2, 6):
+            k = names.index(f"{side}_hand_f{f}_tip")
+            assert (fist[k] - wrist).norm() < 0.8 * (straight[k] - wrist).norm()
+    assert float(body64.hand_prior(p.hand_pose)[0]) > float(body64.hand_prior(body64.hand_mean[None].double())[0])

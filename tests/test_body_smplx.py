@@ -153,3 +153,21 @@ def test_the_scale_fusion_can_resize_an_smplx_body(body):
     H0 = float(body.stature(z0)[0])
     z = scale_prior.shape_with_stature(body, z0, 1.04 * H0)
     assert float(body.stature(z)[0]) == pytest.approx(1.04 * H0, rel=2e-3)
+
+
+def test_hand_pose_bends_smplx_fingers_and_has_a_prior(body):
+    from egomocap.body.anny_hands import anatomical_to_rotvec
+
+    p = body.zero_params(1)
+    flat = body(p, "body25+hands").keypoints[0]
+    local = torch.zeros(1, body.num_hand_joints, 3)
+    local[..., 0] = 1.0
+    p.hand_pose = anatomical_to_rotvec(body.hand_limits, local)
+    bent = body(p, "body25+hands").keypoints[0]
+    names = joint_sets.names("body25+hands")
+    tip, wrist = names.index("right_hand_f3_tip"), names.index("RWrist")
+    assert (bent[tip] - flat[tip]).norm() > 0.02
+    torch.testing.assert_close(bent[wrist], flat[wrist])
+    with pytest.raises(InputError, match="hand_pose"):
+        p.hand_pose = torch.zeros(1, 3, 3)
+        body(p, "coco17")

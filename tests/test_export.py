@@ -108,7 +108,7 @@ def test_bvh_parses_back_with_the_joints_and_frames_and_reproduces_the_motion(fi
 
     run, T, _, _ = fitted_run
     b = read_bvh(run / "export" / "motion.bvh")
-    assert len(b.names) == 20 and len(b.motion) == T  # anny's 20 skeleton joints
+    assert len(b.names) == 50 and len(b.motion) == T  # anny's skeleton: the root, 19 posed bones, 30 finger bones
     # a chain moved rigidly and bent: FK of the written file gives the joints back
     rest = np.array([[0, 0, 1.0], [0, 0, 1.5], [0, 0, 2.0], [0.3, 0, 1.0], [0.3, 0, 0.5]])
     parents = [-1, 0, 1, 0, 3]

@@ -315,3 +315,60 @@ def test_a_partner_height_that_is_not_a_standing_height_is_refused_by_name(body)
     with pytest.raises(InputError, match="--wearer-height 170"):
         build_config(None, wearer_height=170.0)
     assert build_config(None, wearer_height=1.8).fit.wearer_height == 1.8
+
+
+def _hand_sequence(body, **kw):
+    spec = SynthSpec(interaction="throw_catch", distance=1.2, frames=10, seed=5, joint_set="mediapipe33+hands",
+                     fingers=True, pixel_noise=0.0, dropout=0.0, gross_errors=0.0, hallucinated=0.0,
+                     lost_run_chance=0.0, hand_lost=0.0, **kw)
+    return make_sequence(spec, body)
+
+
+def test_fingers_are_fitted_only_with_hand_keypoints_and_a_lost_hand_keeps_its_neighbours_pose(body):
+    seq = _hand_sequence(body)
+    cfg = FitConfig()
+    for s in cfg.stages:
+        s.iterations = 5
+    assert not Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, fingers=False)).fingers
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    assert f.fingers and f.v.hand_pose.shape == (10, 30, 3)
+    # the right hand lost in frames 3-5: after the data stage it takes its neighbours' pose
+    from egomocap.body import joint_sets
+
+    right = [i for i, n in enumerate(joint_sets.names("mediapipe33+hands")) if n.startswith("right_hand_")]
+    f.reproj.conf[3:6, right] = 0.0
+    with torch.no_grad():
+        f.v.hand_pose[:] = torch.linspace(0, 1, 10)[:, None, None] * 0.3
+    f.fill_hands()
+    torch.testing.assert_close(f.v.hand_pose[3:6, 15:], (torch.tensor([3, 4, 5.0]) / 9 * 0.3)[:, None, None].expand(3, 15, 3))
+    torch.testing.assert_close(f.v.hand_pose[4, :15], torch.full((15, 3), 4 / 9 * 0.3))  # the left hand untouched
+    # and the fit writes the fingers
+    assert "hand_pose" in f.run().params
+
+
+@pytest.mark.slow
+def test_fitted_fingers_follow_the_hand_keypoints(body):
+    """Clean keypoints: the fitted fingers are nearer the truth than straight fingers and than
+    the prior's relaxed hand on the same bodies, and the body no farther."""
+    from egomocap.body.base import BodyParams
+    from egomocap.eval.evaluate import evaluate
+
+    seq = _hand_sequence(body)
+
+    def score(r, kc=None):
+        kc = r.keypoints_cam if kc is None else kc
+        R, t = r.world_from_cam[:, :3, :3], r.world_from_cam[:, :3, 3] / r.scale
+        kw = np.einsum("tij,tnj->tni", R, kc) + t[:, None]
+        return evaluate({"keypoints_cam": kc, "keypoints_world": kw, "world_from_cam": r.world_from_cam,
+                         "scale": r.scale}, seq.gt, seq.spec.image_size)
+
+    straight = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(fingers=False)).run()
+    p = BodyParams.from_arrays(straight.params)
+    p.hand_pose = body.hand_mean[None].expand(len(seq.keypoints), -1, -1).clone()
+    with torch.no_grad():
+        relaxed = score(straight, body(p, seq.keypoints.joint_set).keypoints.double().numpy())
+    fitted = score(Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig()).run())
+    straight = score(straight)
+    assert fitted["hand_PA-MPJPE"] < 0.85 * straight["hand_PA-MPJPE"]
+    assert fitted["hand_PA-MPJPE"] < relaxed["hand_PA-MPJPE"]
+    assert fitted["PA-MPJPE"] < straight["PA-MPJPE"] + 5

@@ -110,3 +110,22 @@ def test_pa_breakdown_puts_an_error_in_its_part_and_its_visibility():
     assert out["PA-MPJPE_knees"] < out["PA-MPJPE_wrists"] / 3
     none_out = pa_breakdown(gt, gt, np.ones((6, 25), bool), "body25")
     assert np.isnan(none_out["PA-MPJPE_out_of_view"]) and none_out["PA-MPJPE_in_view"] < 1e-6
+
+
+def test_hand_errors_align_the_wrist_and_the_hand():
+    from scipy.spatial.transform import Rotation
+
+    from egomocap.eval.metrics import hand_errors
+
+    rng = np.random.default_rng(2)
+    gt = rng.normal(0, 0.05, (4, 21, 3))
+    moved = gt + [0.3, -0.1, 0.2]  # the whole hand elsewhere: no error once the wrists meet
+    e = hand_errors(moved, gt)
+    assert e["MPJPE"] < 1e-9 and e["PA-MPJPE"] < 1e-9
+    turned = gt @ Rotation.from_rotvec([0, 0, 0.5]).as_matrix().T  # turned about the camera's axis
+    e = hand_errors(turned, gt)
+    assert e["MPJPE"] > 5 and e["PA-MPJPE"] < 1e-9
+    bent = gt.copy()
+    bent[:, 5:9] += [0.02, 0, 0]  # one finger 20 mm off
+    e = hand_errors(bent, gt)
+    assert abs(e["MPJPE"] - 20 * 4 / 20) < 1e-6 and 0 < e["PA-MPJPE"] < np.sqrt(4 * 20 ** 2 / 21)

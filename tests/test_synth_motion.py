@@ -175,3 +175,50 @@ def test_clips_without_action_names_are_sorted_by_how_they_move(tmp_path):
     # named clips are taken by their names, and a name for another action keeps content out
     shutil.copy(src / "dataset-1_walk_normal_001.bvh", tmp_path / "02_09_walk.bvh")
     assert [p.name for p in clips_for(tmp_path, "touring")] == ["02_09_walk.bvh"]
+
+
+def test_moving_fingers_leave_the_body_and_its_detections_as_they_were(body):
+    spec = SynthSpec(interaction="throw_catch", frames=20, seed=4)
+    plain = make_sequence(spec, body)
+    moving = make_sequence(SynthSpec(interaction="throw_catch", frames=20, seed=4, fingers=True), body)
+    # the same detections: the same confidences, the same points but the wrists (whose regressed
+    # points take in vertices the fingers move), those within a pixel
+    np.testing.assert_array_equal(plain.keypoints.xyc[..., 2], moving.keypoints.xyc[..., 2])
+    from egomocap.body import joint_sets
+
+    wrists = joint_sets.part_indices("body25", "wrist")
+    others = [i for i in range(plain.keypoints.xyc.shape[1]) if i not in wrists]
+    np.testing.assert_array_equal(plain.keypoints.xyc[:, others], moving.keypoints.xyc[:, others])
+    assert np.abs(plain.keypoints.xyc[:, wrists] - moving.keypoints.xyc[:, wrists]).max() < 1.0
+    assert "hand_pose" not in plain.gt and moving.gt["hand_pose"].shape == (20, 30, 3)
+    # the right hand holds the ball, then opens at the release: its curl changes over the throw
+    from egomocap.body.anny_hands import HAND_BONES
+
+    F = torch.stack([lim.frame for lim in body.hand_limits]).double().numpy()
+    flex = np.einsum("hij,thj->thi", F, moving.gt["hand_pose"])[..., 0]
+    right_middle = flex[:, HAND_BONES.index("finger3-2.R")]
+    assert right_middle.max() > 0.5 and right_middle.min() < 0.15
+
+
+def test_hand_detections_lose_each_hand_in_runs_and_scale_errors_to_the_hand(body):
+    from egomocap.body import joint_sets
+
+    spec = SynthSpec(interaction="greeting", distance=2.0, frames=40, seed=6, joint_set="mediapipe33+hands",
+                     fingers=True, hand_lost=0.25, dropout=0.0, lost_run_chance=0.0, gross_errors=0.0,
+                     hallucinated=0.0)
+    seq = make_sequence(spec, body)
+    names = joint_sets.names(spec.joint_set)
+    c = seq.keypoints.xyc[..., 2]
+    true = seq.gt["keypoints_2d"]
+    for side in ("left", "right"):
+        h = [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_")]
+        seen = (true[:, h, 2] > 0).all(1)
+        lost = seen & (c[:, h] == 0).all(1)
+        assert 0.15 < lost.sum() / seen.sum() < 0.6
+    # the noise on a hand's points is a few percent of the hand, far less than the body's pixels
+    h = [i for i, n in enumerate(names) if n.startswith("right_hand_")]
+    ok = c[:, h] > 0
+    err = np.linalg.norm(seq.keypoints.xyc[:, h, :2] - true[:, h, :2], axis=-1)[ok]
+    length = np.linalg.norm(true[:, names.index("right_hand_f3_tip"), :2] - true[:, names.index("right_hand_wrist"), :2],
+                            axis=-1)
+    assert np.median(err) < 0.1 * np.median(length)

@@ -109,3 +109,35 @@ def test_temporal_equals_a_per_keypoint_loop_and_its_gradient_is_right():
     assert float(e) == pytest.approx(ref, rel=1e-10)
     xg = x.clone().requires_grad_(True)
     assert torch.autograd.gradcheck(lambda v: term(_state(T, keypoints_world=v))[0], (xg,), eps=1e-6, atol=1e-5)
+
+
+def test_hand_shape_ignores_the_hands_place_and_size_and_sees_its_shape():
+    from egomocap.fitting.terms import HandShape
+    from egomocap.projection import project
+
+    K = torch.tensor([[500.0, 0, 320], [0, 480.0, 240], [0, 0, 1]], dtype=torch.float64)
+    T, n = 3, 21
+    X = torch.as_tensor(np.c_[rng.uniform(-0.1, 0.1, (T * n, 2)), rng.uniform(1.9, 2.1, T * n)].reshape(T, n, 3))
+    uv = project(X, K)
+    # the detection: the same hand shifted and 1.5 times larger in the image, one point not seen
+    obs = torch.cat([1.5 * uv + torch.tensor([40.0, -25.0], dtype=torch.float64),
+                     torch.ones(T, n, 1, dtype=torch.float64)], -1)
+    obs[:, 3, 2] = 0.0
+    obs[:, 3, :2] = 0.0
+    term = HandShape(obs, K, [list(range(n))], sigma=0.1)
+    e, per_frame = term(_state(T, keypoints_cam=X))
+    assert float(e) < 1e-12 and per_frame.shape == (T,)
+    # a finger moved in the detection (in the hand's own proportions) costs in that frame only
+    bent = obs.clone()
+    bent[1, 10:14, :2] += torch.tensor([15.0, 10.0], dtype=torch.float64)
+    e, per_frame = HandShape(bent, K, [list(range(n))], sigma=0.1)(_state(T, keypoints_cam=X))
+    assert float(per_frame[1]) > 0.1 and float(per_frame[0]) < 1e-12 and float(per_frame[2]) < 1e-12
+    # a hand with fewer than 5 points seen has no shape in that frame: no energy there, and the
+    # gradient stays finite
+    few = bent.clone()
+    few[1, 5:, 2] = 0.0
+    Xg = X.clone().requires_grad_(True)
+    e, per_frame = HandShape(few, K, [list(range(n))], sigma=0.1)(_state(T, keypoints_cam=Xg + 0.001))
+    e.backward()
+    per_frame = per_frame.detach()
+    assert float(per_frame[1]) == 0.0 and float(per_frame[0]) > 0 and torch.isfinite(Xg.grad).all()

@@ -186,6 +186,16 @@ class FitConfig:
     through the later stages; False: the stages marked ``optimise_scale`` move it from there with
     Adam, as the paper does (biased S up on the benchmark: docs/decisions.md). Without a ground
     plane the stages solve S either way."""
+    fingers: bool = True
+    """Fit the finger joints to the hand keypoints (when the keypoints have hands and the body
+    has fingers); False leaves the fingers straight and the hand points only orient the wrists."""
+    w_hand_shape: float = 0.03
+    """Weight of the hands' 2D shape term (``fitting.terms.HandShape``) when the fingers are fitted."""
+    sigma_hand_shape: float = 0.3
+    """Its Geman-McClure sigma, in units of the detected hand's size (the RMS distance of its
+    points from their centroid)."""
+    w_finger_smoothness: float = 10.0
+    """Weight of the fingers' frame-to-frame smoothness (``fitting.terms.FingerSmoothness``)."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start: equal accuracy, ~6x faster per iteration
@@ -209,10 +219,11 @@ CHOICES = {
 }
 POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
             "sfm.max_features", "sfm.dense_keyframes",
-            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.outlier_px",
+            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.outlier_px",
             "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
-NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height")
+NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
+                "fit.w_finger_smoothness")
 
 
 def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | None = None) -> None:

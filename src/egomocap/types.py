@@ -249,7 +249,10 @@ class BodySequence(NpzContainer):
     """Fitted bodies, one per frame.
 
     model: body model name (``"anny"``, ``"smplx"``).
-    params: dict of per-frame parameter arrays, each with leading axis T.
+    params: dict of per-frame parameter arrays, each with leading axis T: ``global_orient``,
+    ``transl``, ``body_pose``, ``shape``, and ``hand_pose`` [T, 30, 3] where the fingers were fitted
+    (the body's ``hand_joint_names``: anny's finger bones ``finger1-1.L`` .. ``finger5-3.R``,
+    SMPL-X's ``left_index1`` .. ``right_thumb3``).
     joints_world: [T, J, 3] skeleton joints in the metric world (SfM world divided by ``scale``).
     joints_cam: [T, J, 3] the same joints in each frame's camera (metric).
     keypoints_world: [T, K, 3] detector keypoints (joint set ``joint_set``) in the metric world.

@@ -13,7 +13,7 @@ Two evaluation paths give the same points:
   ``sum_b T_b (sum_v W_kv w_vb [v_rest_v; 1])``, and ``v_rest`` is linear in the blendshape
   coefficients, so each keypoint reduces to a few per-bone homogeneous points precomputed once
   (``_PointBasis``). Contact vertices and finger tips are skinned on their own. Nothing touches
-  the other vertices, and the kinematics run through the 19 posed bones and the root only
+  the other vertices, and the kinematics run through the 19 posed bones (49 with the fingers) and the root only
   (``anny_kinematics.ReducedKinematics``: an unposed bone moves with its nearest posed
   ancestor). ``tests/test_body_anny.py`` checks both paths agree to 1e-5.
 """
@@ -31,6 +31,8 @@ import roma
 import torch
 
 from . import joint_sets
+from . import anny_hands
+from .anny_hands import HAND_BONES, hand_limits
 from .anny_kinematics import ReducedKinematics
 from .base import BodyModel, BodyOutput, BodyParams
 from .pose_limits import JointLimit, limit_energy
@@ -43,8 +45,9 @@ POSE_BONES = ["spine05", "spine03", "spine01", "neck01", "head",
               "upperleg01.L", "lowerleg01.L", "foot.L",
               "upperleg01.R", "lowerleg01.R", "foot.R"]
 
-# Skeleton joints reported in ``BodyOutput.joints`` (bone heads): the root and the posed bones.
-SKELETON = ["root"] + POSE_BONES
+# Skeleton joints reported in ``BodyOutput.joints`` (bone heads): the root, the posed bones and
+# the finger bones.
+SKELETON = ["root"] + POSE_BONES + HAND_BONES
 
 PHENOTYPES = ["gender", "age", "muscle", "weight", "height", "proportions"]
 
@@ -152,10 +155,11 @@ class AnnyBody(BodyModel):
         self._model = model  # plain attribute: shared, frozen, not a submodule of every body
         self.dtype = dtype
         self.pose_joint_names = list(POSE_BONES)
+        self.hand_joint_names = list(HAND_BONES)
         self.joint_names = list(SKELETON)
         self.shape_dim = len(PHENOTYPES)
         labels = list(model.bone_labels)
-        self.register_buffer("pose_bone_idx", torch.tensor([labels.index(b) for b in POSE_BONES]))
+        self.register_buffer("pose_bone_idx", torch.tensor([labels.index(b) for b in POSE_BONES + HAND_BONES]))
         self.register_buffer("skeleton_idx", torch.tensor([labels.index(b) for b in SKELETON]))
         self._labels = labels
         self._coco_labels = list(coco.labels)
@@ -169,6 +173,8 @@ class AnnyBody(BodyModel):
         self.register_buffer("dense_vbw", dense)
         self.coco_basis = _PointBasis(self.coco_weights, model, dense)
         self.kinematics = ReducedKinematics(model, [labels.index(b) for b in POSE_BONES])
+        # the same with the fingers posed: used when ``hand_pose`` is given
+        self.kinematics_hands = ReducedKinematics(model, [labels.index(b) for b in POSE_BONES + HAND_BONES])
 
         rest = model()
         self._rest_vertices = rest["vertices"][0].detach()
@@ -188,6 +194,10 @@ class AnnyBody(BodyModel):
         self._recipes: dict[str, torch.Tensor] = {}
         self._crown = self._rest_vertices[:, 2].argmax().reshape(1)  # the top of the head, for stature
         self.limits = _anny_limits(self._rest_bone_heads, labels)
+        self.hand_limits = hand_limits({n: self._rest_bone_heads[i] for i, n in enumerate(labels)},
+                                       {b: self._rest_vertices[self._tips[f"tip:{b}"]] for b in HAND_BONES
+                                        if b.split(".")[0].endswith("-3")})
+        self.hand_mean = anny_hands.anatomical_to_rotvec(self.hand_limits, anny_hands.relaxed_local())
 
     # -- topology ---------------------------------------------------------------------------
     @property
@@ -234,10 +244,16 @@ class AnnyBody(BodyModel):
         _, ph, lc, fa = self._model.get_tensor_inputs(None, phen, None, None)
         return self._model._get_phenotype_blendshape_coefficients(ph, lc, fa)
 
-    def _delta_transforms(self, body_pose: torch.Tensor) -> torch.Tensor:
-        B = body_pose.shape[0]
-        delta = torch.eye(4, dtype=body_pose.dtype).expand(B, len(self._labels), 4, 4).clone()
-        delta[:, self.pose_bone_idx, :3, :3] = roma.rotvec_to_rotmat(body_pose)
+    def _all_pose(self, params: BodyParams) -> torch.Tensor:
+        """[B, 49, 3] the body and finger rotations (fingers at rest when ``hand_pose`` is None)."""
+        hand = params.hand_pose if params.hand_pose is not None else params.body_pose.new_zeros(
+            params.batch_size, len(HAND_BONES), 3)
+        return torch.cat([params.body_pose, hand], 1)
+
+    def _delta_transforms(self, pose: torch.Tensor) -> torch.Tensor:
+        B = pose.shape[0]
+        delta = torch.eye(4, dtype=pose.dtype).expand(B, len(self._labels), 4, 4).clone()
+        delta[:, self.pose_bone_idx, :3, :3] = roma.rotvec_to_rotmat(pose)
         return delta
 
     def phenotypes(self, shape: torch.Tensor) -> torch.Tensor:
@@ -263,8 +279,8 @@ class AnnyBody(BodyModel):
     def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False) -> BodyOutput:
         self.check_params(params)
         coeffs = self._coeffs(params.shape)
-        delta = self._delta_transforms(params.body_pose)
         if full_mesh:
+            delta = self._delta_transforms(self._all_pose(params))
             out = self._model(delta, phenotype_kwargs=self.phenotypes(params.shape).expand(
                 params.batch_size, -1))
             verts = out["vertices"]
@@ -273,13 +289,14 @@ class AnnyBody(BodyModel):
             skin = verts[:, self.skin_ids]
             heads = bone_poses[..., :3, 3]
         else:
-            kin = self.kinematics
+            kin = self.kinematics if params.hand_pose is None else self.kinematics_hands
+            pose = params.body_pose if params.hand_pose is None else self._all_pose(params)
             st = kin.shape_terms(coeffs)
-            WR, Wt = kin.posed_frames(st, roma.rotvec_to_rotmat(params.body_pose))
+            WR, Wt = kin.posed_frames(st, roma.rotvec_to_rotmat(pose))
             cb = self.coco_basis
             Q, S = kin.reduce_points(st, cb.rest_points(coeffs), cb.s, cb.bones.expand(cb.s.shape[0], -1))
             coco = kin.apply(WR, Wt, Q, S)
-            skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids)
+            skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids, kin)
             heads = kin.heads(st, WR, Wt, torch.arange(len(self._labels)))
             verts = None
         nc = len(self.contact_ids)
@@ -293,14 +310,16 @@ class AnnyBody(BodyModel):
         return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
                           contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts))
 
-    def _skin_subset(self, coeffs, st, WR, Wt, ids) -> torch.Tensor:
-        """Linear blend skinning of the vertices ``ids`` only: [B, n, 3]."""
+    def _skin_subset(self, coeffs, st, WR, Wt, ids, kin=None) -> torch.Tensor:
+        """Linear blend skinning of the vertices ``ids`` only: [B, n, 3] (``kin``: the
+        kinematics ``st``, ``WR`` and ``Wt`` came from; the body's without fingers by default)."""
+        kin = self.kinematics if kin is None else kin
         m = self._model
         rest = m.template_vertices[ids] + torch.einsum("ca,and->cnd", coeffs, m.blendshapes[:, ids])
         bi = m.vertex_bone_indices[ids].long()  # [n, 9]
         bw = m.vertex_bone_weights[ids].to(rest.dtype)  # [n, 9]
-        Q, S = self.kinematics.reduce_points(st, rest[:, :, None] * bw[..., None], bw, bi)
-        return self.kinematics.apply(WR, Wt, Q, S)
+        Q, S = kin.reduce_points(st, rest[:, :, None] * bw[..., None], bw, bi)
+        return kin.apply(WR, Wt, Q, S)
 
     def _apply_recipes(self, joint_set: str, base: dict[str, torch.Tensor],
                        heads: torch.Tensor) -> torch.Tensor:
@@ -335,6 +354,14 @@ class AnnyBody(BodyModel):
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
         return limit_energy(body_pose, self.limits, rest_weight=self.POSE_L2)
+
+    # The fingers' pull towards the relaxed hand (``anny_hands.RELAXED``), beside their ranges
+    # (``anny_hands.RANGES``): per-frame noise in a hand's points is a large part of what a
+    # finger's curl changes (``python benchmarks/hand_suite.py``; docs/decisions.md, *Fingers*).
+    HAND_L2 = 0.1
+
+    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
+        return anny_hands.hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2)
 
 
 def _anny_limits(heads: torch.Tensor, labels: list[str]) -> list[JointLimit]:

@@ -10,6 +10,8 @@ Parameters (:class:`BodyParams`):
     transl: [B, 3] metres.
     body_pose: [B, P, 3] axis-angle per posed joint (``pose_joint_names``), radians.
     shape: [B, S] unconstrained shape code (the model maps it to its own shape space).
+    hand_pose: [B, H, 3] axis-angle per finger joint (``hand_joint_names``: the left hand's 15,
+        then the right's), or None: the fingers at rest (straight).
 """
 
 from __future__ import annotations
@@ -27,10 +29,19 @@ class BodyParams:
     transl: torch.Tensor  # [B, 3]
     body_pose: torch.Tensor  # [B, P, 3]
     shape: torch.Tensor  # [B, S] or [1, S] (shared)
+    hand_pose: torch.Tensor | None = None  # [B, H, 3]; None: fingers at rest
 
     @property
     def batch_size(self) -> int:
         return self.global_orient.shape[0]
+
+    @classmethod
+    def from_arrays(cls, params: dict, frames=slice(None), dtype=torch.float32) -> "BodyParams":
+        """The parameters of fitted frames (``bodies.npz: params``, a ``FitResult``'s), as tensors;
+        ``hand_pose`` when the fit has fingers."""
+        t = lambda k: torch.as_tensor(params[k][frames], dtype=dtype)  # noqa: E731
+        return cls(t("global_orient"), t("transl"), t("body_pose"), t("shape"),
+                   t("hand_pose") if "hand_pose" in params else None)
 
 
 @dataclass
@@ -48,10 +59,15 @@ class BodyModel(torch.nn.Module):
     pose_joint_names: list[str]
     joint_names: list[str]
     shape_dim: int
+    hand_joint_names: list[str] = []  # the finger joints ``hand_pose`` rotates; empty: no fingers
 
     @property
     def num_pose_joints(self) -> int:
         return len(self.pose_joint_names)
+
+    @property
+    def num_hand_joints(self) -> int:
+        return len(self.hand_joint_names)
 
     def zero_params(self, batch_size: int, dtype=torch.float32) -> BodyParams:
         z = lambda *s: torch.zeros(*s, dtype=dtype)  # noqa: E731
@@ -80,6 +96,9 @@ class BodyModel(torch.nn.Module):
             if tuple(t.shape) != shape:
                 raise InputError(f"{self.name} body: {name} has shape {list(t.shape)}, expected "
                                  f"{list(shape)} (batch {B}, {self.num_pose_joints} posed joints)")
+        if p.hand_pose is not None and tuple(p.hand_pose.shape) != (B, self.num_hand_joints, 3):
+            raise InputError(f"{self.name} body: hand_pose has shape {list(p.hand_pose.shape)}, expected "
+                             f"{[B, self.num_hand_joints, 3]} (batch {B}, {self.num_hand_joints} finger joints)")
         if p.shape.ndim != 2 or p.shape.shape[1] != self.shape_dim or p.shape.shape[0] not in (1, B):
             raise InputError(f"{self.name} body: shape has shape {list(p.shape.shape)}, expected "
                              f"[{B} or 1, {self.shape_dim}]")
@@ -97,4 +116,8 @@ class BodyModel(torch.nn.Module):
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
         """[B] pose prior energy (0 at rest, grows outside the joints' anatomical range)."""
+        raise NotImplementedError
+
+    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
+        """[B] the finger joints' prior energy (0 at rest, grows outside their range)."""
         raise NotImplementedError

@@ -102,10 +102,11 @@ LOW_WEIGHT = {"left_eye_inner", "left_eye_outer", "right_eye_inner",
               "right_eye_outer", "mouth_left", "mouth_right"}
 
 
-# Hand points: 21 per hand against one posed wrist (the body model's fingers are not fitted), so
-# each counts little (0.05: the 21 points weigh about one body joint per hand; a guess the
-# synthetic benchmark has not measured yet, because it has no hand keypoints).
-# Together they still orient the hand.
+# Hand points in the reprojection term: 21 per hand, so each counts little (0.05: the 21 points
+# weigh about one body joint per hand) and they place and orient the hand; the fingers' curl is
+# fitted by the hands' shape term (``fitting.terms.HandShape``), which the hand's place and size
+# do not enter. ``python benchmarks/hand_suite.py`` measured 0.2-1.0 against 0.05 with the
+# fingers fitted by reprojection alone: the body no better, the fingers barely.
 HAND_WEIGHT = 0.05
 
 

@@ -2,8 +2,9 @@
 
 Enabled by ``--body smplx --body-model-path P`` (a ``SMPLX_NEUTRAL.npz`` file or the folder that
 holds it) or ``$EGOMOCAP_SMPLX_PATH``. Parameters follow the fitting interface: ``body_pose`` is
-SMPL-X's 21 body joints (axis-angle), ``shape`` its first ``NUM_BETAS`` betas; hands stay flat
-and the face neutral (jaw, eyes and expression at zero).
+SMPL-X's 21 body joints (axis-angle), ``shape`` its first ``NUM_BETAS`` betas, ``hand_pose`` its
+2 x 15 finger joints in SMPL-X's order (full axis-angle, not PCA; flat at zero); the face stays
+neutral (jaw, eyes and expression at zero).
 
 Keypoints come from SMPL-X's own joint regressor and the vertex ids ``smplx`` uses for OpenPose
 (nose, eyes, ears, toes, heels, finger tips); the joint-set recipes of
@@ -81,6 +82,7 @@ class SmplxBody(BodyModel):
         self.dtype = dtype
         self.pose_joint_names = list(JOINT_NAMES[1:22])
         self.joint_names = list(JOINT_NAMES[:55])
+        self.hand_joint_names = list(JOINT_NAMES[25:55])  # left_index1 .. right_thumb3
         self.shape_dim = NUM_BETAS
         self._index = {n: i for i, n in enumerate(JOINT_NAMES)}
         self.axes_to_anny = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
@@ -89,6 +91,20 @@ class SmplxBody(BodyModel):
         ids, groups = smplx_contact_vertices(self)
         self.register_buffer("contact_ids", torch.as_tensor(ids, dtype=torch.long))
         self.register_buffer("contact_groups", torch.as_tensor(groups, dtype=torch.long))
+        self.hand_limits = self._hand_limits()
+
+    def _hand_limits(self):
+        """anny's finger ranges (``anny_hands``) on SMPL-X's rest joints: SMPL-X's pose axes are
+        its rest pose's, as anny's are."""
+        from .anny_hands import hand_limits
+
+        with torch.no_grad():
+            joints = self(self.zero_params(1), "coco17").joints[0]
+        anny_name = {v: k for k, v in BONE_NAMES.items()}
+        heads = {anny_name[n]: joints[self._index[n]] for n in anny_name if n in self._index}
+        out = self.model(return_verts=False)
+        tips = {b: out.joints[0, self._index[n]] for b, n in TIP_NAMES.items() if b != "head"}
+        return hand_limits(heads, tips, [anny_name[n] for n in self.hand_joint_names])
 
     @property
     def faces(self) -> torch.Tensor:
@@ -125,9 +141,10 @@ class SmplxBody(BodyModel):
         self.check_params(params)
         B = params.batch_size
         z = lambda n: torch.zeros(B, n, dtype=params.transl.dtype)  # noqa: E731
+        hand = params.hand_pose.reshape(B, 90) if params.hand_pose is not None else z(90)
         out = self.model(betas=params.shape.expand(B, -1), body_pose=params.body_pose.reshape(B, -1),
                          global_orient=params.global_orient, transl=params.transl,
-                         left_hand_pose=z(45), right_hand_pose=z(45), jaw_pose=z(3), leye_pose=z(3),
+                         left_hand_pose=hand[:, :45], right_hand_pose=hand[:, 45:], jaw_pose=z(3), leye_pose=z(3),
                          reye_pose=z(3), expression=z(self.model.num_expression_coeffs), return_verts=True)
         joints, verts = out.joints, out.vertices
         rows = [sum(w * self._point(joints, n) for n, w in recipe.items()) for _, recipe in joint_sets.get(joint_set)]
@@ -141,3 +158,11 @@ class SmplxBody(BodyModel):
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
         """L2 on the body pose (no VPoser ships); a weak pull towards the rest pose."""
         return 0.1 * (body_pose ** 2).sum((-1, -2))
+
+    HAND_L2 = 0.1  # as anny's (``AnnyBody.HAND_L2``)
+
+    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
+        from . import anny_hands
+
+        mean = anny_hands.anatomical_to_rotvec(self.hand_limits, anny_hands.relaxed_local([lim.bone for lim in self.hand_limits]))
+        return anny_hands.hand_prior(hand_pose, self.hand_limits, mean, self.HAND_L2)

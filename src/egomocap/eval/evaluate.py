@@ -31,13 +31,51 @@ def pa_breakdown(pred_cam: np.ndarray, gt_cam: np.ndarray, in_view: np.ndarray, 
     return out
 
 
+def hand_metrics(fit: dict, gt: dict, joint_set: str) -> dict[str, float]:
+    """Hand MPJPE (wrist-aligned) and PA-MPJPE (mm) of both hands' 21 points in the camera frame,
+    and the 2D error of the hand points (px, where the truth is in the image); NaN without hands."""
+    names = joint_sets.names(joint_set)
+    hands = [[names.index(f"{side}_hand_wrist")] + [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_f")]
+             for side in ("left", "right") if f"{side}_hand_wrist" in names]
+    if not hands:
+        return {k: float("nan") for k in ("hand_MPJPE", "hand_PA-MPJPE", "hand_PA-MPJPE_seen", "hand_PJE")}
+    per = [metrics.hand_errors(fit["keypoints_cam"][:, h], gt["keypoints_cam"][:, h]) for h in hands]
+    # and over the frames where the hand is in the image (at least 5 of its points): what the
+    # hand keypoints could show, apart from the frames it is out of view or behind the body
+    seen = [(gt["keypoints_2d"][:, h, 2] > 0).sum(1) >= 5 for h in hands]
+    per_seen = [metrics.hand_errors(fit["keypoints_cam"][m][:, h], gt["keypoints_cam"][m][:, h])["PA-MPJPE"] * m.sum()
+                for h, m in zip(hands, seen) if m.any()]
+    n_seen = sum(int(m.sum()) for m in seen)
+    idx = [i for h in hands for i in h]
+    pred_2d = project(fit["keypoints_cam"][:, idx], gt["K"])
+    true = gt["keypoints_2d"][:, idx]
+    T = len(true)
+    return {"hand_MPJPE": float(np.mean([p["MPJPE"] for p in per])),
+            "hand_PA-MPJPE": float(np.mean([p["PA-MPJPE"] for p in per])),
+            "hand_PA-MPJPE_seen": float(sum(per_seen) / n_seen) if n_seen else float("nan"),
+            "hand_PJE": metrics.pje(pred_2d, true[..., :2], true[..., 2] > 0, np.ones(T, bool))}
+
+
+def body_points(fit: dict, gt: dict, joint_set: str) -> tuple[dict, dict, str]:
+    """The fit and truth restricted to the body points of a joint set with hands (``NAME+hands``),
+    so the body's metrics do not average in 42 hand points; unchanged without hands."""
+    body = joint_sets.body_set(joint_set)
+    if body == joint_set:
+        return fit, gt, joint_set
+    n = len(joint_sets.get(body))
+    keys = ("keypoints_cam", "keypoints_world", "keypoints_2d")
+    return ({k: (v[:, :n] if k in keys else v) for k, v in fit.items()},
+            {k: (v[:, :n] if k in keys else v) for k, v in gt.items()}, body)
+
+
 def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
-    """All metrics for one sequence.
+    """All metrics for one sequence (the body's over its body points, the hands' apart).
 
     fit: ``keypoints_cam`` [T, K, 3] (metric), ``keypoints_world`` [T, K, 3] (metric world),
     ``world_from_cam`` [T, 4, 4] (SfM units), ``scale``; gt: a ``gt.npz`` dict.
     """
-    js = str(gt["joint_set"])
+    hands = hand_metrics(fit, gt, str(gt["joint_set"]))
+    fit, gt, js = body_points(fit, gt, str(gt["joint_set"]))
     K = gt["K"]
     pred_2d = project(fit["keypoints_cam"], K)
     gt_2d = gt["keypoints_2d"][..., :2]
@@ -70,6 +108,7 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "gt_stance_slide": metrics.stance_slide(gt["keypoints_world"][:, feet]) if feet else float("nan"),
         "partial_frames": float(partial.mean()),
         **pa_breakdown(fit["keypoints_cam"], gt["keypoints_cam"], visible, js),
+        **hands,
     }
     return out
 
@@ -128,9 +167,8 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
         from ..fitting.stage import make_body
 
         body = make_body(FitConfig(body=bodies.model))
-        p = {k: torch.as_tensor(np.asarray(v), dtype=torch.float32) for k, v in bodies.params.items()}
         with torch.no_grad():
-            kcam = body(BodyParams(p["global_orient"], p["transl"], p["body_pose"], p["shape"]), js
+            kcam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), js
                         ).keypoints.double().numpy()
         kworld = bodies.cam_to_metric_world(kcam)
     else:

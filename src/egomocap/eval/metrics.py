@@ -53,6 +53,15 @@ def pa_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     return 1000 * np.asarray(errs)
 
 
+def hand_errors(pred: np.ndarray, gt: np.ndarray) -> dict[str, float]:
+    """One hand's 21 points [T, 21, 3] (the wrist first): the finger points' mean error (mm)
+    with both wrists at the same place (``MPJPE``), and after a per-frame similarity of the 21
+    points (``PA-MPJPE``), as hand benchmarks report them."""
+    aligned = (pred[:, 1:] - pred[:, :1]) - (gt[:, 1:] - gt[:, :1])
+    return {"MPJPE": float(1000 * np.linalg.norm(aligned, axis=-1).mean()),
+            "PA-MPJPE": float(pa_errors(pred, gt).mean())}
+
+
 def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
     """MPJPE (mm) after a per-frame similarity (Procrustes) alignment."""
     return float(pa_errors(pred, gt).mean())

@@ -111,8 +111,9 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
 def amass_params(bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: float) -> dict[str, np.ndarray]:
     """SMPL-X parameters in the metric world with the keys AMASS-style tools read.
 
-    ``poses`` [T, 165] (root, 21 body joints, jaw, eyes, 2 x 15 hand joints; face and hands at
-    zero as fitted), ``root_orient``, ``pose_body``, ``trans``, ``betas``, ``mocap_framerate``,
+    ``poses`` [T, 165] (root, 21 body joints, jaw, eyes, 2 x 15 hand joints; the face at zero,
+    the hands as fitted, flat where they were not), ``root_orient``, ``pose_body``, ``pose_hand``,
+    ``trans``, ``betas``, ``mocap_framerate``,
     ``gender``. The fit's parameters are camera-frame; SMPL-X rotates about the rest pelvis J0,
     so the world translation is ``R_wc (transl + J0) + t_wc - J0`` for the orientation
     ``R_wc R_body``.
@@ -134,8 +135,10 @@ def amass_params(bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: f
     trans = np.einsum("tij,tj->ti", R_wc, np.asarray(p["transl"], float) + J0) + t_wc - J0
     T = len(root)
     body_pose = np.asarray(p["body_pose"], float).reshape(T, -1)
-    poses = np.concatenate([root, body_pose, np.zeros((T, 165 - 3 - body_pose.shape[1]))], 1)
-    return {"poses": poses, "root_orient": root, "pose_body": body_pose, "trans": trans, "betas": betas,
+    hands = np.asarray(p["hand_pose"], float).reshape(T, -1) if "hand_pose" in p else np.zeros((T, 90))
+    face = np.zeros((T, 165 - 3 - body_pose.shape[1] - hands.shape[1]))  # jaw and eyes, not fitted
+    poses = np.concatenate([root, body_pose, face, hands], 1)
+    return {"poses": poses, "root_orient": root, "pose_body": body_pose, "pose_hand": hands, "trans": trans, "betas": betas,
             "mocap_framerate": np.array(fps), "gender": np.array("neutral"), "surface_model_type": np.array("smplx")}
 
 

@@ -19,9 +19,10 @@ from ..config import FitConfig, FitStage
 
 METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
            "full": ("data", "contact", "temporal")}
-# the terms of each method's energy: the data term E_M (reprojection, shape and pose priors), and
+# the terms of each method's energy: the data term E_M (reprojection, the hands' 2D shape when
+# the fingers are fitted, shape and pose priors), and
 # the term each later stage is named after
-METHOD_TERMS = {m: ("reprojection", "shape", "pose", *(st for st in stages if st != "data"))
+METHOD_TERMS = {m: ("reprojection", "shape", "pose", "hands", "finger_smoothness", *(st for st in stages if st != "data"))
                 for m, stages in METHODS.items()}
 
 # Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
@@ -39,7 +40,8 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
     """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
     terms = METHOD_TERMS[cfg.method]
-    w = {"reprojection": 1.0, "shape": cfg.w_shape, "pose": cfg.w_pose}
+    w = {"reprojection": 1.0, "shape": cfg.w_shape, "pose": cfg.w_pose, "hands": cfg.w_hand_shape,
+         "finger_smoothness": cfg.w_finger_smoothness}
     if has_stature:
         w["stature"] = 1.0
     if "contact" in terms and has_scene and stage.w_contact > 0:

@@ -36,7 +36,7 @@ from . import energy as energies
 from . import scale_prior
 from .energy import METHODS  # noqa: F401 - the methods' stages, imported from here by callers
 from .init import initial_params
-from .terms import Contact, FitState, PosePrior, Reprojection, ShapePrior, Stature, Temporal
+from .terms import Contact, FingerSmoothness, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Stature, Temporal
 
 log = logging.getLogger(__name__)
 
@@ -49,6 +49,8 @@ ANNEAL_FRACTION = 0.3
 REJECT_AT = (0.3, 0.5, 0.7)
 # A frame with fewer detected joints than this is placed between its neighbours (fill_undetected).
 MIN_FOUND = 3
+# A hand with fewer of its 20 finger points detected is given its neighbours' finger pose (fill_hands).
+MIN_HAND_FOUND = 5
 EDGE_FRAMES = 5
 TORSO = ("shoulder", "hip", "neck", "midhip")  # joint_sets.part_indices: both sides, any convention
 
@@ -58,6 +60,18 @@ def metric_world(points_cam: torch.Tensor, R: torch.Tensor, t: torch.Tensor, S) 
     (rotation R [T, 3, 3], centre t [T, 3] in SfM units): ``R x + t / S``. Differentiable in
     all four; the fit's one camera-to-world map."""
     return torch.einsum("tij,tnj->tni", R, points_cam) + (t / S)[:, None]
+
+
+def between_found(found: torch.Tensor):
+    """For the frames not ``found`` [T] (bool): the found frames ``idx``, the missing ones
+    ``miss``, the found frames before (a) and after (b) each, and its weight w between them
+    (before the first or after the last found frame a == b and w = 0: held)."""
+    idx = torch.nonzero(found)[:, 0]
+    miss = torch.nonzero(~found)[:, 0]
+    a = idx[(torch.searchsorted(idx, miss) - 1).clamp(min=0)]
+    b = idx[torch.searchsorted(idx, miss).clamp(max=len(idx) - 1)]
+    w = torch.where(b > a, (miss - a).double() / (b - a).clamp(min=1).double(), torch.zeros(len(miss), dtype=torch.float64))
+    return idx, miss, a, b, w
 
 
 @dataclass
@@ -72,8 +86,9 @@ class FitVariables:
     log_scale: torch.Tensor  # log S
     cam_rot: torch.Tensor  # [T, 3] correction of world_from_cam's rotation (axis-angle)
     cam_t: torch.Tensor  # [T, 3] correction of its translation, SfM units
+    hand_pose: torch.Tensor  # [T, H, 3] finger joints; H = 0 when the fingers are not fitted
 
-    NAMES = ("global_orient", "transl", "body_pose", "shape", "log_scale", "cam_rot", "cam_t")
+    NAMES = ("global_orient", "transl", "body_pose", "shape", "log_scale", "cam_rot", "cam_t", "hand_pose")
 
     def __getitem__(self, name: str) -> torch.Tensor:
         return getattr(self, name)
@@ -129,6 +144,9 @@ class Fitter:
         init = initial_params(body, keypoints.xyc, self.joint_set, cameras.K,
                               np.transpose(cameras.world_from_cam[:, :3, :3], (0, 2, 1)))
         T, P = self.T, body.num_pose_joints
+        # the fingers are fitted where the keypoints have hands and the body has finger joints
+        self.hand_points = self._hand_points(names)
+        self.fingers = bool(cfg.fingers and body.num_hand_joints and self.hand_points is not None)
         self.v = FitVariables(
             global_orient=torch.tensor(init["global_orient"], dtype=dt),
             transl=torch.tensor(init["transl"], dtype=dt),
@@ -136,7 +154,8 @@ class Fitter:
             shape=torch.zeros(T if cfg.shape_per_frame else 1, body.shape_dim, dtype=dt),
             log_scale=self._initial_log_scale(cfg.method, cameras),
             cam_rot=torch.zeros(T, 3, dtype=dt),
-            cam_t=torch.zeros(T, 3, dtype=dt))
+            cam_t=torch.zeros(T, 3, dtype=dt),
+            hand_pose=torch.zeros(T, body.num_hand_joints if self.fingers else 0, 3, dtype=dt))
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
                                    keypoints.image_size, cfg.border_px)
         gmm = None
@@ -158,37 +177,56 @@ class Fitter:
         self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
             if scene is not None and len(scene.faces) else None
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
+        self.hand_shape = HandShape(self.obs, self.K, [[names.index(f"{side}_hand_wrist")] + pts for side, pts in
+                                                       zip(("left", "right"), self.hand_points)],
+                                    cfg.sigma_hand_shape) if self.fingers else None
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
         self.scale_cues: dict | None = None  # the two cues to S that scale_init came from
         self.rejected: torch.Tensor | None = None  # detections dropped by the last reject_outliers
 
+    @staticmethod
+    def _hand_points(names: list[str]) -> list[list[int]] | None:
+        """The finger points (the 20 of each hand, not its wrist) of the left and the right hand
+        among the keypoints, or None when the keypoints have no hands."""
+        out = [[i for i, n in enumerate(names) if n.startswith(f"{side}_hand_f")] for side in ("left", "right")]
+        return out if all(out) else None
+
     # -- forward ----------------------------------------------------------------------------
+    def params(self):
+        from ..body.base import BodyParams
+
+        v = self.v
+        return BodyParams(v["global_orient"], v["transl"], v["body_pose"], v["shape"],
+                          v["hand_pose"] if self.fingers else None)
+
     def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
         R = self.R_wc0 @ roma.rotvec_to_rotmat(self.v["cam_rot"])
         return R, self.t_wc0 + self.v["cam_t"]
 
     def state(self) -> FitState:
-        from ..body.base import BodyParams
-
         v = self.v
-        out = self.body(BodyParams(v["global_orient"], v["transl"], v["body_pose"], v["shape"]), self.joint_set)
+        out = self.body(self.params(), self.joint_set)
         S = v["log_scale"].exp()
         R, t = self.cameras()
         to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
-                        scale=S)
+                        scale=S, hand_pose=v["hand_pose"] if self.fingers else None)
 
     def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
         """This stage's energy (:mod:`.energy`) at the current variables."""
+        hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
-                 "stature": self.stature, "contact": self.contact, "temporal": self.temporal}
+                 "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
+                 "finger_smoothness": FingerSmoothness() if self.fingers else None}
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
         camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
-        return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items()}, camera)
+        # the hands' shape term is there only when the fingers are fitted
+        return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None},
+                               camera)
 
     # -- the schedule -----------------------------------------------------------------------
     def stages(self) -> list[FitStage]:
@@ -220,6 +258,8 @@ class Fitter:
             self.choose_initial_scale()
         if self.fills():
             self.fill_undetected()
+            if self.fingers and stage.name != "data":
+                self.fill_hands()
 
     def fills(self) -> bool:
         """Whether this method places undetected frames between their neighbours: only one with
@@ -250,13 +290,8 @@ class Fitter:
             O = roma.rotvec_to_rotmat(self.v["global_orient"])
             W = R @ O  # world_from_body rotations
             tau = metric_world(self.v["transl"][:, None], R, t, S)[:, 0]
-            idx = torch.nonzero(found)[:, 0]
-            miss = torch.nonzero(~found)[:, 0]
-            nxt = torch.searchsorted(idx, miss).clamp(max=len(idx) - 1)
-            prv = (torch.searchsorted(idx, miss) - 1).clamp(min=0)
-            a, b = idx[prv], idx[nxt]
-            # before the first or after the last detected frame a == b, so w = 0: held
-            w = torch.where(b > a, (miss - a).to(S) / (b - a).clamp(min=1).to(S), torch.zeros_like(S))
+            idx, miss, a, b, w = between_found(found)
+            w = w.to(S)
             tau_m = tau[a] + w[:, None] * (tau[b] - tau[a])
             # before the first and after the last detected frame: constant velocity (that of the
             # nearest EDGE_FRAMES detected frames), so a partner walking in or out keeps walking
@@ -280,6 +315,24 @@ class Fitter:
             transl[miss] = torch.einsum("tji,tj->ti", R_m, tau_m - t[miss] / S)
             body_pose[miss] = pose_m
             self.v["global_orient"], self.v["transl"], self.v["body_pose"] = orient, transl, body_pose
+
+    def fill_hands(self) -> None:
+        """Give each hand, in frames where fewer than ``MIN_HAND_FOUND`` of its finger points are
+        detected, the finger pose of its detected neighbours (linear between them, held before
+        the first and after the last): a hand the detector loses for a while keeps its last pose
+        instead of falling back to straight fingers. After the data stage, before the others."""
+        H = self.body.num_hand_joints // 2
+        with torch.no_grad():
+            pose = self.v["hand_pose"].detach().clone()
+            for h, pts in enumerate(self.hand_points):
+                found = (self.reproj.conf[:, pts] > 0).sum(1) >= MIN_HAND_FOUND
+                if bool(found.all()) or not bool(found.any()):
+                    continue
+                _, miss, a, b, w = between_found(found)
+                w = w.to(pose)
+                sl = slice(h * H, (h + 1) * H)
+                pose[miss, sl] = pose[a, sl] + w[:, None, None] * (pose[b, sl] - pose[a, sl])
+            self.v["hand_pose"] = pose
 
     def solves_scale(self) -> bool:
         """Whether this method solves S: only with the contact term and a scene (em and em+et keep
@@ -350,7 +403,7 @@ class Fitter:
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:
-        names = ["global_orient", "transl", "body_pose", "shape"]
+        names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else [])
         if stage.optimise_scale and self.solves_scale() and not self.scale_held:
             names.append("log_scale")
         if stage.optimise_cameras:
@@ -433,7 +486,8 @@ class Fitter:
             params={"global_orient": self.v["global_orient"].detach().numpy(),
                     "transl": self.v["transl"].detach().numpy(),
                     "body_pose": self.v["body_pose"].detach().numpy(),
-                    "shape": shape.expand(self.T, -1).numpy()},
+                    "shape": shape.expand(self.T, -1).numpy(),
+                    **({"hand_pose": self.v["hand_pose"].detach().numpy()} if self.fingers else {})},
             scale=S, world_from_cam=w.numpy(), keypoints_world=s.keypoints_world.numpy(),
             keypoints_cam=s.keypoints_cam.numpy(), joints_world=joints_world.numpy(),
             joints_cam=joints_cam.numpy(), history=self.history, wall_s=self.wall)

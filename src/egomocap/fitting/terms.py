@@ -33,6 +33,7 @@ class FitState:
     shape: torch.Tensor  # [T or 1, S]
     body_pose: torch.Tensor  # [T, P, 3]
     scale: torch.Tensor  # scalar S
+    hand_pose: torch.Tensor | None = None  # [T, H, 3] when the fingers are fitted
 
 
 class Reprojection:
@@ -85,6 +86,88 @@ class Reprojection:
         return per_frame.sum(), per_frame
 
 
+class HandShape:
+    """The hands' 2D shape: each detected hand's points about their centroid and divided by their
+    size, against the fit's the same way (over the same points), under Geman-McClure.
+
+    The reprojection term sees a hand 20-80 px long (a partner 1-3 m away) through 21 points of
+    low weight, and a few pixels of error in where the arm puts the wrist are as large as what
+    a finger's curl changes, so the fingers bent to absorb the hand's misplacement (clean
+    keypoints, greeting at 1 m: hand PA-MPJPE 9.9 mm straight, 9.3 fitted). Without the
+    translation and the size, what is left is the hand's shape, which the fingers (and the
+    wrist's rotation) explain; with the size (the detected hand's only) it pulled the hand to the
+    depth where the fitted hand's size matched, and the arm with it (clean: hand 2D error 9 ->
+    38 px). ``hands``: the point indices of each hand.
+    """
+
+    name = "hands"
+
+    def __init__(self, observed: torch.Tensor, K: torch.Tensor, hands: list[list[int]], sigma: float,
+                 rotate: bool = True):
+        self.K, self.hands, self.sigma, self.rotate = K, hands, sigma, rotate
+        self.xy = observed[..., :2]
+        self.conf = observed[..., 2]
+
+    def dropping(self, conf: torch.Tensor) -> "HandShape":
+        """The same term on the detections in use (the reprojection term's, after dropping)."""
+        other = copy.copy(self)
+        other.conf = conf
+        return other
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        uv = project(s.keypoints_cam, self.K)
+        per_frame = uv.new_zeros(uv.shape[0])
+        for idx in self.hands:
+            frames = torch.nonzero((self.conf[:, idx] > 0).sum(1) >= 5)[:, 0]  # fewer points: no shape
+            if not len(frames):
+                continue
+            w = self.conf[frames][:, idx]  # [F, n]
+            u, x = normalised(uv[frames][:, idx], w), normalised(self.xy[frames][:, idx], w)
+            if self.rotate:
+                u = rotated_onto(u, x, w)
+            r2 = (u - x).square().sum(-1)
+            per_frame = per_frame.index_add(0, frames, (w * geman_mcclure(r2, self.sigma)).sum(-1))
+        return per_frame.sum(), per_frame
+
+
+def rotated_onto(u: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """2D points u [T, n, 2] turned about the origin by the angle that best lays them on x
+    (weighted least squares, weights [T, n]; closed form: the angle of sum w (u . x, u x x))."""
+    dot = (w * (u * x).sum(-1)).sum(1)
+    cross = (w * (u[..., 0] * x[..., 1] - u[..., 1] * x[..., 0])).sum(1)
+    a = torch.atan2(cross, dot)[:, None]
+    c, s = torch.cos(a), torch.sin(a)
+    return torch.stack([c * u[..., 0] - s * u[..., 1], s * u[..., 0] + c * u[..., 1]], -1)
+
+
+def normalised(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """2D points [T, n, 2] about their median, divided by their median distance from it, over the
+    points of weight > 0 (weights [T, n]): the shape of a point set without its place and size.
+    Medians, as a hand detector's gross errors (a finger's points on another finger, or off the
+    hand) are common, and one of them moves a mean and a root-mean-square a long way."""
+    seen = (w > 0)[..., None]
+    c = torch.where(seen, x, torch.nan).nanmedian(1, keepdim=True).values
+    d = x - c
+    r = torch.where(seen[..., 0], d.square().sum(-1).clamp(min=1e-12).sqrt(), torch.nan)
+    size = r.nanmedian(1, keepdim=True).values.clamp(min=1e-6)
+    return d / size[..., None]
+
+
+class FingerSmoothness:
+    """sum_t |theta_{t+1} - theta_t|^2 over the finger joints' rotation vectors (radians): the
+    fingers move smoothly. A hand's 21 points are a few pixels apart, so per-frame detection
+    noise is a large part of what a finger's curl changes, and a frame-by-frame fit bent the
+    fingers to follow it (hand suite: docs/decisions.md, *Fingers*)."""
+
+    name = "finger_smoothness"
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        h = s.hand_pose
+        v = (h[1:] - h[:-1]).square().sum((1, 2))
+        per_frame = torch.cat([v.new_zeros(1), v])
+        return per_frame.sum(), per_frame
+
+
 class ShapePrior:
     name = "shape"
 
@@ -117,7 +200,7 @@ class Stature:
 
 class PosePrior:
     """The body's own pose prior (anny: joint limits and an L2 towards the rest pose), plus a
-    learned mixture when given.
+    learned mixture when given, plus the fingers' (``body.hand_prior``) when they are fitted.
 
     The mixture's negative log-likelihood is shifted by its value at the mixture's best mean,
     so a likely pose costs about 0, and weighted by ``gmm_weight`` against the limits.
@@ -136,6 +219,8 @@ class PosePrior:
         e = self.body.pose_prior(s.body_pose)
         if self.gmm is not None:
             e = e + self.gmm_weight * (self.gmm.torch_nll(s.body_pose) - self.offset)
+        if s.hand_pose is not None:
+            e = e + self.body.hand_prior(s.hand_pose)
         return e.sum(), e
 
 

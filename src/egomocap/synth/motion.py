@@ -11,7 +11,7 @@ partner towards or past the frame edge, so that partial frames occur at close ra
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,6 +30,8 @@ class Motion:
     global_orient: np.ndarray | None = None  # [T, 3] and [T, 3]: the partner placed by motion capture
     transl: np.ndarray | None = None  # (mocap.py), replacing heading, root_xy and the standing rule
     source: str = "procedural"
+    events: dict = field(default_factory=dict)  # when the arms act (fingers.interaction_hands' masks)
+    hand_pose: np.ndarray | None = None  # [T, H, 3] the fingers (fingers.hand_pose); None: straight
 
 
 def _pose_index(names: list[str]):
@@ -77,6 +79,7 @@ def make_motion(interaction: str, distance: float, T: int, fps: float, pose_name
     heading = np.zeros(T)
     root = np.zeros((T, 2))
     eye = np.zeros((T, 3))
+    events = {}
     if interaction == "greeting":
         # the partner walks up from distance + 2.5 m to the given distance, stops and waves
         start = distance + 2.5
@@ -89,6 +92,7 @@ def make_motion(interaction: str, distance: float, T: int, fps: float, pose_name
         _gait(g, idx, phase, amp)
         pose[walking] = g[walking]
         wave = ~walking
+        events["waving"] = wave
         pose[wave, idx["upperarm01.R"], 1] = -1.9  # raise the right arm sideways
         pose[wave, idx["lowerarm01.R"], 0] = 1.2 + 0.4 * np.sin(2 * np.pi * 2.0 * t[wave])
         eye[:, :2] = 0.0
@@ -103,6 +107,7 @@ def make_motion(interaction: str, distance: float, T: int, fps: float, pose_name
         root[:, 1] = distance
         heading[:] = 0.0
         cyc = (t % 2.0) / 2.0
+        events["throw_cycle"] = cyc
         swing = np.sin(2 * np.pi * cyc)
         pose[:, idx["upperarm01.R"], 0] = -1.2 * np.clip(swing, 0, None) + 0.6 * np.clip(-swing, 0, None)
         pose[:, idx["lowerarm01.R"], 0] = 0.5 + 0.6 * np.abs(swing)
@@ -121,4 +126,4 @@ def make_motion(interaction: str, distance: float, T: int, fps: float, pose_name
         decay = np.exp(-np.clip(t - t0 - 0.15, 0, None) / 0.7)
         yaw += amp_turn * rise * decay
     pitch = np.radians(rng.uniform(-5, 5)) + 0.03 * np.sin(2 * np.pi * 0.5 * t)
-    return Motion(pose, heading, root, eye, yaw, pitch)
+    return Motion(pose, heading, root, eye, yaw, pitch, events=events)

@@ -61,6 +61,13 @@ class SynthSpec:
     ``../shared/data/mocap/bandai1``); None: the procedural motion of ``motion.py``."""
     wearer: str = "interaction"
     """the wearer's head motion (``wearer.WEARER_MOTIONS``); ``interaction``: the interaction's own."""
+    fingers: bool = False
+    """the partner's fingers move (``fingers.py``: waving, pointing, grasping, fists, counting;
+    the truth then has ``hand_pose``); False: straight, as every sequence before them."""
+    hand_lost: float = 0.25
+    """with hand keypoints in ``joint_set``: the fraction of frames in which the detector loses
+    each hand (in runs of 2-8 frames, each hand on its own), as MediaPipe's hand tracker does
+    when a hand turns edge-on, blurs or leaves the view."""
     distractors: int = 0
     """other people in the renders (``crowd.py``): walkers crossing in front of and behind the
     partner, bystanders standing; the keypoints stay the partner's alone."""
@@ -161,6 +168,52 @@ def crowd_in_world(spec: SynthSpec, body, eye: np.ndarray, partner_xy: np.ndarra
     return crowd, np.stack(joints), verts
 
 
+# MediaPipe finds hand landmarks in a crop of the hand resized to 224 px, so their errors scale
+# with the hand's size in the image, not with the body's: the body's pixel errors (SynthSpec)
+# on a 30-px hand would be a fifth of its length. Hand points get them times this factor per px
+# of the hand's length (wrist to middle finger tip): 2 px of noise at confidence 1 is then 3% of
+# the hand, gross errors 0.45-2 hand lengths. A model, not a measurement (our renders' hands are
+# flat-shaded, with no skin or nails for a hand detector to measure on).
+HAND_ERROR_PER_PX = 0.015
+
+
+def hand_error_scale(uv: np.ndarray, joint_set: str) -> np.ndarray:
+    """[T, J] the factor on the detector's pixel errors per point: 1 for body points, the hand's
+    length in the image times ``HAND_ERROR_PER_PX`` for a hand's points."""
+    from ..body import joint_sets
+
+    names = joint_sets.names(joint_set)
+    out = np.ones(uv.shape[:2])
+    for side in ("left", "right"):
+        cols = [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_")]
+        if cols:
+            length = np.linalg.norm(uv[:, names.index(f"{side}_hand_f3_tip")] - uv[:, names.index(f"{side}_hand_wrist")],
+                                    axis=-1)
+            out[:, cols] = np.maximum(HAND_ERROR_PER_PX * length, 0.05)[:, None]
+    return out
+
+
+def hands_lost(spec: SynthSpec, T: int) -> np.ndarray:
+    """[T, J] the hand points of the frames in which the detector loses that hand (``spec.hand_lost``,
+    its own stream); all False without hands in the joint set."""
+    from ..body import joint_sets
+
+    names = joint_sets.names(spec.joint_set)
+    out = np.zeros((T, len(names)), bool)
+    rng = np.random.default_rng([spec.seed, 7])
+    for side in ("left", "right"):
+        cols = [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_")]
+        if not cols or spec.hand_lost <= 0:
+            continue
+        lost = np.zeros(T, bool)
+        while lost.mean() < min(spec.hand_lost, 0.95):
+            n = int(rng.integers(2, 9))
+            start = int(rng.integers(0, max(1, T - n + 1)))
+            lost[start:start + n] = True
+        out[np.ix_(lost, cols)] = True
+    return out
+
+
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
@@ -172,13 +225,19 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
         m = with_mocap(m, body, shape, spec, np.random.default_rng([spec.seed, 4]))
     # its own stream, so that the partner's motion and noise do not hang on the wearer's
     m = apply_wearer(m, spec.wearer, spec.fps, eye_height, np.random.default_rng([spec.seed, 3]))
+    if spec.fingers:  # its own stream: the body's motion and detections stay as without fingers
+        from .fingers import hand_pose
+
+        m.hand_pose = hand_pose(body.hand_limits, spec.interaction, T, spec.fps, np.random.default_rng([spec.seed, 6]),
+                                **m.events)
     pose = torch.as_tensor(m.body_pose, dtype=dt)
+    hands = None if m.hand_pose is None else torch.as_tensor(m.hand_pose, dtype=dt)
     if m.transl is not None:
         orient, root = m.global_orient, m.transl
     else:
         orient, root = stand_on_ground(body, pose, m.heading, m.root_xy, shape, spec.joint_set)
     params_world = BodyParams(torch.as_tensor(orient, dtype=dt), torch.as_tensor(root, dtype=dt), pose,
-                              shape)
+                              shape, hands)
     with torch.no_grad():
         world = body(params_world, spec.joint_set, full_mesh=True)
     kp_w = world.keypoints.double().numpy()
@@ -198,11 +257,12 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     J = kp_w.shape[1]
     W, H = spec.image_size
     conf = rng.uniform(0.55, 1.0, (T, J))
-    noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * (1 + 3 * (1 - conf)))[..., None]
+    px = hand_error_scale(uv, spec.joint_set)  # 1 for body points
+    noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * px * (1 + 3 * (1 - conf)))[..., None]
     xy = uv + noise
     drop = rng.random((T, J)) < spec.dropout
     gross = (rng.random((T, J)) < spec.gross_errors) & in_view
-    size = np.exp(rng.uniform(np.log(30.0), np.log(130.0), gross.sum()))
+    size = np.exp(rng.uniform(np.log(30.0), np.log(130.0), gross.sum())) * px[gross]
     ang = rng.uniform(0, 2 * np.pi, gross.sum())
     xy[gross] += size[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)
     conf[gross] = rng.uniform(0.8, 1.0, gross.sum())  # confidence does not flag them
@@ -218,7 +278,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
         n = int(lost_rng.integers(5, 16))
         start = int(lost_rng.integers(0, max(1, T - n + 1)))
         lost[start:start + n] = True
-    conf[drop | (~in_view & ~hall) | lost[:, None]] = 0.0
+    conf[drop | (~in_view & ~hall) | lost[:, None] | hands_lost(spec, T)] = 0.0
     xy[conf == 0] = 0.0
     xyc = np.concatenate([xy, conf[..., None]], -1)
     true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
@@ -254,6 +314,8 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "shape": shape.double().numpy(), "stature": np.array(stature),
           "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
           "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source)}
+    if m.hand_pose is not None:
+        gt["hand_pose"] = m.hand_pose
     crowd, crowd_vertices = [], []
     if spec.distractors:
         crowd, gt["distractor_joints_world"], crowd_vertices = crowd_in_world(spec, body, m.eye, pelvis[:, :2])

@@ -38,12 +38,11 @@ def body_vertices(bodies: BodySequence, batch: int = 32) -> tuple[np.ndarray, np
     from ..fitting.stage import body_named
 
     body = body_named(bodies.model)
-    p = {k: torch.as_tensor(np.asarray(v), dtype=torch.float32) for k, v in bodies.params.items()}
+    p = {k: np.asarray(v) for k, v in bodies.params.items()}
     out = []
     with torch.no_grad():
         for s in range(0, len(bodies), batch):
-            sl = slice(s, s + batch)
-            bp = BodyParams(p["global_orient"][sl], p["transl"][sl], p["body_pose"][sl], p["shape"][sl])
+            bp = BodyParams.from_arrays(p, slice(s, s + batch))  # with the fingers where fitted
             out.append(body(bp, "coco17", full_mesh=True).vertices.numpy())
     return np.concatenate(out), body.faces.numpy()
 
