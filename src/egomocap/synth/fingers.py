@@ -98,6 +98,12 @@ def hand_pose(limits, interaction: str, T: int, fps: float, rng: np.random.Gener
 
     t = np.arange(T) / fps
     left, right = interaction_hands(interaction, t, fps, rng, **masks)
-    hands = {"L": timeline(left, "L", fps, rng), "R": timeline(right, "R", fps, rng)}  # [T, 15, 3] each
-    local = np.stack([hands[lim.bone[-1]][:, 3 * (int(lim.bone[6]) - 1) + int(lim.bone[8]) - 1] for lim in limits], 1)
+    local = for_limits(limits, timeline(left, "L", fps, rng), timeline(right, "R", fps, rng))
     return anatomical_to_rotvec(limits, torch.as_tensor(local, dtype=limits[0].frame.dtype)).double().numpy()
+
+
+def for_limits(limits, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """[..., H, 3] the two hands' shapes ([..., 15, 3] each, thumb to little finger) in the order
+    of a body's finger joints (``limits``, named as anny's bones ``fingerF-K.S``)."""
+    hands = {"L": left, "R": right}
+    return np.stack([hands[lim.bone[-1]][..., 3 * (int(lim.bone[6]) - 1) + int(lim.bone[8]) - 1, :] for lim in limits], -2)
