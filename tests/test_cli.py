@@ -55,6 +55,10 @@ def test_synth_takes_the_wearers_eye_height_or_draws_it(tmp_path, capsys):
     assert "--eye-height 170" in capsys.readouterr().err and not (tmp_path / "b").exists()
     assert main(["synth", "-o", str(tmp_path / "c"), "--frames", "4", "--seed", "3"]) == 0
     assert 1.2 < float(np.load(tmp_path / "c" / "gt.npz")["wearer_eye_height"]) < 2.0
+    # moving fingers: their truth, and hand points in the keypoints for the fit
+    assert main(["synth", "-o", str(tmp_path / "d"), "--frames", "4", "--fingers", "--interaction", "jogging"]) == 0
+    assert np.load(tmp_path / "d" / "gt.npz")["hand_pose"].shape == (4, 30, 3)
+    assert str(np.load(tmp_path / "d" / "keypoints.npz")["joint_set"]) == "mediapipe33+hands"
 
 
 @pytest.mark.slow

@@ -208,6 +208,9 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
                                      "own), standing, turning, sitting or walk_stop_look."),
           distractors: int = typer.Option(0, help="Other people in the renders: walkers crossing in front of and "
                                           "behind the partner, bystanders (people.npz: each one's silhouette)."),
+          fingers: bool = typer.Option(False, help="The partner's fingers move (waving, pointing, grasping, fists, "
+                                       "counting; gt.npz: hand_pose), and keypoints.npz has hand points "
+                                       "(mediapipe33+hands) for the fit's fingers."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -219,7 +222,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
             check_height(eye_height, "--eye-height")
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
-                         distractors=distractors)
+                         distractors=distractors, fingers=fingers,
+                         **({"joint_set": "mediapipe33+hands"} if fingers else {}))
         if distractors < 0:
             raise ValueError(f"--distractors must be 0 or more, got {distractors}")
         ws, seq = write_synthetic_run(out, spec, render=render)
