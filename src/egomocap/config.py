@@ -192,8 +192,8 @@ class FitConfig:
     w_hand_shape: float = 0.03
     """Weight of the hands' 2D shape term (``fitting.terms.HandShape``) when the fingers are fitted."""
     sigma_hand_shape: float = 0.3
-    """Its Geman-McClure sigma, in units of the detected hand's size (the RMS distance of its
-    points from their centroid)."""
+    """Its Geman-McClure sigma, in units of the detected hand's size (the median distance of its
+    points from their median)."""
     w_finger_smoothness: float = 10.0
     """Weight of the fingers' frame-to-frame smoothness (``fitting.terms.FingerSmoothness``)."""
     shape_per_frame: bool = False

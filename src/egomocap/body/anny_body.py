@@ -31,8 +31,7 @@ import roma
 import torch
 
 from . import joint_sets
-from . import anny_hands
-from .anny_hands import HAND_BONES, hand_limits
+from .anny_hands import HAND_BONES, anatomical_to_rotvec, hand_limits, relaxed_local
 from .anny_kinematics import ReducedKinematics
 from .base import BodyModel, BodyOutput, BodyParams
 from .pose_limits import JointLimit, limit_energy
@@ -197,7 +196,7 @@ class AnnyBody(BodyModel):
         self.hand_limits = hand_limits({n: self._rest_bone_heads[i] for i, n in enumerate(labels)},
                                        {b: self._rest_vertices[self._tips[f"tip:{b}"]] for b in HAND_BONES
                                         if b.split(".")[0].endswith("-3")})
-        self.hand_mean = anny_hands.anatomical_to_rotvec(self.hand_limits, anny_hands.relaxed_local())
+        self.hand_mean = anatomical_to_rotvec(self.hand_limits, relaxed_local())
 
     # -- topology ---------------------------------------------------------------------------
     @property
@@ -354,14 +353,6 @@ class AnnyBody(BodyModel):
 
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
         return limit_energy(body_pose, self.limits, rest_weight=self.POSE_L2)
-
-    # The fingers' pull towards the relaxed hand (``anny_hands.RELAXED``), beside their ranges
-    # (``anny_hands.RANGES``): per-frame noise in a hand's points is a large part of what a
-    # finger's curl changes (``python benchmarks/hand_suite.py``; docs/decisions.md, *Fingers*).
-    HAND_L2 = 0.1
-
-    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
-        return anny_hands.hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2)
 
 
 def _anny_limits(heads: torch.Tensor, labels: list[str]) -> list[JointLimit]:

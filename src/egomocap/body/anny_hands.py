@@ -12,9 +12,14 @@ from __future__ import annotations
 
 import torch
 
-from .pose_limits import JointLimit
+from .pose_limits import JointLimit, limit_energy
 
 HAND_BONES = [f"finger{f}-{k}.{s}" for s in "LR" for f in range(1, 6) for k in range(1, 4)]
+
+def finger_joint(bone: str) -> tuple[int, int, str]:
+    """(finger 1-5 from the thumb, joint 1-3 from the knuckle, side 'L'/'R') of ``fingerF-K.S``."""
+    return int(bone[6]), int(bone[8]), bone[-1]
+
 
 # (flex lo, hi), twist max, side max per joint of a finger, radians; the thumb (finger1) apart
 RANGES = {
@@ -33,7 +38,7 @@ def relaxed_local(bones: list[str] = HAND_BONES) -> torch.Tensor:
     """[H, 3] (flexion, twist, side) of ``RELAXED`` for ``bones``."""
     out = torch.zeros(len(bones), 3)
     for i, bone in enumerate(bones):
-        f, k = int(bone[6]), int(bone[8])
+        f, k, _ = finger_joint(bone)
         out[i, 0] = RELAXED["thumb" if f == 1 else "finger"][k - 1]
     return out
 
@@ -41,8 +46,6 @@ def relaxed_local(bones: list[str] = HAND_BONES) -> torch.Tensor:
 def hand_prior(hand_pose: torch.Tensor, limits: list[JointLimit], mean: torch.Tensor, weight: float) -> torch.Tensor:
     """[B] the fingers' prior: squared excess outside each joint's range (``pose_limits``) plus
     ``weight`` times the squared distance from the relaxed hand ``mean`` [H, 3] (axis-angle)."""
-    from .pose_limits import limit_energy
-
     return limit_energy(hand_pose, limits, rest_weight=0.0) + weight * (hand_pose - mean.to(hand_pose)).square().sum((1, 2))
 
 
@@ -64,7 +67,7 @@ def hand_limits(heads: dict[str, torch.Tensor], tips: dict[str, torch.Tensor],
     axes can use them (SMPL-X names its joints in anny's terms for this)."""
     out = []
     for bone in bones:
-        f, k, side = int(bone[6]), int(bone[8]), bone[-1]
+        f, k, side = finger_joint(bone)
         child = tips[bone] if k == 3 else heads[f"finger{f}-{k + 1}.{side}"]
         d = child - heads[bone]
         d = d / d.norm()

@@ -118,6 +118,15 @@ class BodyModel(torch.nn.Module):
         """[B] pose prior energy (0 at rest, grows outside the joints' anatomical range)."""
         raise NotImplementedError
 
+    # The fingers' pull towards the relaxed hand (``anny_hands.RELAXED``), beside their ranges
+    # (``anny_hands.RANGES``): per-frame noise in a hand's points is a large part of what a
+    # finger's curl changes (``python benchmarks/hand_suite.py``; docs/decisions.md, *Fingers*).
+    HAND_L2 = 0.1
+
     def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
-        """[B] the finger joints' prior energy (0 at rest, grows outside their range)."""
-        raise NotImplementedError
+        """[B] the finger joints' prior energy: their ranges (``self.hand_limits``) and the pull
+        towards the relaxed hand (``self.hand_mean``, axis-angle [H, 3]), which a body with
+        fingers sets."""
+        from .anny_hands import hand_prior
+
+        return hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2)

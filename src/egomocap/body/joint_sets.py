@@ -139,6 +139,15 @@ def get(joint_set: str) -> list[tuple[str, Recipe]]:
     return with_hands(base) if base != joint_set else JOINT_SETS[base]
 
 
+def hand_points(joint_set: str) -> dict[str, list[int]]:
+    """The indices of each hand's 21 points in a joint set (``left``/``right`` -> the wrist
+    first, then the finger points thumb to little finger, as ``with_hands`` appends them); empty
+    without hands."""
+    ns = names(joint_set)
+    out = {side: [i for i, n in enumerate(ns) if n.startswith(f"{side}_hand_")] for side in ("left", "right")}
+    return {side: idx for side, idx in out.items() if idx}
+
+
 def body_set(joint_set: str) -> str:
     """The body part of a joint set name (``mediapipe33+hands`` -> ``mediapipe33``)."""
     return joint_set[: -len(HANDS_SUFFIX)] if joint_set.endswith(HANDS_SUFFIX) else joint_set

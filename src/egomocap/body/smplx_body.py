@@ -25,6 +25,7 @@ import torch
 
 from ..errors import InputError
 from . import joint_sets
+from .anny_hands import anatomical_to_rotvec, hand_limits, relaxed_local
 from .base import BodyModel, BodyOutput, BodyParams
 
 NUM_BETAS = 10
@@ -92,18 +93,16 @@ class SmplxBody(BodyModel):
         self.register_buffer("contact_ids", torch.as_tensor(ids, dtype=torch.long))
         self.register_buffer("contact_groups", torch.as_tensor(groups, dtype=torch.long))
         self.hand_limits = self._hand_limits()
+        self.hand_mean = anatomical_to_rotvec(self.hand_limits, relaxed_local([lim.bone for lim in self.hand_limits]))
 
     def _hand_limits(self):
-        """anny's finger ranges (``anny_hands``) on SMPL-X's rest joints: SMPL-X's pose axes are
-        its rest pose's, as anny's are."""
-        from .anny_hands import hand_limits
-
+        """anny's finger ranges (``anny_hands``) on SMPL-X's rest joints and finger tips: SMPL-X's
+        pose axes are its rest pose's, as anny's are."""
         with torch.no_grad():
-            joints = self(self.zero_params(1), "coco17").joints[0]
+            joints = self.model(return_verts=False).joints[0]  # the zero pose and shape
         anny_name = {v: k for k, v in BONE_NAMES.items()}
         heads = {anny_name[n]: joints[self._index[n]] for n in anny_name if n in self._index}
-        out = self.model(return_verts=False)
-        tips = {b: out.joints[0, self._index[n]] for b, n in TIP_NAMES.items() if b != "head"}
+        tips = {b: joints[self._index[n]] for b, n in TIP_NAMES.items() if b != "head"}
         return hand_limits(heads, tips, [anny_name[n] for n in self.hand_joint_names])
 
     @property
@@ -158,11 +157,3 @@ class SmplxBody(BodyModel):
     def pose_prior(self, body_pose: torch.Tensor) -> torch.Tensor:
         """L2 on the body pose (no VPoser ships); a weak pull towards the rest pose."""
         return 0.1 * (body_pose ** 2).sum((-1, -2))
-
-    HAND_L2 = 0.1  # as anny's (``AnnyBody.HAND_L2``)
-
-    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
-        from . import anny_hands
-
-        mean = anny_hands.anatomical_to_rotvec(self.hand_limits, anny_hands.relaxed_local([lim.bone for lim in self.hand_limits]))
-        return anny_hands.hand_prior(hand_pose, self.hand_limits, mean, self.HAND_L2)

@@ -34,9 +34,7 @@ def pa_breakdown(pred_cam: np.ndarray, gt_cam: np.ndarray, in_view: np.ndarray, 
 def hand_metrics(fit: dict, gt: dict, joint_set: str) -> dict[str, float]:
     """Hand MPJPE (wrist-aligned) and PA-MPJPE (mm) of both hands' 21 points in the camera frame,
     and the 2D error of the hand points (px, where the truth is in the image); NaN without hands."""
-    names = joint_sets.names(joint_set)
-    hands = [[names.index(f"{side}_hand_wrist")] + [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_f")]
-             for side in ("left", "right") if f"{side}_hand_wrist" in names]
+    hands = list(joint_sets.hand_points(joint_set).values())  # each hand's 21 points, the wrist first
     if not hands:
         return {k: float("nan") for k in ("hand_MPJPE", "hand_PA-MPJPE", "hand_PA-MPJPE_seen", "hand_PJE")}
     per = [metrics.hand_errors(fit["keypoints_cam"][:, h], gt["keypoints_cam"][:, h]) for h in hands]

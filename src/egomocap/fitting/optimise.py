@@ -144,9 +144,10 @@ class Fitter:
         init = initial_params(body, keypoints.xyc, self.joint_set, cameras.K,
                               np.transpose(cameras.world_from_cam[:, :3, :3], (0, 2, 1)))
         T, P = self.T, body.num_pose_joints
-        # the fingers are fitted where the keypoints have hands and the body has finger joints
-        self.hand_points = self._hand_points(names)
-        self.fingers = bool(cfg.fingers and body.num_hand_joints and self.hand_points is not None)
+        # the fingers are fitted where the keypoints have both hands and the body has finger joints
+        hands = joint_sets.hand_points(self.joint_set)  # each hand's 21 points, the wrist first
+        self.fingers = bool(cfg.fingers and body.num_hand_joints and len(hands) == 2)
+        self.hand_points = [hands[side][1:] for side in ("left", "right")] if self.fingers else None
         self.v = FitVariables(
             global_orient=torch.tensor(init["global_orient"], dtype=dt),
             transl=torch.tensor(init["transl"], dtype=dt),
@@ -177,21 +178,14 @@ class Fitter:
         self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
             if scene is not None and len(scene.faces) else None
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
-        self.hand_shape = HandShape(self.obs, self.K, [[names.index(f"{side}_hand_wrist")] + pts for side, pts in
-                                                       zip(("left", "right"), self.hand_points)],
-                                    cfg.sigma_hand_shape) if self.fingers else None
+        self.hand_shape = HandShape(self.obs, self.K, list(hands.values()), cfg.sigma_hand_shape) \
+            if self.fingers else None
+        self.finger_smoothness = FingerSmoothness() if self.fingers else None
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
         self.scale_cues: dict | None = None  # the two cues to S that scale_init came from
         self.rejected: torch.Tensor | None = None  # detections dropped by the last reject_outliers
-
-    @staticmethod
-    def _hand_points(names: list[str]) -> list[list[int]] | None:
-        """The finger points (the 20 of each hand, not its wrist) of the left and the right hand
-        among the keypoints, or None when the keypoints have no hands."""
-        out = [[i for i, n in enumerate(names) if n.startswith(f"{side}_hand_f")] for side in ("left", "right")]
-        return out if all(out) else None
 
     # -- forward ----------------------------------------------------------------------------
     def params(self):
@@ -207,24 +201,25 @@ class Fitter:
 
     def state(self) -> FitState:
         v = self.v
-        out = self.body(self.params(), self.joint_set)
+        params = self.params()
+        out = self.body(params, self.joint_set)
         S = v["log_scale"].exp()
         R, t = self.cameras()
         to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
-                        scale=S, hand_pose=v["hand_pose"] if self.fingers else None)
+                        scale=S, hand_pose=params.hand_pose)
 
     def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
         """This stage's energy (:mod:`.energy`) at the current variables."""
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
                  "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
-                 "finger_smoothness": FingerSmoothness() if self.fingers else None}
+                 "finger_smoothness": self.finger_smoothness}
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
         camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
-        # the hands' shape term is there only when the fingers are fitted
+        # the hands' shape and the fingers' smoothness are there only when the fingers are fitted
         return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None},
                                camera)
 

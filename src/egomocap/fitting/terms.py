@@ -87,8 +87,9 @@ class Reprojection:
 
 
 class HandShape:
-    """The hands' 2D shape: each detected hand's points about their centroid and divided by their
-    size, against the fit's the same way (over the same points), under Geman-McClure.
+    """The hands' 2D shape: each detected hand's points about their median and divided by their
+    size, against the fit's the same way (over the same points) and turned onto them, under
+    Geman-McClure.
 
     The reprojection term sees a hand 20-80 px long (a partner 1-3 m away) through 21 points of
     low weight, and a few pixels of error in where the arm puts the wrist are as large as what
@@ -102,9 +103,8 @@ class HandShape:
 
     name = "hands"
 
-    def __init__(self, observed: torch.Tensor, K: torch.Tensor, hands: list[list[int]], sigma: float,
-                 rotate: bool = True):
-        self.K, self.hands, self.sigma, self.rotate = K, hands, sigma, rotate
+    def __init__(self, observed: torch.Tensor, K: torch.Tensor, hands: list[list[int]], sigma: float):
+        self.K, self.hands, self.sigma = K, hands, sigma
         self.xy = observed[..., :2]
         self.conf = observed[..., 2]
 
@@ -122,9 +122,8 @@ class HandShape:
             if not len(frames):
                 continue
             w = self.conf[frames][:, idx]  # [F, n]
-            u, x = normalised(uv[frames][:, idx], w), normalised(self.xy[frames][:, idx], w)
-            if self.rotate:
-                u = rotated_onto(u, x, w)
+            x = normalised(self.xy[frames][:, idx], w)
+            u = rotated_onto(normalised(uv[frames][:, idx], w), x, w)
             r2 = (u - x).square().sum(-1)
             per_frame = per_frame.index_add(0, frames, (w * geman_mcclure(r2, self.sigma)).sum(-1))
         return per_frame.sum(), per_frame

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..body.anny_hands import RELAXED
+from ..body.anny_hands import RELAXED, anatomical_to_rotvec, finger_joint
 
 FINGER_ORDER = ("thumb", "index", "middle", "ring", "little")  # anny's finger1 .. finger5
 # flexion (knuckle, middle, end joint) of a finger in each shape; the thumb its own
@@ -94,8 +94,6 @@ def interaction_hands(interaction: str, t: np.ndarray, fps: float, rng: np.rando
 def hand_pose(limits, interaction: str, T: int, fps: float, rng: np.random.Generator, **masks) -> np.ndarray:
     """[T, H, 3] axis-angle finger pose of the body whose finger ranges are ``limits`` (one per
     finger joint of its hand pose, in its order, named as anny's bones ``fingerF-K.S``)."""
-    from ..body.anny_hands import anatomical_to_rotvec
-
     t = np.arange(T) / fps
     left, right = interaction_hands(interaction, t, fps, rng, **masks)
     local = for_limits(limits, timeline(left, "L", fps, rng), timeline(right, "R", fps, rng))
@@ -106,4 +104,8 @@ def for_limits(limits, left: np.ndarray, right: np.ndarray) -> np.ndarray:
     """[..., H, 3] the two hands' shapes ([..., 15, 3] each, thumb to little finger) in the order
     of a body's finger joints (``limits``, named as anny's bones ``fingerF-K.S``)."""
     hands = {"L": left, "R": right}
-    return np.stack([hands[lim.bone[-1]][..., 3 * (int(lim.bone[6]) - 1) + int(lim.bone[8]) - 1, :] for lim in limits], -2)
+    rows = []
+    for lim in limits:
+        f, k, side = finger_joint(lim.bone)
+        rows.append(hands[side][..., 3 * (f - 1) + k - 1, :])
+    return np.stack(rows, -2)

@@ -184,12 +184,9 @@ def hand_error_scale(uv: np.ndarray, joint_set: str) -> np.ndarray:
 
     names = joint_sets.names(joint_set)
     out = np.ones(uv.shape[:2])
-    for side in ("left", "right"):
-        cols = [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_")]
-        if cols:
-            length = np.linalg.norm(uv[:, names.index(f"{side}_hand_f3_tip")] - uv[:, names.index(f"{side}_hand_wrist")],
-                                    axis=-1)
-            out[:, cols] = np.maximum(HAND_ERROR_PER_PX * length, 0.05)[:, None]
+    for side, cols in joint_sets.hand_points(joint_set).items():
+        length = np.linalg.norm(uv[:, names.index(f"{side}_hand_f3_tip")] - uv[:, cols[0]], axis=-1)  # cols[0]: wrist
+        out[:, cols] = np.maximum(HAND_ERROR_PER_PX * length, 0.05)[:, None]
     return out
 
 
@@ -198,13 +195,11 @@ def hands_lost(spec: SynthSpec, T: int) -> np.ndarray:
     its own stream); all False without hands in the joint set."""
     from ..body import joint_sets
 
-    names = joint_sets.names(spec.joint_set)
-    out = np.zeros((T, len(names)), bool)
+    out = np.zeros((T, len(joint_sets.names(spec.joint_set))), bool)
+    if spec.hand_lost <= 0:
+        return out
     rng = np.random.default_rng([spec.seed, 7])
-    for side in ("left", "right"):
-        cols = [i for i, n in enumerate(names) if n.startswith(f"{side}_hand_")]
-        if not cols or spec.hand_lost <= 0:
-            continue
+    for cols in joint_sets.hand_points(spec.joint_set).values():
         lost = np.zeros(T, bool)
         while lost.mean() < min(spec.hand_lost, 0.95):
             n = int(rng.integers(2, 9))
