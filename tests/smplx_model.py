@@ -30,6 +30,31 @@ def _rest_joints() -> np.ndarray:
     return J
 
 
+def _face_layout() -> np.ndarray:
+    """[51, 2] a face's 51 landmarks (brows, nose, eyes, mouth: ``face_landmarks.FITTED`` order)
+    in units of the head's radius, +x the face's left, +y up."""
+    brows = [(-0.55 + 0.1 * k, 0.45) for k in range(5)] + [(0.15 + 0.1 * k, 0.45) for k in range(5)]
+    nose = [(0.0, 0.3 - 0.1 * k) for k in range(4)] + [(-0.2 + 0.1 * k, -0.1) for k in range(5)]
+    ring = lambda c, r, n: [(c[0] - r[0] * np.cos(2 * np.pi * k / n), c[1] + r[1] * np.sin(2 * np.pi * k / n))  # noqa: E731
+                            for k in range(n)]
+    eyes = ring((-0.3, 0.25), (0.1, 0.05), 6) + ring((0.3, 0.25), (0.1, 0.05), 6)
+    mouth = ring((0.0, -0.4), (0.3, 0.12), 12) + ring((0.0, -0.4), (0.2, 0.05), 8)
+    return np.array(brows + nose + eyes + mouth)
+
+
+def _landmark_faces(verts: np.ndarray, faces: np.ndarray, head: int, jaw: int) -> np.ndarray:
+    """The triangle of each face landmark: on the head's sphere in front (SMPL-X looks along +Z),
+    the mouth's on the jaw's sphere (so the jaw moves them)."""
+    out = []
+    for k, (x, y) in enumerate(_face_layout()):
+        j = jaw if k >= 31 else head
+        tri = faces[320 * j:320 * (j + 1)]
+        c = verts[tri].mean(1) - verts[162 * j:162 * (j + 1)].mean(0)
+        d = np.array([x, y, 1.0]) / np.linalg.norm([x, y, 1.0])
+        out.append(320 * j + int(np.argmax(c @ d / np.linalg.norm(c, axis=1))))
+    return np.array(out, dtype=np.int64)
+
+
 def write_test_smplx(path: Path, seed: int = 0) -> Path:
     import trimesh
 
@@ -62,10 +87,16 @@ def write_test_smplx(path: Path, seed: int = 0) -> Path:
     for j in range(55):
         ids = np.nonzero(owner == j)[0][:162]
         Jreg[j, ids] = 1.0 / len(ids)
+    shapedirs = rng.normal(0, 0.002, (NUM_VERTS, 3, 20))
+    # the 10 expression components (SMPL-X's layout for a 20-component file: 10 betas, then 10
+    # expressions) move the head's and the jaw's vertices by ~5 mm per unit, and nothing else
+    face_verts = np.isin(owner, [15, 22])
+    shapedirs[:, :, 10:] = 0.0
+    shapedirs[face_verts, :, 10:] = rng.normal(0, 0.005, (int(face_verts.sum()), 3, 10))
     np.savez(path, v_template=v, f=f.astype(np.int64), weights=W, J_regressor=Jreg,
              kintree_table=np.stack([np.array(PARENTS), np.arange(55)]).astype(np.int64),
-             shapedirs=rng.normal(0, 0.002, (NUM_VERTS, 3, 20)), posedirs=np.zeros((NUM_VERTS, 3, 486)),
+             shapedirs=shapedirs, posedirs=np.zeros((NUM_VERTS, 3, 486)),
              hands_componentsl=np.eye(45), hands_componentsr=np.eye(45), hands_meanl=np.zeros(45),
-             hands_meanr=np.zeros(45), lmk_faces_idx=np.arange(51, dtype=np.int64),
+             hands_meanr=np.zeros(45), lmk_faces_idx=_landmark_faces(v, f, head=15, jaw=22),
              lmk_bary_coords=np.full((51, 3), 1 / 3))
     return path

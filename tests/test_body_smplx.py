@@ -126,21 +126,26 @@ def test_amass_export_reproduces_the_world_vertices(body, monkeypatch):
     p.transl[:] = torch.tensor([[0.1, 0.3, 4.0], [0.2, 0.3, 4.2]])
     p.body_pose[:, 3] = torch.tensor([0.5, 0, 0])
     p.shape[:] = torch.linspace(-1, 1, 10)
+    p.face = torch.zeros(T, body.num_face_params)
+    p.face[:, 0], p.face[:, 3:5] = 0.25, torch.tensor([1.0, -0.5])  # the jaw open, an expression
     w2c = np.tile(np.eye(4), (T, 1, 1))
     w2c[:, :3, :3] = Rotation.from_euler("x", -90, degrees=True).as_matrix()
     w2c[:, :3, 3] = [1.0, 2.0, 1.6]
     z = np.zeros((T, 3, 3))
-    seq = BodySequence(model="smplx", params={k: getattr(p, k).numpy() for k in ("global_orient", "transl", "body_pose", "shape")},
+    seq = BodySequence(model="smplx", params={k: getattr(p, k).numpy() for k in ("global_orient", "transl", "body_pose", "shape", "face")},
                        joints_world=z, joints_cam=z, keypoints_world=z, joint_set="coco17", scale=1.0,
                        frame_indices=np.arange(T), world_from_cam=w2c)
     a = amass_params(seq, w2c, 30.0)
     assert a["poses"].shape == (T, 165) and a["trans"].shape == (T, 3) and float(a["mocap_framerate"]) == 30.0
+    np.testing.assert_allclose(a["poses"][:, 66:69], p.face[:, :3].numpy())  # SMPL-X's jaw slot
+    np.testing.assert_allclose(a["expression"], p.face[:, 3:].numpy())
     with torch.no_grad():
         cam = body(p, "coco17", full_mesh=True).vertices.double().numpy()
         world = np.einsum("tij,tvj->tvi", w2c[:, :3, :3], cam) + w2c[:, None, :3, 3]
         q = BodyParams(torch.as_tensor(a["root_orient"], dtype=torch.float32), torch.as_tensor(a["trans"], dtype=torch.float32),
                        torch.as_tensor(a["pose_body"].reshape(T, 21, 3), dtype=torch.float32),
-                       torch.as_tensor(a["betas"][None], dtype=torch.float32))
+                       torch.as_tensor(a["betas"][None], dtype=torch.float32),
+                       face=torch.as_tensor(np.c_[a["pose_jaw"], a["expression"]], dtype=torch.float32))
         again = body(q, "coco17", full_mesh=True).vertices.double().numpy()
     np.testing.assert_allclose(again, world, atol=1e-4)
 
@@ -171,3 +176,50 @@ def test_hand_pose_bends_smplx_fingers_and_has_a_prior(body):
     with pytest.raises(InputError, match="hand_pose"):
         p.hand_pose = torch.zeros(1, 3, 3)
         body(p, "coco17")
+
+
+def test_smplx_jaw_and_expression_move_its_face_landmarks_and_are_fitted_back(body):
+    """The face's parameters (jaw rotation, expression) move SMPL-X's own 51 landmarks, and the
+    face's 2D shape term recovers a mouth opening and an expression from a camera's view of them."""
+    from egomocap.fitting.terms import FaceShape, FitState
+    from egomocap.projection import project
+
+    assert body.face_param_names[:3] == ["jaw_x", "jaw_y", "jaw_z"] and body.num_face_params == 13
+    p = body.zero_params(1)
+    p.transl[0] = torch.tensor([0.0, -1.6, 1.0])  # the face 1 m in front of a camera looking along +Z
+    rest = body(p, "coco17", face=True).face[0]
+    assert rest.shape == (51, 3)
+    true = torch.zeros(1, 13)
+    true[0, 0], true[0, 3], true[0, 4] = 0.3, 1.5, -1.0  # mouth open, two expressions
+    p.face = true
+    posed = body(p, "coco17", face=True).face[0]
+    moved = (posed - rest).norm(dim=-1)
+    assert moved[31:].min() > 0.005  # every mouth point moved, by the jaw
+    assert moved[:31].max() > 0.003  # the expression moves the upper face too
+    with pytest.raises(InputError, match="face"):
+        body(type(p)(p.global_orient, p.transl, p.body_pose, p.shape, None, torch.zeros(1, 4)), "coco17")
+    K = torch.tensor([[800.0, 0, 320], [0, 800, 240], [0, 0, 1]])
+    obs = torch.cat([project(posed[None], K), torch.ones(1, 51, 1)], -1)
+    term = FaceShape(obs, K, sigma=0.3)
+    face = torch.zeros(1, 13, requires_grad=True)
+    opt = torch.optim.Adam([face], lr=0.02)
+    for _ in range(300):
+        p.face = face
+        e, _ = term(FitState(None, None, None, p.shape, p.body_pose, torch.tensor(1.0),
+                             face_cam=body(p, "coco17", face=True).face, face=face))
+        opt.zero_grad()
+        (e + 1e-4 * body.face_prior(face).sum()).backward()
+        opt.step()
+    assert float(e.detach()) < 1e-3
+    assert abs(float(face[0, 0]) - 0.3) < 0.05  # the jaw's opening
+    assert float(face[0, 3]) > 0.8 and float(face[0, 4]) < -0.5  # the expression's signs and size
+
+
+def test_smplx_face_forward_is_its_plus_z(body):
+    """The face's forward direction comes out along SMPL-X's +Z (its faces look along +Z), not
+    along another axis or backwards: within 25 deg, as the test model's mouth sits on its jaw's
+    small sphere, 2.5 cm behind the face (the direction tilts down by ~17 deg)."""
+    from egomocap.body.face_landmarks import face_forward
+
+    f = face_forward(body(body.zero_params(1), "coco17", face=True).face[0].numpy())
+    assert f @ np.array([0.0, 0.0, 1.0]) > np.cos(np.radians(25))

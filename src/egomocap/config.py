@@ -195,7 +195,18 @@ class FitConfig:
     """Its Geman-McClure sigma, in units of the detected hand's size (the median distance of its
     points from their median)."""
     w_finger_smoothness: float = 10.0
-    """Weight of the fingers' frame-to-frame smoothness (``fitting.terms.FingerSmoothness``)."""
+    """Weight of the fingers' frame-to-frame smoothness (``fitting.terms.Smoothness``)."""
+    face: bool = True
+    """Fit the face landmarks (when the keypoints have them and the body has face points): they
+    turn the head, and move SMPL-X's jaw and expression; False leaves the head to the body's
+    nose, eyes and ears, and the face neutral."""
+    w_face: float = 0.3
+    """Weight of the face's 2D shape term (``fitting.terms.FaceShape``), per landmark."""
+    sigma_face: float = 0.3
+    """Its Geman-McClure sigma, in units of the detected face's size (the median distance of its
+    51 points from their median)."""
+    w_face_smoothness: float = 10.0
+    """Weight of the face parameters' frame-to-frame smoothness (SMPL-X's jaw and expression)."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start: equal accuracy, ~6x faster per iteration
@@ -219,11 +230,11 @@ CHOICES = {
 }
 POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
             "sfm.max_features", "sfm.dense_keyframes",
-            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.outlier_px",
+            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.sigma_face", "fit.outlier_px",
             "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
-                "fit.w_finger_smoothness")
+                "fit.w_finger_smoothness", "fit.w_face", "fit.w_face_smoothness")
 
 
 def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | None = None) -> None:

@@ -263,6 +263,12 @@ class BodySequence(NpzContainer):
     head_forward_world: [T, 3] unit vector out of the partner's face in the world (from the face
     landmarks, ``keypoints/head_pose.py``; NaN where no face), and looks_at_wearer_deg: [T] the
     angle between it and the direction from the head to the wearer's camera.
+    face_world: [T, 51, 3] the fitted body's 51 face points (``body/face_landmarks.py``: brows,
+    nose, eyes, mouth of the 68-point annotation) in the metric world;
+    body_head_forward_world: [T, 3] the fitted head's forward direction (out of those points'
+    face, ``face_landmarks.face_forward``), in every frame; body_looks_at_wearer_deg: [T] its
+    angle to the direction from the head to the wearer's camera. With the face fitted
+    (``fit.face``) the head's turn comes from the face landmarks where they were found.
     """
 
     kind: ClassVar[str] = "bodies"
@@ -278,6 +284,9 @@ class BodySequence(NpzContainer):
     filled: np.ndarray | None = None
     head_forward_world: np.ndarray | None = None
     looks_at_wearer_deg: np.ndarray | None = None
+    face_world: np.ndarray | None = None
+    body_head_forward_world: np.ndarray | None = None
+    body_looks_at_wearer_deg: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.model = str(self.model)
@@ -302,7 +311,9 @@ class BodySequence(NpzContainer):
             joints_world=self.joints_world[frames], joints_cam=self.joints_cam[frames],
             keypoints_world=self.keypoints_world[frames], frame_indices=self.frame_indices[frames],
             world_from_cam=per_frame(self.world_from_cam), filled=per_frame(self.filled),
-            head_forward_world=per_frame(self.head_forward_world), looks_at_wearer_deg=per_frame(self.looks_at_wearer_deg))
+            head_forward_world=per_frame(self.head_forward_world), looks_at_wearer_deg=per_frame(self.looks_at_wearer_deg),
+            face_world=per_frame(self.face_world), body_head_forward_world=per_frame(self.body_head_forward_world),
+            body_looks_at_wearer_deg=per_frame(self.body_looks_at_wearer_deg))
 
     # -- the metric world: the one place that divides SfM units by S --------------------------
     def metric_world_from_cam(self, world_from_cam: np.ndarray | None = None) -> np.ndarray:

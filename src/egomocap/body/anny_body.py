@@ -34,6 +34,7 @@ from . import joint_sets
 from .anny_hands import HAND_BONES, anatomical_to_rotvec, hand_limits, relaxed_local
 from .anny_kinematics import ReducedKinematics
 from .base import BodyModel, BodyOutput, BodyParams
+from .face_landmarks import anny_table
 from .pose_limits import JointLimit, limit_energy
 
 log = logging.getLogger(__name__)
@@ -147,6 +148,7 @@ class AnnyBody(BodyModel):
     """anny with the fitting interface (see ``body.base``)."""
 
     name = "anny"
+    has_face_points = True
 
     def __init__(self, dtype: torch.dtype = torch.float32, contact_ids: np.ndarray | None = None):
         super().__init__()
@@ -197,6 +199,16 @@ class AnnyBody(BodyModel):
                                        {b: self._rest_vertices[self._tips[f"tip:{b}"]] for b in HAND_BONES
                                         if b.split(".")[0].endswith("-3")})
         self.hand_mean = anatomical_to_rotvec(self.hand_limits, relaxed_local())
+        # the 51 face points (face_landmarks): each the mean of two surface points of anny's mesh,
+        # skinned through the vertices of their triangles only
+        tri, bary = anny_table()
+        corners = self.faces[torch.as_tensor(tri)]  # [51, 2, 3] vertex ids
+        ids, inverse = torch.unique(corners.reshape(-1), return_inverse=True)
+        fw = torch.zeros(len(tri), len(ids), dtype=dtype)
+        fw.index_put_((torch.arange(len(tri)).repeat_interleave(6), inverse),
+                      torch.as_tensor(bary, dtype=dtype).reshape(-1) / 2, accumulate=True)
+        self.register_buffer("face_ids", ids)
+        self.register_buffer("face_weights", fw)  # [51, U]: face point = weights @ those vertices
 
     # -- topology ---------------------------------------------------------------------------
     @property
@@ -275,8 +287,10 @@ class AnnyBody(BodyModel):
         z = self._skin_subset(coeffs, st, WR, Wt, ids)[..., 2]
         return z[:, 0] - z[:, 1:].min(1).values
 
-    def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False) -> BodyOutput:
+    def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False,
+                face: bool = False) -> BodyOutput:
         self.check_params(params)
+        face_pts = None
         coeffs = self._coeffs(params.shape)
         if full_mesh:
             delta = self._delta_transforms(self._all_pose(params))
@@ -287,6 +301,8 @@ class AnnyBody(BodyModel):
             coco = torch.einsum("kv,bvd->bkd", self.coco_weights, verts)
             skin = verts[:, self.skin_ids]
             heads = bone_poses[..., :3, 3]
+            if face:
+                face_pts = torch.einsum("ku,bud->bkd", self.face_weights, verts[:, self.face_ids])
         else:
             kin = self.kinematics if params.hand_pose is None else self.kinematics_hands
             pose = params.body_pose if params.hand_pose is None else self._all_pose(params)
@@ -298,6 +314,9 @@ class AnnyBody(BodyModel):
             skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids, kin)
             heads = kin.heads(st, WR, Wt, torch.arange(len(self._labels)))
             verts = None
+            if face:
+                fv = self._skin_subset(coeffs, st, WR, Wt, self.face_ids, kin)
+                face_pts = torch.einsum("ku,bud->bkd", self.face_weights, fv)
         nc = len(self.contact_ids)
         base = {n: coco[:, i] for i, n in enumerate(self._coco_labels)}
         for i, name in enumerate(self._tips):
@@ -307,7 +326,8 @@ class AnnyBody(BodyModel):
         t = params.transl[:, None]
         place = lambda x: torch.einsum("bij,bnj->bni", R, x) + t  # noqa: E731
         return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
-                          contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts))
+                          contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts),
+                          face=None if face_pts is None else place(face_pts))
 
     def _skin_subset(self, coeffs, st, WR, Wt, ids, kin=None) -> torch.Tensor:
         """Linear blend skinning of the vertices ``ids`` only: [B, n, 3] (``kin``: the

@@ -12,6 +12,11 @@ Parameters (:class:`BodyParams`):
     shape: [B, S] unconstrained shape code (the model maps it to its own shape space).
     hand_pose: [B, H, 3] axis-angle per finger joint (``hand_joint_names``: the left hand's 15,
         then the right's), or None: the fingers at rest (straight).
+    face: [B, F] the face's parameters (``face_param_names``: SMPL-X's jaw rotation and
+        expression coefficients; anny has none), or None: a neutral face.
+
+Face points (``BodyOutput.face``, asked for with ``face=True``): the 51 landmarks of
+:mod:`egomocap.body.face_landmarks` on the body's surface.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ class BodyParams:
     body_pose: torch.Tensor  # [B, P, 3]
     shape: torch.Tensor  # [B, S] or [1, S] (shared)
     hand_pose: torch.Tensor | None = None  # [B, H, 3]; None: fingers at rest
+    face: torch.Tensor | None = None  # [B, F]; None: a neutral face
 
     @property
     def batch_size(self) -> int:
@@ -38,10 +44,9 @@ class BodyParams:
     @classmethod
     def from_arrays(cls, params: dict, frames=slice(None), dtype=torch.float32) -> "BodyParams":
         """The parameters of fitted frames (``bodies.npz: params``, a ``FitResult``'s), as tensors;
-        ``hand_pose`` when the fit has fingers."""
-        t = lambda k: torch.as_tensor(params[k][frames], dtype=dtype)  # noqa: E731
-        return cls(t("global_orient"), t("transl"), t("body_pose"), t("shape"),
-                   t("hand_pose") if "hand_pose" in params else None)
+        ``hand_pose`` when the fit has fingers, ``face`` when it has face parameters."""
+        t = lambda k: torch.as_tensor(params[k][frames], dtype=dtype) if k in params else None  # noqa: E731
+        return cls(t("global_orient"), t("transl"), t("body_pose"), t("shape"), t("hand_pose"), t("face"))
 
 
 @dataclass
@@ -50,6 +55,7 @@ class BodyOutput:
     joints: torch.Tensor  # [B, J, 3] skeleton joints (``joint_names``)
     contact: torch.Tensor | None = None  # [B, C, 3] contact vertices
     vertices: torch.Tensor | None = None  # [B, V, 3] full mesh, only when asked for
+    face: torch.Tensor | None = None  # [B, 51, 3] face points (``face_landmarks.FITTED``), only when asked for
 
 
 class BodyModel(torch.nn.Module):
@@ -60,6 +66,8 @@ class BodyModel(torch.nn.Module):
     joint_names: list[str]
     shape_dim: int
     hand_joint_names: list[str] = []  # the finger joints ``hand_pose`` rotates; empty: no fingers
+    face_param_names: list[str] = []  # what ``face`` holds; empty: no face parameters
+    has_face_points: bool = False  # whether ``forward(..., face=True)`` gives the 51 face points
 
     @property
     def num_pose_joints(self) -> int:
@@ -68,6 +76,10 @@ class BodyModel(torch.nn.Module):
     @property
     def num_hand_joints(self) -> int:
         return len(self.hand_joint_names)
+
+    @property
+    def num_face_params(self) -> int:
+        return len(self.face_param_names)
 
     def zero_params(self, batch_size: int, dtype=torch.float32) -> BodyParams:
         z = lambda *s: torch.zeros(*s, dtype=dtype)  # noqa: E731
@@ -99,11 +111,14 @@ class BodyModel(torch.nn.Module):
         if p.hand_pose is not None and tuple(p.hand_pose.shape) != (B, self.num_hand_joints, 3):
             raise InputError(f"{self.name} body: hand_pose has shape {list(p.hand_pose.shape)}, expected "
                              f"{[B, self.num_hand_joints, 3]} (batch {B}, {self.num_hand_joints} finger joints)")
+        if p.face is not None and tuple(p.face.shape) != (B, self.num_face_params):
+            raise InputError(f"{self.name} body: face has shape {list(p.face.shape)}, expected "
+                             f"{[B, self.num_face_params]} (batch {B}, {self.num_face_params} face parameters)")
         if p.shape.ndim != 2 or p.shape.shape[1] != self.shape_dim or p.shape.shape[0] not in (1, B):
             raise InputError(f"{self.name} body: shape has shape {list(p.shape.shape)}, expected "
                              f"[{B} or 1, {self.shape_dim}]")
 
-    def forward(self, params: BodyParams, joint_set: str, full_mesh: bool = False) -> BodyOutput:
+    def forward(self, params: BodyParams, joint_set: str, full_mesh: bool = False, face: bool = False) -> BodyOutput:
         raise NotImplementedError
 
     @property
@@ -130,3 +145,8 @@ class BodyModel(torch.nn.Module):
         from .anny_hands import hand_prior
 
         return hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2)
+
+    def face_prior(self, face: torch.Tensor) -> torch.Tensor:
+        """[B] the face parameters' prior energy (0 at a neutral face); a body with face
+        parameters overrides it."""
+        return face.square().sum(-1)

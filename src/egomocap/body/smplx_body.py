@@ -3,8 +3,10 @@
 Enabled by ``--body smplx --body-model-path P`` (a ``SMPLX_NEUTRAL.npz`` file or the folder that
 holds it) or ``$EGOMOCAP_SMPLX_PATH``. Parameters follow the fitting interface: ``body_pose`` is
 SMPL-X's 21 body joints (axis-angle), ``shape`` its first ``NUM_BETAS`` betas, ``hand_pose`` its
-2 x 15 finger joints in SMPL-X's order (full axis-angle, not PCA; flat at zero); the face stays
-neutral (jaw, eyes and expression at zero).
+2 x 15 finger joints in SMPL-X's order (full axis-angle, not PCA; flat at zero), ``face`` its jaw
+rotation (axis-angle, 3) and its expression coefficients (``num_expression_coeffs``, 10 by
+default); the eyes stay at rest. The 51 face points are SMPL-X's own static landmarks
+(``lmk_faces_idx``, ``lmk_bary_coords``; ``body.face_landmarks``).
 
 Keypoints come from SMPL-X's own joint regressor and the vertex ids ``smplx`` uses for OpenPose
 (nose, eyes, ears, toes, heels, finger tips); the joint-set recipes of
@@ -65,6 +67,7 @@ def resolve_model_path(path: str | None) -> Path:
 
 class SmplxBody(BodyModel):
     name = "smplx"
+    has_face_points = True
 
     def __init__(self, model_path: str | Path | None = None, dtype: torch.dtype = torch.float32):
         super().__init__()
@@ -84,6 +87,8 @@ class SmplxBody(BodyModel):
         self.pose_joint_names = list(JOINT_NAMES[1:22])
         self.joint_names = list(JOINT_NAMES[:55])
         self.hand_joint_names = list(JOINT_NAMES[25:55])  # left_index1 .. right_thumb3
+        self.face_param_names = ["jaw_x", "jaw_y", "jaw_z"] + [
+            f"expression_{i}" for i in range(self.model.num_expression_coeffs)]
         self.shape_dim = NUM_BETAS
         self._index = {n: i for i, n in enumerate(JOINT_NAMES)}
         self.axes_to_anny = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
@@ -136,19 +141,35 @@ class SmplxBody(BodyModel):
             raise InputError(f"smplx body: no SMPL-X point for keypoint ingredient '{name}'")
         return joints[:, self._index[key]]
 
-    def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False) -> BodyOutput:
+    def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False,
+                face: bool = False) -> BodyOutput:
         self.check_params(params)
         B = params.batch_size
         z = lambda n: torch.zeros(B, n, dtype=params.transl.dtype)  # noqa: E731
         hand = params.hand_pose.reshape(B, 90) if params.hand_pose is not None else z(90)
+        fp = params.face if params.face is not None else z(self.num_face_params)
         out = self.model(betas=params.shape.expand(B, -1), body_pose=params.body_pose.reshape(B, -1),
                          global_orient=params.global_orient, transl=params.transl,
-                         left_hand_pose=hand[:, :45], right_hand_pose=hand[:, 45:], jaw_pose=z(3), leye_pose=z(3),
-                         reye_pose=z(3), expression=z(self.model.num_expression_coeffs), return_verts=True)
+                         left_hand_pose=hand[:, :45], right_hand_pose=hand[:, 45:], jaw_pose=fp[:, :3], leye_pose=z(3),
+                         reye_pose=z(3), expression=fp[:, 3:], return_verts=True)
         joints, verts = out.joints, out.vertices
         rows = [sum(w * self._point(joints, n) for n, w in recipe.items()) for _, recipe in joint_sets.get(joint_set)]
+        # smplx appends the 51 static face landmarks to its joints, last (no dynamic contour)
         return BodyOutput(keypoints=torch.stack(rows, 1), joints=joints[:, :55],
-                          contact=verts[:, self.contact_ids], vertices=verts if full_mesh else None)
+                          contact=verts[:, self.contact_ids], vertices=verts if full_mesh else None,
+                          face=joints[:, -51:] if face else None)
+
+    # The face's prior: the expression coefficients are unit-variance PCA components (an L2, as
+    # for the betas); the jaw opens about its x axis, from closed (0) to about 0.5 rad, and
+    # hardly turns otherwise (SMPLify-X leaves it to a weak L2; here closing past 0 and turning
+    # sideways cost more).
+    JAW_SIDEWAYS = 10.0
+    JAW_CLOSED = 100.0
+
+    def face_prior(self, face: torch.Tensor) -> torch.Tensor:
+        jaw, expr = face[:, :3], face[:, 3:]
+        return (expr.square().sum(-1) + jaw[:, 0].square() + self.JAW_SIDEWAYS * jaw[:, 1:].square().sum(-1)
+                + self.JAW_CLOSED * torch.relu(-jaw[:, 0]).square())
 
     def shape_prior(self, shape: torch.Tensor) -> torch.Tensor:
         """The usual L2 on the betas (they are unit-variance PCA coefficients)."""

@@ -54,6 +54,20 @@ def hand_metrics(fit: dict, gt: dict, joint_set: str) -> dict[str, float]:
             "hand_PJE": metrics.pje(pred_2d, true[..., :2], true[..., 2] > 0, np.ones(T, bool))}
 
 
+def face_metrics(fit: dict, gt: dict) -> dict[str, float]:
+    """The head's direction error (deg, the angle between the fitted and the true face's forward
+    direction, ``face_landmarks.face_forward``, camera frame): mean over all frames and over
+    those where the face was found; NaN without face points in the fit or the truth."""
+    from ..body.face_landmarks import face_forward
+
+    if fit.get("face_cam") is None or "face_cam" not in gt:
+        return {"head_deg": float("nan"), "head_deg_seen": float("nan")}
+    cos = (face_forward(fit["face_cam"]) * face_forward(gt["face_cam"])).sum(-1)
+    err = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    seen = np.asarray(gt.get("face_found", np.ones(len(err), bool)), bool)
+    return {"head_deg": float(err.mean()), "head_deg_seen": float(err[seen].mean()) if seen.any() else float("nan")}
+
+
 def body_points(fit: dict, gt: dict, joint_set: str) -> tuple[dict, dict, str]:
     """The fit and truth restricted to the body points of a joint set with hands (``NAME+hands``),
     so the body's metrics do not average in 42 hand points; unchanged without hands."""
@@ -73,6 +87,7 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
     ``world_from_cam`` [T, 4, 4] (SfM units), ``scale``; gt: a ``gt.npz`` dict.
     """
     hands = hand_metrics(fit, gt, str(gt["joint_set"]))
+    face = face_metrics(fit, gt)
     fit, gt, js = body_points(fit, gt, str(gt["joint_set"]))
     K = gt["K"]
     pred_2d = project(fit["keypoints_cam"], K)
@@ -107,6 +122,7 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
         "partial_frames": float(partial.mean()),
         **pa_breakdown(fit["keypoints_cam"], gt["keypoints_cam"], visible, js),
         **hands,
+        **face,
     }
     return out
 

@@ -111,10 +111,10 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
 def amass_params(bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: float) -> dict[str, np.ndarray]:
     """SMPL-X parameters in the metric world with the keys AMASS-style tools read.
 
-    ``poses`` [T, 165] (root, 21 body joints, jaw, eyes, 2 x 15 hand joints; the face at zero,
-    the hands as fitted, flat where they were not), ``root_orient``, ``pose_body``, ``pose_hand``,
-    ``trans``, ``betas``, ``mocap_framerate``,
-    ``gender``. The fit's parameters are camera-frame; SMPL-X rotates about the rest pelvis J0,
+    ``poses`` [T, 165] (root, 21 body joints, jaw, eyes, 2 x 15 hand joints; the jaw and the
+    hands as fitted, zero where they were not, the eyes at zero), ``root_orient``, ``pose_body``,
+    ``pose_jaw``, ``pose_hand``, ``expression`` (zero where the face was not fitted), ``trans``,
+    ``betas``, ``mocap_framerate``, ``gender``. The fit's parameters are camera-frame; SMPL-X rotates about the rest pelvis J0,
     so the world translation is ``R_wc (transl + J0) + t_wc - J0`` for the orientation
     ``R_wc R_body``.
     """
@@ -136,9 +136,11 @@ def amass_params(bodies: BodySequence, metric_world_from_cam: np.ndarray, fps: f
     T = len(root)
     body_pose = np.asarray(p["body_pose"], float).reshape(T, -1)
     hands = np.asarray(p["hand_pose"], float).reshape(T, -1) if "hand_pose" in p else np.zeros((T, 90))
-    face = np.zeros((T, 165 - 3 - body_pose.shape[1] - hands.shape[1]))  # jaw and eyes, not fitted
-    poses = np.concatenate([root, body_pose, face, hands], 1)
-    return {"poses": poses, "root_orient": root, "pose_body": body_pose, "pose_hand": hands, "trans": trans, "betas": betas,
+    face = np.asarray(p["face"], float) if "face" in p else np.zeros((T, body.num_face_params))
+    jaw, eyes = face[:, :3], np.zeros((T, 6))
+    poses = np.concatenate([root, body_pose, jaw, eyes, hands], 1)
+    return {"poses": poses, "root_orient": root, "pose_body": body_pose, "pose_jaw": jaw, "pose_hand": hands,
+            "expression": face[:, 3:], "trans": trans, "betas": betas,
             "mocap_framerate": np.array(fps), "gender": np.array("neutral"), "surface_model_type": np.array("smplx")}
 
 

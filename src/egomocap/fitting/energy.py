@@ -19,10 +19,11 @@ from ..config import FitConfig, FitStage
 
 METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
            "full": ("data", "contact", "temporal")}
-# the terms of each method's energy: the data term E_M (reprojection, the hands' 2D shape when
-# the fingers are fitted, shape and pose priors), and
+# the terms of each method's energy: the data term E_M (reprojection, the hands' and the face's
+# 2D shape when the fingers and the face are fitted, shape and pose priors), and
 # the term each later stage is named after
-METHOD_TERMS = {m: ("reprojection", "shape", "pose", "hands", "finger_smoothness", *(st for st in stages if st != "data"))
+METHOD_TERMS = {m: ("reprojection", "shape", "pose", "hands", "finger_smoothness", "face", "face_smoothness",
+                    *(st for st in stages if st != "data"))
                 for m, stages in METHODS.items()}
 
 # Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
@@ -41,7 +42,7 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
     terms = METHOD_TERMS[cfg.method]
     w = {"reprojection": 1.0, "shape": cfg.w_shape, "pose": cfg.w_pose, "hands": cfg.w_hand_shape,
-         "finger_smoothness": cfg.w_finger_smoothness}
+         "finger_smoothness": cfg.w_finger_smoothness, "face": cfg.w_face, "face_smoothness": cfg.w_face_smoothness}
     if has_stature:
         w["stature"] = 1.0
     if "contact" in terms and has_scene and stage.w_contact > 0:

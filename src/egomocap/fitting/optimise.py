@@ -28,7 +28,7 @@ import numpy as np
 import roma
 import torch
 
-from ..body import joint_sets
+from ..body import face_landmarks, joint_sets
 from ..config import FitConfig, FitStage, check_height
 from ..errors import EgomocapError
 from ..types import CameraTrack, Keypoints2D, SceneMesh
@@ -36,7 +36,8 @@ from . import energy as energies
 from . import scale_prior
 from .energy import METHODS  # noqa: F401 - the methods' stages, imported from here by callers
 from .init import initial_params
-from .terms import Contact, FingerSmoothness, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Stature, Temporal
+from .terms import (Contact, FaceShape, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Smoothness, Stature,
+                    Temporal)
 
 log = logging.getLogger(__name__)
 
@@ -87,8 +88,9 @@ class FitVariables:
     cam_rot: torch.Tensor  # [T, 3] correction of world_from_cam's rotation (axis-angle)
     cam_t: torch.Tensor  # [T, 3] correction of its translation, SfM units
     hand_pose: torch.Tensor  # [T, H, 3] finger joints; H = 0 when the fingers are not fitted
+    face: torch.Tensor  # [T, F] the face's parameters; F = 0 when the face is not fitted or has none
 
-    NAMES = ("global_orient", "transl", "body_pose", "shape", "log_scale", "cam_rot", "cam_t", "hand_pose")
+    NAMES = ("global_orient", "transl", "body_pose", "shape", "log_scale", "cam_rot", "cam_t", "hand_pose", "face")
 
     def __getitem__(self, name: str) -> torch.Tensor:
         return getattr(self, name)
@@ -116,6 +118,7 @@ class FitResult:
     keypoints_cam: np.ndarray
     joints_world: np.ndarray
     joints_cam: np.ndarray
+    face_cam: np.ndarray | None = None  # [T, 51, 3] the body's face points (a body that has them)
     history: dict[str, list[dict[str, float]]] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
 
@@ -148,6 +151,12 @@ class Fitter:
         hands = joint_sets.hand_points(self.joint_set)  # each hand's 21 points, the wrist first
         self.fingers = bool(cfg.fingers and body.num_hand_joints and len(hands) == 2)
         self.hand_points = [hands[side][1:] for side in ("left", "right")] if self.fingers else None
+        # the face is fitted where the keypoints have face landmarks and the body has face points
+        face_obs = face_landmarks.fitted_points(keypoints.face)
+        self.face = bool(cfg.face and body.has_face_points and face_obs is not None
+                         and ((face_obs[..., 2] > 0).sum(1) >= FaceShape.MIN_POINTS).any())
+        F = body.num_face_params if self.face else 0
+        self.head_joints = torch.tensor([any(w in n.lower() for w in ("neck", "head")) for n in body.pose_joint_names])
         self.v = FitVariables(
             global_orient=torch.tensor(init["global_orient"], dtype=dt),
             transl=torch.tensor(init["transl"], dtype=dt),
@@ -156,7 +165,8 @@ class Fitter:
             log_scale=self._initial_log_scale(cfg.method, cameras),
             cam_rot=torch.zeros(T, 3, dtype=dt),
             cam_t=torch.zeros(T, 3, dtype=dt),
-            hand_pose=torch.zeros(T, body.num_hand_joints if self.fingers else 0, 3, dtype=dt))
+            hand_pose=torch.zeros(T, body.num_hand_joints if self.fingers else 0, 3, dtype=dt),
+            face=torch.zeros(T, F, dtype=dt))
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
                                    keypoints.image_size, cfg.border_px)
         gmm = None
@@ -180,7 +190,9 @@ class Fitter:
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
         self.hand_shape = HandShape(self.obs, self.K, list(hands.values()), cfg.sigma_hand_shape) \
             if self.fingers else None
-        self.finger_smoothness = FingerSmoothness() if self.fingers else None
+        self.finger_smoothness = Smoothness("finger_smoothness", "hand_pose") if self.fingers else None
+        self.face_shape = FaceShape(torch.as_tensor(face_obs, dtype=dt), self.K, cfg.sigma_face) if self.face else None
+        self.face_smoothness = Smoothness("face_smoothness", "face") if F else None
         self.history: dict[str, list[dict[str, float]]] = {}
         self.wall: dict[str, float] = {}
         self.scale_init: float | None = None  # S when the first scale-solving stage began
@@ -193,7 +205,7 @@ class Fitter:
 
         v = self.v
         return BodyParams(v["global_orient"], v["transl"], v["body_pose"], v["shape"],
-                          v["hand_pose"] if self.fingers else None)
+                          v["hand_pose"] if self.fingers else None, v["face"] if v["face"].shape[1] else None)
 
     def cameras(self) -> tuple[torch.Tensor, torch.Tensor]:
         R = self.R_wc0 @ roma.rotvec_to_rotmat(self.v["cam_rot"])
@@ -209,17 +221,33 @@ class Fitter:
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
-                        scale=S, hand_pose=params.hand_pose)
+                        scale=S, hand_pose=params.hand_pose, face_cam=self.face_points(params) if self.face else None,
+                        face=params.face)
+
+    def face_points(self, params):
+        """[T, 51, 3] the face points for the face's term, through which only the neck's and the
+        head's rotations (and the face's own parameters) are moved: the face turns the head, and
+        the torso's orientation and the body's place stay the body joints' to set. (Through every
+        parameter, the face term turned the whole body: greeting at 1.5 m, head 14 -> 8 deg but
+        the body's PA-MPJPE 104 -> 127 mm; docs/decisions.md, *The face*.)"""
+        from ..body.base import BodyParams
+
+        keep = self.head_joints[None, :, None]
+        p = BodyParams(params.global_orient.detach(), params.transl.detach(),
+                       torch.where(keep, params.body_pose, params.body_pose.detach()), params.shape.detach(),
+                       None if params.hand_pose is None else params.hand_pose.detach(), params.face)
+        return self.body(p, self.joint_set, face=True).face
 
     def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
         """This stage's energy (:mod:`.energy`) at the current variables."""
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
                  "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
-                 "finger_smoothness": self.finger_smoothness}
+                 "finger_smoothness": self.finger_smoothness, "face": self.face_shape,
+                 "face_smoothness": self.face_smoothness}
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
         camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
-        # the hands' shape and the fingers' smoothness are there only when the fingers are fitted
+        # the hands' and the face's terms are there only when the fingers and the face are fitted
         return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None},
                                camera)
 
@@ -398,7 +426,8 @@ class Fitter:
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:
-        names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else [])
+        names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else []) \
+            + (["face"] if self.v.face.shape[1] else [])
         if stage.optimise_scale and self.solves_scale() and not self.scale_held:
             names.append("log_scale")
         if stage.optimise_cameras:
@@ -476,13 +505,17 @@ class Fitter:
             joints_world = metric_world(joints_cam, R, t, S)
             w = torch.eye(4, dtype=R.dtype).repeat(self.T, 1, 1)
             w[:, :3, :3], w[:, :3, 3] = R, t
+            face_cam = s.face_cam if s.face_cam is not None else (
+                self.body(self.params(), self.joint_set, face=True).face if self.body.has_face_points else None)
         shape = self.v["shape"].detach()
         return FitResult(
             params={"global_orient": self.v["global_orient"].detach().numpy(),
                     "transl": self.v["transl"].detach().numpy(),
                     "body_pose": self.v["body_pose"].detach().numpy(),
                     "shape": shape.expand(self.T, -1).numpy(),
-                    **({"hand_pose": self.v["hand_pose"].detach().numpy()} if self.fingers else {})},
+                    **({"hand_pose": self.v["hand_pose"].detach().numpy()} if self.fingers else {}),
+                    **({"face": self.v["face"].detach().numpy()} if self.v.face.shape[1] else {})},
             scale=S, world_from_cam=w.numpy(), keypoints_world=s.keypoints_world.numpy(),
             keypoints_cam=s.keypoints_cam.numpy(), joints_world=joints_world.numpy(),
-            joints_cam=joints_cam.numpy(), history=self.history, wall_s=self.wall)
+            joints_cam=joints_cam.numpy(), face_cam=None if face_cam is None else face_cam.numpy(),
+            history=self.history, wall_s=self.wall)

@@ -98,7 +98,8 @@ def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) 
     seq = BodySequence(model=cfg.body, params=r.params, joints_world=r.joints_world, joints_cam=r.joints_cam,
                        keypoints_world=r.keypoints_world, joint_set=kps.joint_set, scale=r.scale,
                        frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam, filled=~detected,
-                       head_forward_world=head["head_forward_world"], looks_at_wearer_deg=head["looks_at_wearer_deg"])
+                       head_forward_world=head["head_forward_world"], looks_at_wearer_deg=head["looks_at_wearer_deg"],
+                       **fitted_face(r))
     seq.save(out / "bodies.npz")
     world = None
     if not diverged:
@@ -127,6 +128,25 @@ def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) 
     return {"scale": r.scale, "method": cfg.method, "frames": len(kps), "filled_frames": int((~detected).sum()),
             "world_ok": None if world is None else world["ok"],
             "world_problems": None if world is None else world["problems"]}
+
+
+def fitted_face(r) -> dict[str, np.ndarray]:
+    """The fitted body's face points in the metric world, its head's forward direction and that
+    direction's angle to the wearer's camera, per frame (``BodySequence``); empty for a body
+    without face points."""
+    from ..body.face_landmarks import face_forward
+    from ..types import metric_cameras
+
+    if r.face_cam is None:
+        return {}
+    cams = metric_cameras(r.world_from_cam, r.scale)
+    R, c = cams[:, :3, :3], cams[:, :3, 3]
+    face_world = np.einsum("tij,tnj->tni", R, r.face_cam) + c[:, None]
+    fwd_cam = face_forward(r.face_cam)
+    to_cam = -r.face_cam.mean(1)
+    cos = (fwd_cam * to_cam).sum(-1) / np.linalg.norm(to_cam, axis=-1)
+    return {"face_world": face_world, "body_head_forward_world": np.einsum("tij,tj->ti", R, fwd_cam),
+            "body_looks_at_wearer_deg": np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))}
 
 
 def plot_losses(history: dict[str, list[dict]], path, size=(640, 360)) -> None:

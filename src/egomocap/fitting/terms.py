@@ -34,6 +34,8 @@ class FitState:
     body_pose: torch.Tensor  # [T, P, 3]
     scale: torch.Tensor  # scalar S
     hand_pose: torch.Tensor | None = None  # [T, H, 3] when the fingers are fitted
+    face_cam: torch.Tensor | None = None  # [T, 51, 3] the face points, camera frame, when the face is fitted
+    face: torch.Tensor | None = None  # [T, F] the face parameters (SMPL-X's jaw and expression)
 
 
 class Reprojection:
@@ -152,17 +154,51 @@ def normalised(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     return d / size[..., None]
 
 
-class FingerSmoothness:
-    """sum_t |theta_{t+1} - theta_t|^2 over the finger joints' rotation vectors (radians): the
-    fingers move smoothly. A hand's 21 points are a few pixels apart, so per-frame detection
-    noise is a large part of what a finger's curl changes, and a frame-by-frame fit bent the
-    fingers to follow it (hand suite: docs/decisions.md, *Fingers*)."""
+class FaceShape:
+    """The face's 2D shape: the detected face's 51 points (``body.face_landmarks``) about their
+    median and divided by their size, against the fit's face points the same way, under
+    Geman-McClure (sigma in units of the face's size).
 
-    name = "finger_smoothness"
+    Without the place and the size (which the body's head joints and the partner's size already
+    set) what is left is how the face is turned (yaw and pitch foreshorten the layout, roll
+    turns it: not removed, unlike the hands') and, for SMPL-X, the jaw and the expression. A
+    frame needs 10 of the 51 points.
+    """
+
+    name = "face"
+    MIN_POINTS = 10
+
+    def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma: float):
+        self.K, self.sigma = K, sigma
+        self.xy, self.conf = observed[..., :2], observed[..., 2]
+        self.frames = torch.nonzero((self.conf > 0).sum(1) >= self.MIN_POINTS)[:, 0]
+        w = self.conf[self.frames]
+        self.w = w
+        self.target = normalised(self.xy[self.frames], w)
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
-        h = s.hand_pose
-        v = (h[1:] - h[:-1]).square().sum((1, 2))
+        uv = project(s.face_cam, self.K)
+        per_frame = uv.new_zeros(uv.shape[0])
+        if len(self.frames):
+            r2 = (normalised(uv[self.frames], self.w) - self.target).square().sum(-1)
+            per_frame = per_frame.index_add(0, self.frames, (self.w * geman_mcclure(r2, self.sigma)).sum(-1))
+        return per_frame.sum(), per_frame
+
+
+class Smoothness:
+    """sum_t |x_{t+1} - x_t|^2 over one per-frame variable of :class:`FitState` (``attr``).
+
+    The fingers (``hand_pose``, radians): a hand's 21 points are a few pixels apart, so per-frame
+    detection noise is a large part of what a finger's curl changes, and a frame-by-frame fit bent
+    the fingers to follow it (hand suite: docs/decisions.md, *Fingers*). The face's parameters
+    (``face``) the same way: a face is 20-80 px across."""
+
+    def __init__(self, name: str, attr: str):
+        self.name, self.attr = name, attr
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        h = getattr(s, self.attr)
+        v = (h[1:] - h[:-1]).square().reshape(max(len(h) - 1, 0), -1).sum(1)
         per_frame = torch.cat([v.new_zeros(1), v])
         return per_frame.sum(), per_frame
 
@@ -199,7 +235,8 @@ class Stature:
 
 class PosePrior:
     """The body's own pose prior (anny: joint limits and an L2 towards the rest pose), plus a
-    learned mixture when given, plus the fingers' (``body.hand_prior``) when they are fitted.
+    learned mixture when given, plus the fingers' (``body.hand_prior``) when they are fitted and
+    the face's (``body.face_prior``) when it has parameters.
 
     The mixture's negative log-likelihood is shifted by its value at the mixture's best mean,
     so a likely pose costs about 0, and weighted by ``gmm_weight`` against the limits.
@@ -220,6 +257,8 @@ class PosePrior:
             e = e + self.gmm_weight * (self.gmm.torch_nll(s.body_pose) - self.offset)
         if s.hand_pose is not None:
             e = e + self.body.hand_prior(s.hand_pose)
+        if s.face is not None and s.face.shape[-1]:
+            e = e + self.body.face_prior(s.face)
         return e.sum(), e
 
 

@@ -68,6 +68,10 @@ class SynthSpec:
     """with hand keypoints in ``joint_set``: the fraction of frames in which the detector loses
     each hand (in runs of 2-8 frames, each hand on its own), as MediaPipe's hand tracker does
     when a hand turns edge-on, blurs or leaves the view."""
+    face: bool = False
+    """face landmarks too: the body's 51 face points (``body.face_landmarks``) with the
+    detector-error model of ``face_detections``, in ``keypoints.face`` (MediaPipe's 468 layout,
+    the other points unseen); the truth then has ``face_cam``."""
     distractors: int = 0
     """other people in the renders (``crowd.py``): walkers crossing in front of and behind the
     partner, bystanders standing; the keypoints stay the partner's alone."""
@@ -190,6 +194,34 @@ def hand_error_scale(uv: np.ndarray, joint_set: str) -> np.ndarray:
     return out
 
 
+# A face landmark's detection error (px) per px of the distance between the eyes' centres:
+# face-alignment methods are judged by their error over that distance, 3-5% on 300-W.
+FACE_ERROR_PER_PX = 0.04
+# the face is found while it is turned at most this far from the camera (MediaPipe's face mesh
+# loses a face beyond a profile)
+FACE_MAX_TURN_DEG = 70.0
+
+
+def face_detections(face_cam: np.ndarray, K: np.ndarray, image_size, lost: np.ndarray,
+                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Detected face points [T, 51, 3] (x, y, confidence) from the true ones [T, 51, 3] in the
+    camera frame, and whether each frame's face was found [T]: found while turned towards the
+    camera (within ``FACE_MAX_TURN_DEG``), every point in the image and the body not ``lost``;
+    Gaussian errors of ``FACE_ERROR_PER_PX`` times the eyes' distance."""
+    from ..body.face_landmarks import EYES, face_forward
+
+    uv = project(face_cam, K)
+    eyes = np.array(EYES)
+    d_eyes = np.linalg.norm(uv[:, eyes[6:]].mean(1) - uv[:, eyes[:6]].mean(1), axis=-1)
+    centre = face_cam.mean(1)
+    turn = np.degrees(np.arccos(np.clip((face_forward(face_cam) * -centre).sum(-1) / np.linalg.norm(centre, axis=-1),
+                                        -1, 1)))
+    found = (turn <= FACE_MAX_TURN_DEG) & inside_image(uv, image_size).all(1) & (face_cam[..., 2] > 0.05).all(1) & ~lost
+    xy = uv + rng.normal(0, 1, uv.shape) * (FACE_ERROR_PER_PX * d_eyes)[:, None, None]
+    conf = np.where(found[:, None], rng.uniform(0.8, 1.0, uv.shape[:2]), 0.0)
+    return np.concatenate([np.where(found[:, None, None], xy, 0.0), conf[..., None]], -1), found
+
+
 def hands_lost(spec: SynthSpec, T: int) -> np.ndarray:
     """[T, J] the hand points of the frames in which the detector loses that hand (``spec.hand_lost``,
     its own stream); all False without hands in the joint set."""
@@ -234,7 +266,7 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     params_world = BodyParams(torch.as_tensor(orient, dtype=dt), torch.as_tensor(root, dtype=dt), pose,
                               shape, hands)
     with torch.no_grad():
-        world = body(params_world, spec.joint_set, full_mesh=True)
+        world = body(params_world, spec.joint_set, full_mesh=True, face=spec.face)
     kp_w = world.keypoints.double().numpy()
     joints_w = world.joints.double().numpy()
     pelvis = joints_w[:, 0]
@@ -278,8 +310,15 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     xyc = np.concatenate([xy, conf[..., None]], -1)
     true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
     partial = partial_frames(true_xyc, spec.joint_set, spec.image_size)
+    face = face_cam = face_found = None
+    if spec.face:  # its own stream: the body's detections stay as without the face
+        from ..body.face_landmarks import to_mediapipe
+
+        face_cam = transform(c_from_w, world.face.double().numpy())
+        face51, face_found = face_detections(face_cam, K, spec.image_size, lost, np.random.default_rng([spec.seed, 8]))
+        face = to_mediapipe(face51)
     kps = Keypoints2D(xyc=xyc, joint_set=spec.joint_set, frame_indices=np.arange(T),
-                      image_size=spec.image_size, partial=partial)
+                      image_size=spec.image_size, partial=partial, face=face)
 
     # SfM's view of the world: noisy cameras, rotated about +Z, shifted and scaled by s
     s = spec.scene_scale
@@ -311,6 +350,8 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source)}
     if m.hand_pose is not None:
         gt["hand_pose"] = m.hand_pose
+    if face_cam is not None:
+        gt["face_cam"], gt["face_found"] = face_cam, face_found
     crowd, crowd_vertices = [], []
     if spec.distractors:
         crowd, gt["distractor_joints_world"], crowd_vertices = crowd_in_world(spec, body, m.eye, pelvis[:, :2])
