@@ -1,5 +1,6 @@
 """The SMPL-X adapter on a generated model file in SMPL-X's format; a real file when given."""
 
+import dataclasses
 import os
 
 import numpy as np
@@ -223,3 +224,46 @@ def test_smplx_face_forward_is_its_plus_z(body):
 
     f = face_forward(body(body.zero_params(1), "coco17", face=True).face[0].numpy())
     assert f @ np.array([0.0, 0.0, 1.0]) > np.cos(np.radians(25))
+
+
+def test_the_fit_sets_smplx_jaw_and_expression_from_face_landmarks(body):
+    """The whole fitter on SMPL-X with face landmarks (its own, in MediaPipe's 468 layout as the
+    detector writes them): the face's stage lays the fitted landmarks on them (with the jaw
+    opening; this test model's random expression directions can mimic part of it, so how far
+    the jaw alone opens is the direct test's above), the fit's parameters carry ``face``
+    [T, 13], and the body's orientation is the body stage's."""
+    from egomocap.body.face_landmarks import to_mediapipe
+    from egomocap.config import FitConfig
+    from egomocap.fitting.optimise import Fitter
+    from egomocap.types import CameraTrack, Keypoints2D
+
+    T = 3
+    p = body.zero_params(T)
+    p.global_orient[:] = torch.tensor([np.pi, 0, 0])  # facing the camera, 2.5 m away, all in view
+    p.transl[:] = torch.tensor([0.0, 0.2, 2.5])
+    p.face = torch.zeros(T, body.num_face_params)
+    p.face[:, 0] = 0.35  # the mouth open
+    K = np.array([[900.0, 0, 480], [0, 900.0, 640], [0, 0, 1]])
+    out = body(p, "body25", face=True)
+
+    def pixels(x):
+        uv = x.detach().numpy() @ K.T
+        return np.concatenate([uv[..., :2] / uv[..., 2:], np.ones(x.shape[:2] + (1,))], -1)
+
+    kps = Keypoints2D(xyc=pixels(out.keypoints), joint_set="body25", frame_indices=np.arange(T), image_size=(960, 1280),
+                      face=to_mediapipe(pixels(out.face)))
+    w2c = np.tile(np.diag([1.0, -1.0, -1.0, 1.0]), (T, 1, 1))
+    cams = CameraTrack(world_from_cam=w2c, K=K, registered=np.ones(T, bool), frame_indices=np.arange(T),
+                       image_size=(960, 1280))
+    cfg = FitConfig(body="smplx", method="em", face_iterations=150)
+    cfg.stages[0].iterations = 150
+    f = Fitter(body, kps, cams, None, cfg)
+    r = f.run()
+    assert r.params["face"].shape == (T, body.num_face_params)
+    face = f.history["face"]
+    assert face[-1]["face"] < 0.05 * face[0]["face"]
+    assert (r.params["face"][:, 0] > 0.03).all(), r.params["face"][:, 0]  # the jaw opened
+    off = Fitter(body, kps, cams, None, FitConfig(body="smplx", method="em", face=False,
+                                                    stages=[dataclasses.replace(cfg.stages[0])])).run()
+    assert "face" not in off.params
+    np.testing.assert_allclose(r.params["global_orient"], off.params["global_orient"], atol=1e-6)

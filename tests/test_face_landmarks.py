@@ -71,7 +71,7 @@ def test_anny_face_points_fast_path_equals_full_mesh(anny):
     assert anny(p, "coco17").face is None  # only when asked for
 
 
-def test_face_shape_is_zero_at_the_truth_and_grows_as_the_head_turns(anny):
+def test_face_term_is_zero_at_the_truth_and_grows_as_the_head_turns(anny):
     from egomocap.fitting.terms import FaceShape, FitState
     from egomocap.projection import project
 
@@ -91,8 +91,13 @@ def test_face_shape_is_zero_at_the_truth_and_grows_as_the_head_turns(anny):
         c = face.mean(1, keepdim=True)
         energies.append(float(term(state((face - c) @ R.T + c))[0]))
     assert 0 < energies[0] < energies[1] < energies[2]
-    # the face's place and size do not count (the body's joints set them)
-    assert float(term(state(face * 1.2))[0]) < 1e-9
+    # the face's place and size do not count (the body's joints, size and distance set them): a
+    # detected face 30% larger about its median, or 1 cm to the side, costs (next to) nothing
+    uv = obs[..., :2]
+    c2 = uv.median(1, keepdim=True).values
+    larger = FaceShape(torch.cat([c2 + 1.3 * (uv - c2), obs[..., 2:]], -1), K, sigma=0.3)
+    assert float(larger(state(face))[0]) < 1e-9
+    assert float(term(state(face + torch.tensor([0.01, 0.0, 0.0], dtype=torch.float64)))[0]) < 0.1 * energies[0]
 
 
 @pytest.mark.slow

@@ -372,3 +372,35 @@ def test_fitted_fingers_follow_the_hand_keypoints(body):
     assert fitted["hand_PA-MPJPE"] < 0.85 * straight["hand_PA-MPJPE"]
     assert fitted["hand_PA-MPJPE"] < relaxed["hand_PA-MPJPE"]
     assert fitted["PA-MPJPE"] < straight["PA-MPJPE"] + 5
+
+
+@pytest.mark.slow
+def test_the_face_landmarks_turn_the_fitted_head(body):
+    """A greeting at 2 m with face landmarks: the face's stage brings the head's direction nearer
+    the truth than the body's nose, eyes and ears alone, and turns only the neck and the head:
+    the joints below them are where the body's own fit put them."""
+    from egomocap.body import joint_sets
+    from egomocap.eval.evaluate import face_metrics
+
+    seq = make_sequence(SynthSpec(interaction="greeting", distance=2.0, frames=16, seed=4, joint_set="mediapipe33",
+                                  face=True), body)
+    assert seq.gt["face_found"].mean() > 0.5
+
+    def cfg(face):
+        c = FitConfig(face=face)
+        c.stages = [dataclasses.replace(s, iterations=s.iterations // 3) for s in c.stages]
+        return c
+
+    off = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg(False)).run()
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg(True))
+    on = f.run()
+    assert [s.name for s in f.stages()][-1] == "face" and "face" in on.history
+    e_off, e_on = face_metrics({"face_cam": off.face_cam}, seq.gt), face_metrics({"face_cam": on.face_cam}, seq.gt)
+    assert e_on["head_deg_seen"] < e_off["head_deg_seen"] - 1.0
+    # (not the shoulders: the neck's skinning weights reach the vertices the shoulder points are regressed from)
+    below = joint_sets.part_indices("mediapipe33", "hip", "elbow", "wrist", "knee", "ankle")
+    seen = (seq.keypoints.xyc[..., 2] > 0).sum(1) >= 3  # (undetected frames are placed anew before each stage)
+    np.testing.assert_allclose(on.keypoints_world[seen][:, below], off.keypoints_world[seen][:, below], atol=1e-5)
+    turned = [i for i, n in enumerate(body.pose_joint_names) if n in ("neck01", "head")]
+    assert np.abs(on.params["body_pose"][:, turned] - off.params["body_pose"][:, turned]).max() > 0.01
+    assert "face" not in on.params  # anny has no face parameters

@@ -207,6 +207,8 @@ class FitConfig:
     51 points from their median)."""
     w_face_smoothness: float = 10.0
     """Weight of the face parameters' frame-to-frame smoothness (SMPL-X's jaw and expression)."""
+    face_iterations: int = 30
+    """Iterations of the face's stage (``fitting.energy.face_stage``), after the method's."""
     shape_per_frame: bool = False
     """Data stage: True, one shape per frame, then their median (the paper); False (default), one
     shape shared by all frames from the start: equal accuracy, ~6x faster per iteration
@@ -228,7 +230,7 @@ CHOICES = {
     "fit.method": ("em", "em+ec", "em+et", "full"),
     "fit.contact": ("nearest", "all"),
 }
-POSITIVE = ("video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
+POSITIVE = ("fit.face_iterations", "video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
             "sfm.max_features", "sfm.dense_keyframes",
             "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.sigma_face", "fit.outlier_px",
             "fit.outlier_ratio")

@@ -37,6 +37,21 @@ def stages(cfg: FitConfig) -> list[FitStage]:
     return [s for s in cfg.stages if s.name in METHODS[cfg.method]]
 
 
+# The face's stage, after the method's when the face is fitted: the face's 2D shape turns the
+# neck and the head (every other joint, the body's place and its shape held) and sets the face's
+# own parameters, beside the body's reprojection and priors (and the temporal term where the
+# method has it). Through every parameter in every stage, the face term turned the whole body
+# (greeting at 2.5 m: head 9.9 -> 5.3 deg, the body's PA-MPJPE 76 -> 84 mm; docs/decisions.md,
+# *The face*).
+FACE_STAGE = "face"
+FACE_STAGE_TERMS = ("reprojection", "pose", "face", "face_smoothness", "temporal")
+
+
+def face_stage(cfg: FitConfig) -> FitStage:
+    temporal = [s.w_temporal for s in stages(cfg) if s.w_temporal > 0 and "temporal" in METHOD_TERMS[cfg.method]]
+    return FitStage(FACE_STAGE, iterations=cfg.face_iterations, lr=0.03, w_temporal=temporal[-1] if temporal else 0.0)
+
+
 def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature: bool) -> dict[str, float]:
     """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
@@ -49,6 +64,10 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
         w["contact"] = stage.w_contact
     if "temporal" in terms and stage.w_temporal > 0:
         w["temporal"] = stage.w_temporal
+    if stage.name != FACE_STAGE:  # the face's terms are its stage's alone
+        w.pop("face"), w.pop("face_smoothness")
+    else:  # and that stage has only the terms the neck's and head's rotations change
+        w = {k: v for k, v in w.items() if k in FACE_STAGE_TERMS}
     return w
 
 

@@ -211,32 +211,18 @@ class Fitter:
         R = self.R_wc0 @ roma.rotvec_to_rotmat(self.v["cam_rot"])
         return R, self.t_wc0 + self.v["cam_t"]
 
-    def state(self) -> FitState:
+    def state(self, face: bool = False) -> FitState:
+        """The bodies at the current variables (``face``: with their face points)."""
         v = self.v
         params = self.params()
-        out = self.body(params, self.joint_set)
+        out = self.body(params, self.joint_set, face=face)
         S = v["log_scale"].exp()
         R, t = self.cameras()
         to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
-                        scale=S, hand_pose=params.hand_pose, face_cam=self.face_points(params) if self.face else None,
-                        face=params.face)
-
-    def face_points(self, params):
-        """[T, 51, 3] the face points for the face's term, through which only the neck's and the
-        head's rotations (and the face's own parameters) are moved: the face turns the head, and
-        the torso's orientation and the body's place stay the body joints' to set. (Through every
-        parameter, the face term turned the whole body: greeting at 1.5 m, head 14 -> 8 deg but
-        the body's PA-MPJPE 104 -> 127 mm; docs/decisions.md, *The face*.)"""
-        from ..body.base import BodyParams
-
-        keep = self.head_joints[None, :, None]
-        p = BodyParams(params.global_orient.detach(), params.transl.detach(),
-                       torch.where(keep, params.body_pose, params.body_pose.detach()), params.shape.detach(),
-                       None if params.hand_pose is None else params.hand_pose.detach(), params.face)
-        return self.body(p, self.joint_set, face=True).face
+                        scale=S, hand_pose=params.hand_pose, face_cam=out.face, face=params.face)
 
     def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
         """This stage's energy (:mod:`.energy`) at the current variables."""
@@ -248,12 +234,13 @@ class Fitter:
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
         camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
         # the hands' and the face's terms are there only when the fingers and the face are fitted
-        return energies.energy(self.state(), {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None},
-                               camera)
+        return energies.energy(self.state(face="face" in weights and self.face_shape is not None),
+                               {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None}, camera)
 
     # -- the schedule -----------------------------------------------------------------------
     def stages(self) -> list[FitStage]:
-        return energies.stages(self.cfg)
+        """The method's stages, then the face's (:func:`energies.face_stage`) when it is fitted."""
+        return energies.stages(self.cfg) + ([energies.face_stage(self.cfg)] if self.face else [])
 
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
@@ -426,8 +413,9 @@ class Fitter:
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:
-        names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else []) \
-            + (["face"] if self.v.face.shape[1] else [])
+        if stage.name == energies.FACE_STAGE:  # the neck's and head's rotations (run_stage) and the face's own
+            return ["body_pose"] + (["face"] if self.v.face.shape[1] else [])
+        names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else [])
         if stage.optimise_scale and self.solves_scale() and not self.scale_held:
             names.append("log_scale")
         if stage.optimise_cameras:
@@ -486,6 +474,8 @@ class Fitter:
                 raise FitDivergedError(f"fit diverged in stage '{stage.name}' at iteration {it}: "
                                        f"term {bad[0]} = {logs.get(bad[0], val)}")
             total.backward()
+            if stage.name == energies.FACE_STAGE:  # only the neck and the head turn (Adam: no gradient, no step)
+                self.v.body_pose.grad[:, ~self.head_joints] = 0.0
             opt.step()
             if it % 10 == 0 or it == stage.iterations - 1:
                 good = {k: t.detach().clone() for k, t in self.v.items()}
@@ -505,8 +495,7 @@ class Fitter:
             joints_world = metric_world(joints_cam, R, t, S)
             w = torch.eye(4, dtype=R.dtype).repeat(self.T, 1, 1)
             w[:, :3, :3], w[:, :3, 3] = R, t
-            face_cam = s.face_cam if s.face_cam is not None else (
-                self.body(self.params(), self.joint_set, face=True).face if self.body.has_face_points else None)
+            face_cam = self.state(face=True).face_cam if self.body.has_face_points else None
         shape = self.v["shape"].detach()
         return FitResult(
             params={"global_orient": self.v["global_orient"].detach().numpy(),

@@ -66,7 +66,7 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
 
     def progress(stage, it, logs):
         if stage not in bars:
-            total = next(s.iterations for s in cfg.stages if s.name == stage)
+            total = next(s.iterations for s in fitter.stages() if s.name == stage)
             bars[stage] = bar(total=total, desc=f"fit:{stage}", leave=False)
         b = bars[stage]
         b.update(it + 1 - b.n)

@@ -146,23 +146,32 @@ def normalised(x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     points of weight > 0 (weights [T, n]): the shape of a point set without its place and size.
     Medians, as a hand detector's gross errors (a finger's points on another finger, or off the
     hand) are common, and one of them moves a mean and a root-mean-square a long way."""
+    c, size = centre_and_size(x, w)
+    return (x - c) / size[..., None]
+
+
+def centre_and_size(x: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The median [T, 1, 2] of 2D points [T, n, 2] of weight > 0 and their median distance from
+    it [T, 1] (at least 1e-6)."""
     seen = (w > 0)[..., None]
     c = torch.where(seen, x, torch.nan).nanmedian(1, keepdim=True).values
-    d = x - c
-    r = torch.where(seen[..., 0], d.square().sum(-1).clamp(min=1e-12).sqrt(), torch.nan)
-    size = r.nanmedian(1, keepdim=True).values.clamp(min=1e-6)
-    return d / size[..., None]
+    r = torch.where(seen[..., 0], (x - c).square().sum(-1).clamp(min=1e-12).sqrt(), torch.nan)
+    return c, r.nanmedian(1, keepdim=True).values.clamp(min=1e-6)
 
 
 class FaceShape:
     """The face's 2D shape: the detected face's 51 points (``body.face_landmarks``) about their
-    median and divided by their size, against the fit's face points the same way, under
-    Geman-McClure (sigma in units of the face's size).
+    median and divided by their size, against the fit's face points the same way (over the same
+    points), under Geman-McClure (sigma in units of the face's size).
 
-    Without the place and the size (which the body's head joints and the partner's size already
-    set) what is left is how the face is turned (yaw and pitch foreshorten the layout, roll
-    turns it: not removed, unlike the hands') and, for SMPL-X, the jaw and the expression. A
-    frame needs 10 of the 51 points.
+    Without the place and the size (which the body's head joints and the partner's size set)
+    what is left is how the face is turned (yaw and pitch foreshorten the layout, roll turns it:
+    not removed, unlike the hands') and, for SMPL-X, the jaw and the expression. The place is
+    left out on a measurement: on the shared egocentric clip MediaPipe Pose's nose and eyes sat
+    14 px (a quarter of the face's height) below the face mesh's, and a term that kept the place
+    moved the face onto the mesh's by pitching the head up, 26 -> 39 deg from the PnP head
+    direction (docs/decisions.md, *The face*). A frame needs 10 of the 51 points. Used in the
+    face's own stage (``energy.face_stage``), which turns only the neck and the head.
     """
 
     name = "face"
@@ -170,11 +179,10 @@ class FaceShape:
 
     def __init__(self, observed: torch.Tensor, K: torch.Tensor, sigma: float):
         self.K, self.sigma = K, sigma
-        self.xy, self.conf = observed[..., :2], observed[..., 2]
-        self.frames = torch.nonzero((self.conf > 0).sum(1) >= self.MIN_POINTS)[:, 0]
-        w = self.conf[self.frames]
-        self.w = w
-        self.target = normalised(self.xy[self.frames], w)
+        xy, conf = observed[..., :2], observed[..., 2]
+        self.frames = torch.nonzero((conf > 0).sum(1) >= self.MIN_POINTS)[:, 0]
+        self.w = conf[self.frames]
+        self.target = normalised(xy[self.frames], self.w)
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
         uv = project(s.face_cam, self.K)
