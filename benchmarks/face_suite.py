@@ -51,6 +51,7 @@ def main() -> None:
     from egomocap.body.anny_body import AnnyBody
     from egomocap.config import FitConfig
     from egomocap.eval.evaluate import evaluate
+    from egomocap.eval.tables import comparison_table, print_and_write
     from egomocap.fitting.optimise import Fitter
     from egomocap.synth.bench import quick_config
     from egomocap.synth.sequence import make_sequence
@@ -88,22 +89,10 @@ def main() -> None:
             f"{k}: head {results[k][-1]['head_deg']:.1f} deg, PA {results[k][-1]['PA-MPJPE']:.0f} mm"
             for k, _, _ in rows), flush=True)
 
-    def fmt(c, v):
-        return "–" if not np.isfinite(v) else f"{v:.3f}" if c == "scale_error" else f"{v:.1f}"
-
-    lines = ["| sequence | face found | fit | " + " | ".join(h for _, h in COLUMNS) + " |",
-             "|" + "---|" * (len(COLUMNS) + 3)]
-    for k, label, _ in rows:
-        mean = {c: float(np.nanmean([m[c] for m in results[k]])) for c, _ in COLUMNS}
-        lines.append(f"| **mean** | {np.mean(found):.0%} | {label} | " + " | ".join(fmt(c, mean[c]) for c, _ in COLUMNS) + " |")
-    for i, n in enumerate(names):
-        for k, label, _ in rows:
-            lines.append(f"| {n} | {found[i]:.0%} | {label} | " + " | ".join(fmt(c, results[k][i][c]) for c, _ in COLUMNS) + " |")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "face_suite.md").write_text(text)
+    variants = [(k, label) for k, label, _ in rows]
+    lines = comparison_table(names, variants, results, COLUMNS, "fit",
+                             ("face found", [f"{f:.0%}" for f in found], f"{np.mean(found):.0%}"))
+    print_and_write(lines, args.out, "face_suite.md")
 
 
 if __name__ == "__main__":

@@ -70,6 +70,7 @@ def main() -> None:
 
     from egomocap.body.anny_body import AnnyBody
     from egomocap.config import FitConfig
+    from egomocap.eval.tables import comparison_table, print_and_write
     from egomocap.fitting.optimise import Fitter
     from egomocap.synth.bench import quick_config, suite
     from egomocap.synth.sequence import make_sequence
@@ -98,24 +99,11 @@ def main() -> None:
         print(f"{names[-1]:16s} " + "  ".join(f"{k}: hand PA {rows[k][-1]['hand_PA-MPJPE']:.1f} mm, body PA "
                                                f"{rows[k][-1]['PA-MPJPE']:.0f} mm" for k, _ in ROWS), flush=True)
 
-    def fmt(c, v):
-        return "–" if not np.isfinite(v) else f"{v:.3f}" if c == "scale_error" else f"{v:.1f}"
-
-    lines = ["| sequence | fingers | " + " | ".join(h for _, h in COLUMNS) + " |", "|" + "---|" * (len(COLUMNS) + 2)]
-    for k, label in ROWS:
-        mean = {c: float(np.nanmean([m[c] for m in rows[k]])) for c, _ in COLUMNS}
-        lines.append(f"| **mean** | {label} | " + " | ".join(fmt(c, mean[c]) for c, _ in COLUMNS) + " |")
-    for i, n in enumerate(names):
-        for k, label in ROWS:
-            lines.append(f"| {n} | {label} | " + " | ".join(fmt(c, rows[k][i][c]) for c, _ in COLUMNS) + " |")
+    lines = comparison_table(names, ROWS, rows, COLUMNS, "fingers")
     straight = np.mean([m["hand_PA-MPJPE"] for m in rows["straight"]])
     fitted = np.mean([m["hand_PA-MPJPE"] for m in rows["fitted"]])
     lines.append(f"\nhand PA-MPJPE, fitted against straight: {100 * (1 - fitted / straight):.0f}% lower (target: 40%)")
-    text = "\n".join(lines) + "\n"
-    print(text)
-    if args.out:
-        args.out.mkdir(parents=True, exist_ok=True)
-        (args.out / "hand_suite.md").write_text(text)
+    print_and_write(lines, args.out, "hand_suite.md")
 
 
 if __name__ == "__main__":

@@ -59,6 +59,16 @@ def test_synth_takes_the_wearers_eye_height_or_draws_it(tmp_path, capsys):
     assert main(["synth", "-o", str(tmp_path / "d"), "--frames", "4", "--fingers", "--interaction", "jogging"]) == 0
     assert np.load(tmp_path / "d" / "gt.npz")["hand_pose"].shape == (4, 30, 3)
     assert str(np.load(tmp_path / "d" / "keypoints.npz")["joint_set"]) == "mediapipe33+hands"
+    # face landmarks: their truth, and the face in the keypoints where it is turned towards the camera
+    assert main(["synth", "-o", str(tmp_path / "e"), "--frames", "4", "--face", "--interaction", "greeting",
+                 "--distance", "2.5"]) == 0
+    gt, kp = np.load(tmp_path / "e" / "gt.npz"), np.load(tmp_path / "e" / "keypoints.npz")
+    assert gt["face_cam"].shape == (4, 51, 3) and kp["face"].shape == (4, 468, 3)
+    from egomocap.body.face_landmarks import MEDIAPIPE_68, FITTED
+
+    found = gt["face_found"].astype(bool)
+    seen = (kp["face"][..., 2] > 0).sum(1)
+    assert found.any() and (seen[found] == len({i for k in FITTED for i in MEDIAPIPE_68[k]})).all() and (seen[~found] == 0).all()
 
 
 @pytest.mark.slow

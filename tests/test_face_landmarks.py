@@ -22,7 +22,9 @@ def test_mediapipe_pairs_average_and_take_the_lower_confidence():
     np.testing.assert_allclose(fl.from_mediapipe(fl.to_mediapipe(out)), out)
     np.testing.assert_allclose(fl.fitted_points(fl.to_mediapipe(out)), out)
     assert fl.fitted_points(None) is None
-    with pytest.raises(ValueError, match="468"):
+    from egomocap.errors import InputError
+
+    with pytest.raises(InputError, match="468"):
         fl.fitted_points(np.zeros((1, 60, 3)))
 
 

@@ -129,3 +129,16 @@ def test_hand_errors_align_the_wrist_and_the_hand():
     bent[:, 5:9] += [0.02, 0, 0]  # one finger 20 mm off
     e = hand_errors(bent, gt)
     assert abs(e["MPJPE"] - 20 * 4 / 20) < 1e-6 and 0 < e["PA-MPJPE"] < np.sqrt(4 * 20 ** 2 / 21)
+
+
+def test_comparison_table_means_each_variant_then_lists_the_sequences():
+    from egomocap.eval.tables import comparison_table
+
+    results = {"a": [{"PA-MPJPE": 10.0, "scale_error": 0.01}, {"PA-MPJPE": 20.0, "scale_error": float("nan")}],
+               "b": [{"PA-MPJPE": 1.0, "scale_error": 0.02}, {"PA-MPJPE": 3.0, "scale_error": 0.04}]}
+    lines = comparison_table(["s1", "s2"], [("a", "A"), ("b", "B")], results,
+                             [("PA-MPJPE", "PA mm"), ("scale_error", "scale err")], "fit", ("seen", ["50%", "70%"], "60%"))
+    assert lines[0] == "| sequence | seen | fit | PA mm | scale err |" and lines[1] == "|---|---|---|---|---|"
+    assert lines[2] == "| **mean** | 60% | A | 15.0 | 0.010 |"  # the NaN left out of the mean
+    assert lines[3] == "| **mean** | 60% | B | 2.0 | 0.030 |"
+    assert lines[5] == "| s1 | 50% | B | 1.0 | 0.020 |" and lines[6] == "| s2 | 70% | A | 20.0 | – |"

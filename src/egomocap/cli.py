@@ -211,6 +211,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           fingers: bool = typer.Option(False, help="The partner's fingers move (waving, pointing, grasping, fists, "
                                        "counting; gt.npz: hand_pose), and keypoints.npz has hand points "
                                        "(mediapipe33+hands) for the fit's fingers."),
+          face: bool = typer.Option(False, help="keypoints.npz has the partner's face landmarks (where the face is "
+                                    "turned towards the camera; gt.npz: face_cam) for the fit's face."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -222,7 +224,7 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
             check_height(eye_height, "--eye-height")
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
-                         distractors=distractors, fingers=fingers,
+                         distractors=distractors, fingers=fingers, face=face,
                          **({"joint_set": "mediapipe33+hands"} if fingers else {}))
         if distractors < 0:
             raise ValueError(f"--distractors must be 0 or more, got {distractors}")

@@ -69,7 +69,10 @@ def fitted_points(face: np.ndarray | None) -> np.ndarray | None:
         return face.astype(np.float64)
     if face.shape[1] >= 468:
         return from_mediapipe(face[:, :468])
-    raise ValueError(f"face landmarks with {face.shape[1]} points: expected 468 (MediaPipe) or {NUM_FACE_POINTS}")
+    from ..errors import InputError
+
+    raise InputError(f"keypoints face: {face.shape[1]} landmarks per frame; expected 468 (MediaPipe's face mesh) "
+                     f"or {NUM_FACE_POINTS} (body.face_landmarks.FITTED)")
 
 
 def to_mediapipe(points: np.ndarray) -> np.ndarray:
