@@ -254,9 +254,12 @@ def test_a_real_sigint_exits_130(tmp_path):
         cv2.imwrite(str(folder / f"{i:04d}.png"), np.random.default_rng(i).integers(0, 255, (540, 960, 3), np.uint8))
     p = subprocess.Popen([sys.executable, "-m", "egomocap.cli", "run", str(folder), "-o", str(tmp_path / "r")],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    for _ in range(200):  # wait until the frames stage is running
+    # wait until the frames stage is writing frames: in a loaded suite (session 15) a SIGINT sent
+    # after 20 s of waiting for the folder alone was lost (the run went on and exited 2); where
+    # it landed is not known (the process may still have been importing)
+    for _ in range(1200):
         time.sleep(0.1)
-        if (tmp_path / "r" / "frames").exists():
+        if (tmp_path / "r" / "frames").exists() and any((tmp_path / "r" / "frames").glob("*.jpg")):
             break
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)

@@ -395,6 +395,9 @@ def main(argv: list[str] | None = None) -> int:
     global _RUN_DIR
     _RUN_DIR = None
     exc = _click_exceptions()
+    from .progress import catch_interrupts
+
+    catch_interrupts()
     try:
         rv = app(args=argv, standalone_mode=False)
     except EgomocapError as e:
@@ -415,7 +418,10 @@ def main(argv: list[str] | None = None) -> int:
 
         import typer as _t
 
-        if isinstance(e, _t.Abort):
+        from . import progress
+
+        # a Ctrl-C inside a C extension's import comes out as that import's ImportError
+        if isinstance(e, _t.Abort) or progress.interrupted():
             return _interrupted()
         from .workspace import write_crash_log
 

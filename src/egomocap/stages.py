@@ -23,7 +23,7 @@ from .errors import EgomocapError
 from .io.video import iter_frames
 from .types import Frames
 from .workspace import STAGES, Workspace, file_fingerprint, fingerprint
-from .progress import bar
+from .progress import bar, check_interrupted
 
 log = logging.getLogger(__name__)
 
@@ -177,6 +177,7 @@ def run_stages(ws: Workspace, cfg: RunConfig, inputs: Inputs | None, force: tupl
             report[stage] = {**ws.stage_status(stage), "status": "skipped"}
         else:
             redo_rest = True  # everything after a re-run stage reads new files
+            check_interrupted()  # a Ctrl-C swallowed on its way (progress.catch_interrupts)
             log.info("%s: running", stage)
             ws.mark_running(stage, fp)
             t0 = time.perf_counter()
