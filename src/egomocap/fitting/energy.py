@@ -41,8 +41,8 @@ def stages(cfg: FitConfig) -> list[FitStage]:
 # neck and the head (every other joint, the body's place and its shape held) and sets the face's
 # own parameters, beside the body's reprojection and priors (and the temporal term where the
 # method has it). Through every parameter in every stage, the face term turned the whole body
-# (greeting at 2.5 m: head 9.9 -> 5.3 deg, the body's PA-MPJPE 76 -> 84 mm; docs/decisions.md,
-# *The face*).
+# (greeting at 2.5 m: head 9.9 -> 5.4 deg, the body's PA-MPJPE 76 -> 94 mm; through the neck and
+# head only, but in every stage, still 76 -> 84 mm; docs/decisions.md, *The face*).
 FACE_STAGE = "face"
 FACE_STAGE_TERMS = ("reprojection", "pose", "face", "face_smoothness", "temporal")
 

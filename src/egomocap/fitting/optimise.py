@@ -488,14 +488,14 @@ class Fitter:
 
     def result(self) -> FitResult:
         with torch.no_grad():
-            s = self.state()
+            s = self.state(face=self.body.has_face_points)
             R, t = self.cameras()
             S = float(s.scale)
             joints_cam = self._joints_cam
             joints_world = metric_world(joints_cam, R, t, S)
             w = torch.eye(4, dtype=R.dtype).repeat(self.T, 1, 1)
             w[:, :3, :3], w[:, :3, 3] = R, t
-            face_cam = self.state(face=True).face_cam if self.body.has_face_points else None
+            face_cam = s.face_cam
         shape = self.v["shape"].detach()
         return FitResult(
             params={"global_orient": self.v["global_orient"].detach().numpy(),
