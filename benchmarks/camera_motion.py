@@ -87,7 +87,7 @@ def main() -> None:
             print(f"| {r['motion']} | failed: {r['failed']} | | | | | | | | | | {r['wall_s']:.0f} |")
             continue
         # a rotation world's cameras hardly move, so no similarity through them says the true S
-        scale = f"{r['scale_error']:.3f}" if r["sources"].startswith("sfm") else "n/a"
+        scale = f"{r['scale_error']:.3f}" if r["sources"].startswith("sfm") and "scale_error" in r else "n/a"
         fit = (f"{r['W-MPJPE']:.0f} | {scale} | {r['stance_slide']:.0f} ({r['gt_stance_slide']:.0f})"
                if "W-MPJPE" in r else "- | - | -")
         print(f"| {r['motion']} | {r['posed']:.0%} | {r['sources']} | {r['rot_deg']:.2f} | {r['centre_cm']:.1f} | "

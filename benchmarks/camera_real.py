@@ -71,7 +71,7 @@ def measure(clip: Path, work: Path, max_frames: int, fit: bool) -> dict:
         row["error"] = str(e)[:160]
     row["sfm_s"] = ws.stage_status("sfm").get("wall_s") or round(time.perf_counter() - t, 1)
     report = json.loads((ws.sfm_dir / "report.json").read_text()) if (ws.sfm_dir / "report.json").exists() else {}
-    row["attempts"] = " / ".join(f"{a['name']}: {a.get('registered', 'failed')}" for a in report.get("attempts", []))
+    row["attempts"] = " / ".join(f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}" for a in report.get("attempts", []))
     if ws.cameras_npz.exists() and ws.stage_status("sfm").get("status") == "done":
         cams = CameraTrack.load(ws.cameras_npz)
         src = getattr(cams, "pose_source", None)

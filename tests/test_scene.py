@@ -367,26 +367,28 @@ def test_later_attempts_start_from_an_earlier_attempts_features_and_matches(tmp_
     ws = Workspace(tmp_path / "run")
     ws.sfm_dir.mkdir(parents=True)
     names = [f"{i:04d}.png" for i in range(20)]
-    with pytest.raises(EgomocapError, match="all 4 attempts failed"):
+    with pytest.raises(EgomocapError, match="all 5 attempts failed"):
         stage.reconstruct(ws, None, names, SfmConfig(mask_person=False))
     report = json.loads((ws.sfm_dir / "report.json").read_text())
-    assert [r["name"] for r in report["attempts"]] == [  # no masks: plain sequential is the first attempt
+    assert [r["name"] for r in report["attempts"]] == [  # no masks, but the product's own SIFT first
         "as configured", "keyframes spaced for parallax, then the rest", "exhaustive, relaxed init",
-        "plain COLMAP (exhaustive, no masks)"]
+        "plain COLMAP (sequential, no masks)", "plain COLMAP (exhaustive, no masks)"]
     db = lambda k: str(ws.sfm_dir / f"attempt{k}" / "database.db") if first_matched else None  # noqa: E731
-    assert [a.database for a in seen] == [None, db(0), db(0), db(2)]
-    assert [a.match_more for a in seen] == ([False, False, True, False] if first_matched else [False] * 4)
+    # plain COLMAP's SIFT is not the product's: the plain attempts extract their own features
+    assert [a.database for a in seen] == [None, db(0), db(0), None, db(3)]
+    assert [a.match_more for a in seen] == ([False, False, True, False, True] if first_matched else [False] * 5)
 
 
 def test_the_attempts_are_plain_colmap_last_and_never_twice_the_same():
     from egomocap.scene.stage import attempts
 
     masked = attempts(SfmConfig(), 30)
-    assert [(a.matcher, a.masks, a.relaxed, a.keyframes) for a in masked] == [
-        ("sequential", True, False, False), ("sequential", True, False, True), ("exhaustive", True, True, False),
-        ("sequential", False, False, False), ("exhaustive", False, False, False)]
+    assert [(a.matcher, a.masks, a.relaxed, a.keyframes, a.auto_keyframes, a.colmap_sift) for a in masked] == [
+        ("sequential", True, False, False, True, False), ("sequential", True, False, True, False, False),
+        ("exhaustive", True, True, False, False, False), ("sequential", False, False, False, False, True),
+        ("exhaustive", False, False, False, False, True)]
     assert masked[3].overlap == 10  # plain's own sequential matching (benchmarks/camera_real.py)
-    assert len(attempts(SfmConfig(mask_person=False), 30)) == 4
+    assert len(attempts(SfmConfig(mask_person=False), 30)) == 5  # plain COLMAP's SIFT differs from the product's
     assert [a.matcher for a in attempts(SfmConfig(), 200)][-1] == "sequential"  # too many frames for every pair
     assert len(attempts(SfmConfig(retry=False), 30)) == 1
 
@@ -425,3 +427,42 @@ def test_an_attempt_with_every_frame_but_an_implausible_focal_length_does_not_en
     assert [(r["focal_px"], r["focal_plausible"]) for r in records] == [(104.0, False), (900.0, True)]
     # a plausible model that registered fewer frames still ranks above a degenerate complete one
     assert stage._rank({**records[0], "registered": 20}) < stage._rank({**records[1], "registered": 5})
+
+
+def test_the_keyframes_attempt_is_skipped_when_the_first_one_mapped_keyframes(tmp_path, monkeypatch):
+    """The first attempt maps keyframes first where the pairs say neighbours lack parallax; the
+    second attempt (keyframes whatever the pairs say) would repeat it, so it is not run."""
+    from types import SimpleNamespace
+
+    from egomocap.scene import colmap_sfm, stage
+
+    model = SimpleNamespace(cameras={1: SimpleNamespace(mean_focal_length=lambda: 900.0, width=960, height=540)},
+                            num_reg_images=lambda: 12, num_points3D=lambda: 500)
+    seen = []
+
+    def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
+        seen.append(attempt.name)
+        mapped_keyframes = {"keyframe_stride": 4.0} if attempt.auto_keyframes else {}
+        return colmap_sfm.SfmOutput(model, 1, [12], {"mapping_s": 1.0, **mapped_keyframes})
+
+    monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", colmap)
+    ws = Workspace(tmp_path / "run")
+    ws.sfm_dir.mkdir(parents=True)
+    _, _, _, records = stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(20)], SfmConfig(mask_person=False))
+    assert "keyframes spaced for parallax, then the rest" not in seen and len(seen) == 4
+    assert records[1] == {"index": 1, "name": "keyframes spaced for parallax, then the rest",
+                          "skipped": "an earlier attempt mapped keyframes first"}
+
+
+def test_fast_sift_only_on_frames_large_enough(tmp_path):
+    """The product's SIFT skips COLMAP's upsampled first octave on frames of 800 px and more
+    (the shared 960 px clips); smaller frames and photo collections keep COLMAP's settings."""
+    import cv2
+
+    from egomocap.scene.colmap_sfm import FAST_SIFT_MIN_SIDE, long_side
+
+    for w, h in [(960, 540), (480, 270), (600, 1000)]:
+        cv2.imwrite(str(tmp_path / f"{w}.png"), np.zeros((h, w, 3), np.uint8))
+        assert long_side(tmp_path / f"{w}.png") == max(w, h)
+    assert long_side(tmp_path / "absent.png") == 0
+    assert long_side(tmp_path / "480.png") < FAST_SIFT_MIN_SIDE <= long_side(tmp_path / "960.png")

@@ -42,8 +42,10 @@ class Attempt:
     relaxed: bool = False  # smaller initial triangulation angle and fewer inliers (low parallax)
     overlap: int = 10  # sequential matching: neighbours per frame
     keyframes: bool = False  # map keyframes spaced for parallax first, then register the rest into them
+    auto_keyframes: bool = False  # the same, where the verified pairs say neighbouring frames lack parallax
     database: str | None = None  # another attempt's matched database to start from: no features extracted again
     match_more: bool = False  # with ``database``: this attempt's own matching on top (COLMAP skips matched pairs)
+    colmap_sift: bool = False  # COLMAP's own SIFT settings (first octave upsampled) instead of ``FAST_SIFT``
 
     def covers(self, other: "Attempt") -> bool:
         """Whether this attempt's matching pairs every two frames that ``other``'s pairs (so the
@@ -55,6 +57,14 @@ class Attempt:
         return (self.matcher, self.overlap) == (other.matcher, other.overlap)
 
 
+# SIFT on the frames as they are (COLMAP upsamples them 2x first, first_octave -1) with a lower
+# contrast threshold (COLMAP's: 0.0067): on the shared forward walk at 960 px 1750 features a frame
+# instead of 7160, extraction 4x and matching ~10x faster, the same cameras (docs/decisions.md,
+# *The sfm stage's time*). Not below FAST_SIFT_MIN_SIDE px (the SfM test scene's 480 px frames lost
+# the ground's accuracy), nor for photos (3 of the 10 Sacre-Coeur photos registered), nor in plain
+# COLMAP's attempts.
+FAST_SIFT = {"first_octave": 0, "peak_threshold": 0.004}
+FAST_SIFT_MIN_SIDE = 800
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
            "abs_pose_min_inlier_ratio": 0.15}
 
@@ -83,6 +93,14 @@ def box_mask(boxes, size) -> np.ndarray:
     for x0, y0, x1, y1 in boxes:
         m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
     return m
+
+
+def long_side(path: Path) -> int:
+    """The longer side of an image in pixels (0 when it cannot be read)."""
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_2)
+    return 0 if img is None else 2 * max(img.shape[:2])
 
 
 def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
@@ -150,6 +168,9 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.use_gpu = False
     extraction.num_threads = colmap_threads(cfg.threads)
     extraction.sift.max_num_features = cfg.max_features
+    if not (attempt.colmap_sift or per_image_cameras) and long_side(image_dir / names[0]) >= FAST_SIFT_MIN_SIDE:
+        for k, v in FAST_SIFT.items():
+            setattr(extraction.sift, k, v)
 
     steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
     matching = pycolmap.FeatureMatchingOptions()
@@ -167,13 +188,13 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                           per_image_cameras, steps, timings)
     t = time.perf_counter()
     keyframes = None
-    if attempt.keyframes:
+    if attempt.keyframes or attempt.auto_keyframes:
         stride = keyframe_stride(db, names)
         if stride > 1:
             keyframes = names[::stride]
             log.info("sfm: keyframes every %d frames (%d): matching them among themselves", stride, len(keyframes))
             match_keyframes(db, keyframes, attempt.overlap, work, matching, verification)
-        else:
+        elif attempt.keyframes:
             raise EgomocapError(f"{work}: neighbouring frames already have parallax, or no frame gap up to "
                                 f"{max(1, (len(names) - 1) // (MIN_KEYFRAMES - 1))} has it: no keyframes to map first")
         timings["keyframe_stride"] = float(stride)
@@ -199,7 +220,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                 k = max(recs, key=lambda i: recs[i].num_reg_images())
                 log.info("sfm: %d of %d keyframes registered; registering the other frames",
                          recs[k].num_reg_images(), len(keyframes))
-                recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=incremental_options(cfg, attempt),
+                recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
+                                                    options=incremental_options(cfg, attempt, into_keyframes=True),
                                                     input_path=key_dir / str(k))
         else:
             recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
@@ -215,13 +237,35 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                             "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")
     sizes = sorted((r.num_reg_images() for r in recs.values()), reverse=True)
     best = max(recs.values(), key=lambda r: r.num_reg_images())
+    if cfg.mapper == "incremental" and cfg.intrinsics is None:
+        t = time.perf_counter()
+        refine_lens(best, cfg)
+        timings["lens_ba_s"] = time.perf_counter() - t
     return SfmOutput(best, len(recs), sizes, timings)
 
 
-def incremental_options(cfg: SfmConfig, attempt: Attempt):
+# Registering the other frames into the keyframes' model: a global adjustment when the model has
+# grown by this factor (COLMAP's own: 1.1), at most this many refinement rounds (COLMAP's: 5).
+# On the shared forward walk (100 frames, 13 keyframes) the default's 19 global adjustments took
+# 103 of 127 s; with these, 3 took 38 s and every camera moved under 0.1% of the path
+# (docs/decisions.md, *The sfm stage's time*).
+INTO_KEYFRAMES_BA_RATIO = 3.0
+INTO_KEYFRAMES_BA_REFINEMENTS = 2
+
+
+def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False):
+    """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
+    while mapping (:func:`refine_lens` adjusts it at the end): refined from the first two frames
+    of the shared forward walk it reached k = 1.33, over COLMAP's own limit for a plausible
+    camera (``max_extra_param`` 1), and COLMAP then ignores every 3D point seen through that
+    camera, so no third frame registers (2 of 13 keyframes; 13 of 13 with it fixed)."""
     import pycolmap
 
     opts = pycolmap.IncrementalPipelineOptions()
+    opts.ba_refine_extra_params = False
+    if into_keyframes:
+        opts.ba_global_frames_ratio = opts.ba_global_points_ratio = INTO_KEYFRAMES_BA_RATIO
+        opts.ba_global_max_refinements = INTO_KEYFRAMES_BA_REFINEMENTS
     opts.random_seed = 0
     opts.num_threads = colmap_threads(cfg.threads)
     opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
@@ -234,6 +278,23 @@ def incremental_options(cfg: SfmConfig, attempt: Attempt):
         opts.ba_refine_principal_point = False
         opts.ba_refine_extra_params = False
     return opts
+
+
+LENS_BA_ITERATIONS = 20
+
+
+def refine_lens(rec, cfg: SfmConfig) -> None:
+    """One bundle adjustment of the finished model with the lens distortion (and the focal
+    length) free: the mapper held the distortion at 0 (:func:`incremental_options`)."""
+    import pycolmap
+
+    opts = pycolmap.BundleAdjustmentOptions()
+    opts.refine_extra_params = True
+    opts.refine_focal_length = True
+    opts.print_summary = False
+    opts.ceres.solver_options.num_threads = colmap_threads(cfg.threads)
+    opts.ceres.solver_options.max_num_iterations = LENS_BA_ITERATIONS
+    pycolmap.bundle_adjustment(rec, opts)
 
 
 # COLMAP's two-view configurations that a homography explains (no parallax to triangulate from):

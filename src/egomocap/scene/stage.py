@@ -116,10 +116,11 @@ def masks_for(ws, frames: Frames) -> list[list[np.ndarray]]:
 def attempts(cfg: SfmConfig, T: int) -> list:
     """The ways COLMAP is tried, in order, until one registers every frame.
 
-    1. as configured (sequential matching, people masked);
-    2. keyframes first: where neighbouring frames are too close for parallax (a camera walking
-       towards distant scenery), the frames at the smallest gap whose pairs have it are mapped,
-       then the others registered into that model;
+    1. as configured (sequential matching, people masked), keyframes first where the verified
+       pairs say neighbouring frames are too close for parallax (a camera walking towards
+       distant scenery): the frames at the smallest gap whose pairs have it are mapped, then the
+       others registered into that model (``colmap_sfm.keyframe_stride``);
+    2. keyframes first whatever the pairs say (skipped when the first attempt mapped keyframes);
     3. wider matching (exhaustive up to ``EXHAUSTIVE_MAX`` frames, else 3x the sequential overlap)
        with a relaxed initialisation, for a wearer who stands and turns (little parallax);
     4. and 5. plain COLMAP's own settings, no masks, with the configured matcher and then the
@@ -129,26 +130,29 @@ def attempts(cfg: SfmConfig, T: int) -> list:
     """
     from .colmap_sfm import Attempt
 
-    first = Attempt("as configured", matcher=cfg.matcher, masks=cfg.mask_person)
+    first = Attempt("as configured", matcher=cfg.matcher, masks=cfg.mask_person,
+                    auto_keyframes=cfg.matcher == "sequential")
     if not cfg.retry:
         return [first]
     wide = "exhaustive" if T <= EXHAUSTIVE_MAX else "sequential"
     tried = [first, Attempt("keyframes spaced for parallax, then the rest", matcher=cfg.matcher, masks=cfg.mask_person,
                             keyframes=True),
              Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
-             Attempt(f"plain COLMAP ({cfg.matcher}, no masks)", matcher=cfg.matcher, masks=False),
-             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30)]
-    key = lambda a: (a.masks, a.relaxed, a.keyframes, a.matcher, a.overlap if a.matcher != "exhaustive" else 0)  # noqa: E731
+             Attempt(f"plain COLMAP ({cfg.matcher}, no masks)", matcher=cfg.matcher, masks=False, colmap_sift=True),
+             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30, colmap_sift=True)]
+    key = lambda a: (a.masks, a.colmap_sift, a.relaxed, a.keyframes, a.matcher,  # noqa: E731
+                     a.overlap if a.matcher != "exhaustive" else 0)
     return [a for k, a in enumerate(tried) if key(a) not in map(key, tried[:k])]  # e.g. no masks configured
 
 
 def start_from(a, k: int, tried: list, sfm: Path):
     """Attempt ``a`` (the k-th) started from the latest earlier attempt's database that holds the
-    same features (same masks) and a subset of its pairs, completed (``matched``): no features
+    same features (same masks and SIFT settings) and a subset of its pairs, completed (``matched``): no features
     extracted again, only the pairs that one did not match; ``a`` itself when there is none."""
     for j in range(k - 1, -1, -1):
         b, db = tried[j], sfm / f"attempt{j}" / "database.db"
-        if b.masks == a.masks and not b.keyframes and a.covers(b) and (db.parent / "matched").exists():
+        if ((b.masks, b.colmap_sift) == (a.masks, a.colmap_sift) and not b.keyframes and a.covers(b)
+                and (db.parent / "matched").exists()):
             same = b.covers(a)
             return dataclasses.replace(a, database=str(db), match_more=not same)
     return a
@@ -187,6 +191,9 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     for k, a in enumerate(tried):
         work = sfm / f"attempt{k}"
         a = start_from(a, k, tried, sfm)
+        if a.keyframes and any(r.get("keyframe_stride", 1) > 1 for r in records):
+            records.append({"index": k, "name": a.name, "skipped": "an earlier attempt mapped keyframes first"})
+            continue
         log.info("sfm: attempt %d, %s", k, a.name)
         try:
             out = run_colmap_isolated(ws.frames_dir, names, work, cfg, mask_dir if a.masks else None,
