@@ -9,7 +9,10 @@ frame-to-frame acceleration of the camera centre, as a fraction of the median st
 length (and its field of view), and the stage's time. With --fit the fit runs too and its world
 check (upright partner, feet on the ground, camera height) and scale cues are printed.
 
-    python benchmarks/camera_real.py [--clips DIR] [--out DIR] [--max-frames 30] [--fit] [--only NAME]
+    python benchmarks/camera_real.py [--clips DIR] [--out DIR] [--max-frames 30] [--fps 10] [--fit] [--only NAME]
+
+"sfm s" is the whole camera stage; "dense s" the part of it that builds the dense scene mesh
+(issue 19), "colmap s" COLMAP's features, matching and mapping in the kept attempt.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from egomocap.config import RunConfig, SfmConfig  # noqa: E402
 from egomocap.errors import EgomocapError  # noqa: E402
-from egomocap.scene.colmap_sfm import run_colmap_isolated  # noqa: E402
+from egomocap.scene.colmap_sfm import Attempt, run_colmap_isolated  # noqa: E402
 from egomocap.stages import Inputs, run_stages  # noqa: E402
 from egomocap.types import CameraTrack, Frames  # noqa: E402
 from egomocap.workspace import Workspace  # noqa: E402
@@ -40,7 +43,8 @@ def plain_pycolmap(ws: Workspace, matcher: str) -> int | str:
     try:
         out = run_colmap_isolated(ws.frames_dir, [str(p) for p in frames.paths], work,
                                   SfmConfig(matcher=matcher, mask_person=False, retry=False,
-                                            max_features=8192), log_path=work / "colmap.log")
+                                            max_features=8192), log_path=work / "colmap.log",
+                                  attempt=Attempt(f"plain {matcher}", matcher=matcher, masks=False, plain=True))
     except EgomocapError as e:
         return "crash" if "crashed" in str(e) else "no model"
     return out.reconstruction.num_reg_images()
@@ -55,9 +59,10 @@ def jitter(world_from_cam: np.ndarray) -> float:
     return float(acc / step) if step > 0 else float("nan")
 
 
-def measure(clip: Path, work: Path, max_frames: int, fit: bool) -> dict:
+def measure(clip: Path, work: Path, max_frames: int, fit: bool, fps: float) -> dict:
     cfg = RunConfig()
     cfg.video.max_frames = max_frames
+    cfg.video.fps = fps
     ws = Workspace(work / clip.stem)
     row: dict = {"clip": clip.name}
     run_stages(ws, cfg, Inputs(video=clip), until="detect")
@@ -71,6 +76,9 @@ def measure(clip: Path, work: Path, max_frames: int, fit: bool) -> dict:
         row["error"] = str(e)[:160]
     row["sfm_s"] = ws.stage_status("sfm").get("wall_s") or round(time.perf_counter() - t, 1)
     report = json.loads((ws.sfm_dir / "report.json").read_text()) if (ws.sfm_dir / "report.json").exists() else {}
+    row["dense_s"] = (report.get("dense") or {}).get("seconds", "")
+    kept = [a for a in report.get("attempts", []) if a.get("name") == report.get("kept_attempt")]
+    row["colmap_s"] = round(sum(v for k, v in kept[0].items() if k.endswith("_s")), 1) if kept else ""
     row["attempts"] = " / ".join(f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}" for a in report.get("attempts", []))
     if ws.cameras_npz.exists() and ws.stage_status("sfm").get("status") == "done":
         cams = CameraTrack.load(ws.cameras_npz)
@@ -100,6 +108,7 @@ def main() -> None:
     ap.add_argument("--clips", type=Path, default=ROOT.parent / "shared" / "data" / "video")
     ap.add_argument("--out", type=Path, default=None, help="keep the run folders here")
     ap.add_argument("--max-frames", type=int, default=30)
+    ap.add_argument("--fps", type=float, default=10.0, help="kept frames per second (13.5 gives the pexels clip 100)")
     ap.add_argument("--fit", action="store_true", help="also fit, and print the world check and S")
     ap.add_argument("--only", default=None, help="only clips whose name contains this")
     args = ap.parse_args()
@@ -112,14 +121,14 @@ def main() -> None:
     work = args.out or Path(tempfile.mkdtemp(prefix="camera_real_"))
     rows = []
     for c in clips:
-        rows.append(measure(c, work, args.max_frames, args.fit))
+        rows.append(measure(c, work, args.max_frames, args.fit, args.fps))
         print(json.dumps(rows[-1]), flush=True)
-    print("\n| clip | frames | posed by | plain pycolmap seq / exh | product attempts (registered) | jitter | focal | sfm s |"
-          + (" world check | S |" if args.fit else "") + " stopped with |")
-    print("|---|---|---|---|---|---|---|---|" + ("---|---|" if args.fit else "") + "---|")
+    print("\n| clip | frames | posed by | plain pycolmap seq / exh | product attempts (registered) | jitter | focal | sfm s "
+          "| colmap s | dense s |" + (" world check | S |" if args.fit else "") + " stopped with |")
+    print("|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if args.fit else "") + "---|")
     for r in rows:
         print(f"| {r['clip']} | {r['frames']} | {r['posed']} | {r['plain_sequential']} / {r['plain_exhaustive']} | "
-              f"{r['attempts']} | {r['jitter']} | {r['focal']} | {r['sfm_s']} |"
+              f"{r['attempts']} | {r['jitter']} | {r['focal']} | {r['sfm_s']} | {r['colmap_s']} | {r['dense_s']} |"
               + (f" {r.get('world', '')} | {r.get('scale', '')} |" if args.fit else "") + f" {r['error']} |")
     print(f"\nrun folders in {work}")
 

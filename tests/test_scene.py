@@ -383,7 +383,7 @@ def test_the_attempts_are_plain_colmap_last_and_never_twice_the_same():
     from egomocap.scene.stage import attempts
 
     masked = attempts(SfmConfig(), 30)
-    assert [(a.matcher, a.masks, a.relaxed, a.keyframes, a.auto_keyframes, a.colmap_sift) for a in masked] == [
+    assert [(a.matcher, a.masks, a.relaxed, a.keyframes, a.auto_keyframes, a.plain) for a in masked] == [
         ("sequential", True, False, False, True, False), ("sequential", True, False, True, False, False),
         ("exhaustive", True, True, False, False, False), ("sequential", False, False, False, False, True),
         ("exhaustive", False, False, False, False, True)]

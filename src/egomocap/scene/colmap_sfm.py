@@ -45,7 +45,7 @@ class Attempt:
     auto_keyframes: bool = False  # the same, where the verified pairs say neighbouring frames lack parallax
     database: str | None = None  # another attempt's matched database to start from: no features extracted again
     match_more: bool = False  # with ``database``: this attempt's own matching on top (COLMAP skips matched pairs)
-    colmap_sift: bool = False  # COLMAP's own SIFT settings (first octave upsampled) instead of ``FAST_SIFT``
+    plain: bool = False  # COLMAP's own settings: its SIFT (``FAST_SIFT`` not used), the lens refined while mapping
 
     def covers(self, other: "Attempt") -> bool:
         """Whether this attempt's matching pairs every two frames that ``other``'s pairs (so the
@@ -168,7 +168,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.use_gpu = False
     extraction.num_threads = colmap_threads(cfg.threads)
     extraction.sift.max_num_features = cfg.max_features
-    if not (attempt.colmap_sift or per_image_cameras) and long_side(image_dir / names[0]) >= FAST_SIFT_MIN_SIDE:
+    if not (attempt.plain or per_image_cameras) and long_side(image_dir / names[0]) >= FAST_SIFT_MIN_SIDE:
         for k, v in FAST_SIFT.items():
             setattr(extraction.sift, k, v)
 
@@ -237,7 +237,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                             "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")
     sizes = sorted((r.num_reg_images() for r in recs.values()), reverse=True)
     best = max(recs.values(), key=lambda r: r.num_reg_images())
-    if cfg.mapper == "incremental" and cfg.intrinsics is None:
+    if cfg.mapper == "incremental" and cfg.intrinsics is None and not attempt.plain:
         t = time.perf_counter()
         refine_lens(best, cfg)
         timings["lens_ba_s"] = time.perf_counter() - t
@@ -255,14 +255,15 @@ INTO_KEYFRAMES_BA_REFINEMENTS = 2
 
 def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False):
     """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
-    while mapping (:func:`refine_lens` adjusts it at the end): refined from the first two frames
-    of the shared forward walk it reached k = 1.33, over COLMAP's own limit for a plausible
-    camera (``max_extra_param`` 1), and COLMAP then ignores every 3D point seen through that
-    camera, so no third frame registers (2 of 13 keyframes; 13 of 13 with it fixed)."""
+    while mapping, but in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
+    refined from the first two frames of the shared forward walk it reached k = 1.33, over
+    COLMAP's own limit for a plausible camera (``max_extra_param`` 1), and COLMAP then ignores
+    every 3D point seen through that camera, so no third frame registers (2 of 13 keyframes; 13
+    of 13 with it fixed)."""
     import pycolmap
 
     opts = pycolmap.IncrementalPipelineOptions()
-    opts.ba_refine_extra_params = False
+    opts.ba_refine_extra_params = attempt.plain
     if into_keyframes:
         opts.ba_global_frames_ratio = opts.ba_global_points_ratio = INTO_KEYFRAMES_BA_RATIO
         opts.ba_global_max_refinements = INTO_KEYFRAMES_BA_REFINEMENTS

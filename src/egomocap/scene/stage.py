@@ -138,9 +138,9 @@ def attempts(cfg: SfmConfig, T: int) -> list:
     tried = [first, Attempt("keyframes spaced for parallax, then the rest", matcher=cfg.matcher, masks=cfg.mask_person,
                             keyframes=True),
              Attempt(f"{wide}, relaxed init", matcher=wide, masks=cfg.mask_person, relaxed=True, overlap=30),
-             Attempt(f"plain COLMAP ({cfg.matcher}, no masks)", matcher=cfg.matcher, masks=False, colmap_sift=True),
-             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30, colmap_sift=True)]
-    key = lambda a: (a.masks, a.colmap_sift, a.relaxed, a.keyframes, a.matcher,  # noqa: E731
+             Attempt(f"plain COLMAP ({cfg.matcher}, no masks)", matcher=cfg.matcher, masks=False, plain=True),
+             Attempt(f"plain COLMAP ({wide}, no masks)", matcher=wide, masks=False, overlap=30, plain=True)]
+    key = lambda a: (a.masks, a.plain, a.relaxed, a.keyframes, a.matcher,  # noqa: E731
                      a.overlap if a.matcher != "exhaustive" else 0)
     return [a for k, a in enumerate(tried) if key(a) not in map(key, tried[:k])]  # e.g. no masks configured
 
@@ -151,7 +151,7 @@ def start_from(a, k: int, tried: list, sfm: Path):
     extracted again, only the pairs that one did not match; ``a`` itself when there is none."""
     for j in range(k - 1, -1, -1):
         b, db = tried[j], sfm / f"attempt{j}" / "database.db"
-        if ((b.masks, b.colmap_sift) == (a.masks, a.colmap_sift) and not b.keyframes and a.covers(b)
+        if ((b.masks, b.plain) == (a.masks, a.plain) and not b.keyframes and a.covers(b)
                 and (db.parent / "matched").exists()):
             same = b.covers(a)
             return dataclasses.replace(a, database=str(db), match_more=not same)
