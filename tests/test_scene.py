@@ -370,11 +370,11 @@ def test_later_attempts_start_from_an_earlier_attempts_features_and_matches(tmp_
     with pytest.raises(EgomocapError, match="all 5 attempts failed"):
         stage.reconstruct(ws, None, names, SfmConfig(mask_person=False))
     report = json.loads((ws.sfm_dir / "report.json").read_text())
-    assert [r["name"] for r in report["attempts"]] == [  # no masks, but the product's own SIFT first
+    assert [r["name"] for r in report["attempts"]] == [  # no masks, but the product's own mapping first
         "as configured", "keyframes spaced for parallax, then the rest", "exhaustive, relaxed init",
         "plain COLMAP (sequential, no masks)", "plain COLMAP (exhaustive, no masks)"]
     db = lambda k: str(ws.sfm_dir / f"attempt{k}" / "database.db") if first_matched else None  # noqa: E731
-    # plain COLMAP's SIFT is not the product's: the plain attempts extract their own features
+    # plain COLMAP's attempts start afresh, as the raw tool would
     assert [a.database for a in seen] == [None, db(0), db(0), None, db(3)]
     assert [a.match_more for a in seen] == ([False, False, True, False, True] if first_matched else [False] * 5)
 
@@ -388,7 +388,7 @@ def test_the_attempts_are_plain_colmap_last_and_never_twice_the_same():
         ("exhaustive", True, True, False, False, False), ("sequential", False, False, False, False, True),
         ("exhaustive", False, False, False, False, True)]
     assert masked[3].overlap == 10  # plain's own sequential matching (benchmarks/camera_real.py)
-    assert len(attempts(SfmConfig(mask_person=False), 30)) == 5  # plain COLMAP's SIFT differs from the product's
+    assert len(attempts(SfmConfig(mask_person=False), 30)) == 5  # plain COLMAP's mapping differs from the product's
     assert [a.matcher for a in attempts(SfmConfig(), 200)][-1] == "sequential"  # too many frames for every pair
     assert len(attempts(SfmConfig(retry=False), 30)) == 1
 
@@ -451,18 +451,33 @@ def test_the_keyframes_attempt_is_skipped_when_the_first_one_mapped_keyframes(tm
     _, _, _, records = stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(20)], SfmConfig(mask_person=False))
     assert "keyframes spaced for parallax, then the rest" not in seen and len(seen) == 4
     assert records[1] == {"index": 1, "name": "keyframes spaced for parallax, then the rest",
-                          "skipped": "an earlier attempt mapped keyframes first"}
+                          "skipped": "an earlier attempt mapped these keyframes first"}
 
 
-def test_fast_sift_only_on_frames_large_enough(tmp_path):
-    """The product's SIFT skips COLMAP's upsampled first octave on frames of 800 px and more
-    (the shared 960 px clips); smaller frames and photo collections keep COLMAP's settings."""
-    import cv2
+def test_the_lens_adjustment_keeps_a_good_model_and_undoes_a_runaway(synthetic_sfm, monkeypatch):
+    """The mapper holds the lens distortion; one adjustment frees it at the end. On the rendered
+    walk (no distortion) it stays near 0 and the focal length near the truth; an adjustment that
+    runs away (the rugby clip's took the focal length to 0.1 px) is undone."""
+    import pycolmap
 
-    from egomocap.scene.colmap_sfm import FAST_SIFT_MIN_SIDE, long_side
+    from egomocap.scene import colmap_sfm
 
-    for w, h in [(960, 540), (480, 270), (600, 1000)]:
-        cv2.imwrite(str(tmp_path / f"{w}.png"), np.zeros((h, w, 3), np.uint8))
-        assert long_side(tmp_path / f"{w}.png") == max(w, h)
-    assert long_side(tmp_path / "absent.png") == 0
-    assert long_side(tmp_path / "480.png") < FAST_SIFT_MIN_SIDE <= long_side(tmp_path / "960.png")
+    ws, _, _ = synthetic_sfm
+    rec = pycolmap.Reconstruction(ws.sfm_dir / "model")
+    cam = next(iter(rec.cameras.values()))
+    f0 = cam.mean_focal_length()
+    kept = colmap_sfm.refine_lens(rec, SfmConfig(threads=1))
+    k = next(iter(kept.cameras.values()))
+    assert abs(k.params[-1]) < 0.05 and abs(k.mean_focal_length() / f0 - 1) < 0.05
+
+    adjusted = []
+
+    def run_away(r, opts):
+        for c in r.cameras.values():
+            c.params = np.array([0.1, *c.params[1:]])
+        adjusted.append(next(iter(r.cameras.values())).mean_focal_length())
+
+    monkeypatch.setattr(pycolmap, "bundle_adjustment", run_away)
+    undone = colmap_sfm.refine_lens(pycolmap.Reconstruction(ws.sfm_dir / "model"), SfmConfig(threads=1))
+    assert adjusted == [pytest.approx(0.1)]  # the adjustment did run away
+    assert abs(next(iter(undone.cameras.values())).mean_focal_length() - f0) < 1e-6

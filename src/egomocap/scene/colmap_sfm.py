@@ -45,7 +45,7 @@ class Attempt:
     auto_keyframes: bool = False  # the same, where the verified pairs say neighbouring frames lack parallax
     database: str | None = None  # another attempt's matched database to start from: no features extracted again
     match_more: bool = False  # with ``database``: this attempt's own matching on top (COLMAP skips matched pairs)
-    plain: bool = False  # COLMAP's own settings: its SIFT (``FAST_SIFT`` not used), the lens refined while mapping
+    plain: bool = False  # COLMAP's own mapper settings: the lens refined while mapping
 
     def covers(self, other: "Attempt") -> bool:
         """Whether this attempt's matching pairs every two frames that ``other``'s pairs (so the
@@ -57,14 +57,6 @@ class Attempt:
         return (self.matcher, self.overlap) == (other.matcher, other.overlap)
 
 
-# SIFT on the frames as they are (COLMAP upsamples them 2x first, first_octave -1) with a lower
-# contrast threshold (COLMAP's: 0.0067): on the shared forward walk at 960 px 1750 features a frame
-# instead of 7160, extraction 4x and matching ~10x faster, the same cameras (docs/decisions.md,
-# *The sfm stage's time*). Not below FAST_SIFT_MIN_SIDE px (the SfM test scene's 480 px frames lost
-# the ground's accuracy), nor for photos (3 of the 10 Sacre-Coeur photos registered), nor in plain
-# COLMAP's attempts.
-FAST_SIFT = {"first_octave": 0, "peak_threshold": 0.004}
-FAST_SIFT_MIN_SIDE = 800
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
            "abs_pose_min_inlier_ratio": 0.15}
 
@@ -93,14 +85,6 @@ def box_mask(boxes, size) -> np.ndarray:
     for x0, y0, x1, y1 in boxes:
         m[max(0, int(y0)):max(0, int(np.ceil(y1))), max(0, int(x0)):max(0, int(np.ceil(x1)))] = 0
     return m
-
-
-def long_side(path: Path) -> int:
-    """The longer side of an image in pixels (0 when it cannot be read)."""
-    import cv2
-
-    img = cv2.imread(str(path), cv2.IMREAD_REDUCED_GRAYSCALE_2)
-    return 0 if img is None else 2 * max(img.shape[:2])
 
 
 def run_colmap_isolated(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
@@ -168,9 +152,6 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     extraction.use_gpu = False
     extraction.num_threads = colmap_threads(cfg.threads)
     extraction.sift.max_num_features = cfg.max_features
-    if not (attempt.plain or per_image_cameras) and long_side(image_dir / names[0]) >= FAST_SIFT_MIN_SIDE:
-        for k, v in FAST_SIFT.items():
-            setattr(extraction.sift, k, v)
 
     steps = bar(total=3, desc="sfm", unit="step", leave=False, bar_format="{desc}: {n}/{total} steps{postfix} [{elapsed}]")
     matching = pycolmap.FeatureMatchingOptions()
@@ -223,6 +204,10 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                 recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
                                                     options=incremental_options(cfg, attempt, into_keyframes=True),
                                                     input_path=key_dir / str(k))
+            elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
+                log.info("sfm: no model from the keyframes; mapping every frame")
+                timings["keyframes_failed"] = 1.0
+                recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=incremental_options(cfg, attempt))
         else:
             recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
     elif cfg.mapper == "global":
@@ -239,7 +224,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     best = max(recs.values(), key=lambda r: r.num_reg_images())
     if cfg.mapper == "incremental" and cfg.intrinsics is None and not attempt.plain:
         t = time.perf_counter()
-        refine_lens(best, cfg)
+        best = refine_lens(best, cfg)
         timings["lens_ba_s"] = time.perf_counter() - t
     return SfmOutput(best, len(recs), sizes, timings)
 
@@ -282,13 +267,18 @@ def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool =
 
 
 LENS_BA_ITERATIONS = 20
+LENS_MAX_FOCAL_CHANGE = 0.25  # a larger change of the focal length is the adjustment running away
 
 
-def refine_lens(rec, cfg: SfmConfig) -> None:
-    """One bundle adjustment of the finished model with the lens distortion (and the focal
-    length) free: the mapper held the distortion at 0 (:func:`incremental_options`)."""
+def refine_lens(rec, cfg: SfmConfig):
+    """The finished model after one bundle adjustment with the lens distortion (and the focal
+    length) free: the mapper held the distortion at 0 (:func:`incremental_options`). The model
+    as it was where the adjustment ran away: on a wrong 17-frame model of the shared rugby clip
+    it took the focal length to 0.1 px."""
     import pycolmap
 
+    before = pycolmap.Reconstruction(rec)
+    focal = {i: c.mean_focal_length() for i, c in rec.cameras.items()}
     opts = pycolmap.BundleAdjustmentOptions()
     opts.refine_extra_params = True
     opts.refine_focal_length = True
@@ -296,6 +286,12 @@ def refine_lens(rec, cfg: SfmConfig) -> None:
     opts.ceres.solver_options.num_threads = colmap_threads(cfg.threads)
     opts.ceres.solver_options.max_num_iterations = LENS_BA_ITERATIONS
     pycolmap.bundle_adjustment(rec, opts)
+    for i, c in rec.cameras.items():
+        if c.has_bogus_params(0.1, 10.0, 1.0) or abs(c.mean_focal_length() / focal[i] - 1) > LENS_MAX_FOCAL_CHANGE:
+            log.warning("sfm: the lens adjustment moved the focal length from %.0f to %.0f px; kept the model "
+                        "as mapped", focal[i], c.mean_focal_length())
+            return before
+    return rec
 
 
 # COLMAP's two-view configurations that a homography explains (no parallax to triangulate from):

@@ -147,7 +147,7 @@ def attempts(cfg: SfmConfig, T: int) -> list:
 
 def start_from(a, k: int, tried: list, sfm: Path):
     """Attempt ``a`` (the k-th) started from the latest earlier attempt's database that holds the
-    same features (same masks and SIFT settings) and a subset of its pairs, completed (``matched``): no features
+    same features (same masks, and plain COLMAP's only from plain COLMAP's) and a subset of its pairs, completed (``matched``): no features
     extracted again, only the pairs that one did not match; ``a`` itself when there is none."""
     for j in range(k - 1, -1, -1):
         b, db = tried[j], sfm / f"attempt{j}" / "database.db"
@@ -192,7 +192,7 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
         work = sfm / f"attempt{k}"
         a = start_from(a, k, tried, sfm)
         if a.keyframes and any(r.get("keyframe_stride", 1) > 1 for r in records):
-            records.append({"index": k, "name": a.name, "skipped": "an earlier attempt mapped keyframes first"})
+            records.append({"index": k, "name": a.name, "skipped": "an earlier attempt mapped these keyframes first"})
             continue
         log.info("sfm: attempt %d, %s", k, a.name)
         try:
