@@ -232,7 +232,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
 # Registering the other frames into the keyframes' model: a global adjustment when the model has
 # grown by this factor (COLMAP's own: 1.1), at most this many refinement rounds (COLMAP's: 5).
 # On the shared forward walk (100 frames, 13 keyframes) the default's 19 global adjustments took
-# 103 of 127 s; with these, 3 took 38 s and every camera moved under 0.1% of the path
+# 103 of 127 s; with these, 3 took 38 s and every camera stayed within 0.02% of the path
 # (docs/decisions.md, *The sfm stage's time*).
 INTO_KEYFRAMES_BA_RATIO = 3.0
 INTO_KEYFRAMES_BA_REFINEMENTS = 2
@@ -240,7 +240,7 @@ INTO_KEYFRAMES_BA_REFINEMENTS = 2
 
 def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False):
     """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
-    while mapping, but in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
+    while mapping, except in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
     refined from the first two frames of the shared forward walk it reached k = 1.33, over
     COLMAP's own limit for a plausible camera (``max_extra_param`` 1), and COLMAP then ignores
     every 3D point seen through that camera, so no third frame registers (2 of 13 keyframes; 13
