@@ -454,6 +454,7 @@ def test_the_keyframes_attempt_is_skipped_when_the_first_one_mapped_keyframes(tm
                           "skipped": "an earlier attempt mapped these keyframes first"}
 
 
+@pytest.mark.slow
 def test_the_lens_adjustment_keeps_a_good_model_and_undoes_a_runaway(synthetic_sfm, monkeypatch):
     """The mapper holds the lens distortion; one adjustment frees it at the end. On the rendered
     walk (no distortion) it stays near 0 and the focal length near the truth; an adjustment that
