@@ -32,6 +32,7 @@ sys.path.insert(0, str(ROOT / "src"))
 from egomocap.config import RunConfig, SfmConfig  # noqa: E402
 from egomocap.errors import EgomocapError  # noqa: E402
 from egomocap.scene.colmap_sfm import Attempt, run_colmap_isolated  # noqa: E402
+from egomocap.scene.stage import attempt_outcomes  # noqa: E402
 from egomocap.stages import Inputs, run_stages  # noqa: E402
 from egomocap.types import CameraTrack, Frames  # noqa: E402
 from egomocap.workspace import Workspace  # noqa: E402
@@ -79,7 +80,7 @@ def measure(clip: Path, work: Path, max_frames: int, fit: bool, fps: float) -> d
     row["dense_s"] = (report.get("dense") or {}).get("seconds", "")
     kept = [a for a in report.get("attempts", []) if a.get("name") == report.get("kept_attempt")]
     row["colmap_s"] = round(sum(v for k, v in kept[0].items() if k.endswith("_s")), 1) if kept else ""
-    row["attempts"] = " / ".join(f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}" for a in report.get("attempts", []))
+    row["attempts"] = " / ".join(attempt_outcomes(report.get("attempts", [])))
     if ws.cameras_npz.exists() and ws.stage_status("sfm").get("status") == "done":
         cams = CameraTrack.load(ws.cameras_npz)
         src = getattr(cams, "pose_source", None)
@@ -123,8 +124,8 @@ def main() -> None:
     for c in clips:
         rows.append(measure(c, work, args.max_frames, args.fit, args.fps))
         print(json.dumps(rows[-1]), flush=True)
-    print("\n| clip | frames | posed by | plain pycolmap seq / exh | product attempts (registered) | jitter | focal | sfm s "
-          "| colmap s | dense s |" + (" world check | S |" if args.fit else "") + " stopped with |")
+    print("\n| clip | frames | posed by | plain pycolmap seq / exh | product attempts (registered) | jitter | focal "
+          "| sfm s | colmap s | dense s |" + (" world check | S |" if args.fit else "") + " stopped with |")
     print("|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if args.fit else "") + "---|")
     for r in rows:
         print(f"| {r['clip']} | {r['frames']} | {r['posed']} | {r['plain_sequential']} / {r['plain_exhaustive']} | "

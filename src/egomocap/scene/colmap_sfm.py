@@ -207,7 +207,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
             elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
                 log.info("sfm: no model from the keyframes; mapping every frame")
                 timings["keyframes_failed"] = 1.0
-                recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=incremental_options(cfg, attempt))
+                recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
+                                                    options=incremental_options(cfg, attempt))
         else:
             recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
     elif cfg.mapper == "global":
@@ -286,8 +287,10 @@ def refine_lens(rec, cfg: SfmConfig):
     opts.ceres.solver_options.num_threads = colmap_threads(cfg.threads)
     opts.ceres.solver_options.max_num_iterations = LENS_BA_ITERATIONS
     pycolmap.bundle_adjustment(rec, opts)
+    limits = pycolmap.IncrementalPipelineOptions()  # the mapper's own test of a plausible camera
     for i, c in rec.cameras.items():
-        if c.has_bogus_params(0.1, 10.0, 1.0) or abs(c.mean_focal_length() / focal[i] - 1) > LENS_MAX_FOCAL_CHANGE:
+        bogus = c.has_bogus_params(limits.min_focal_length_ratio, limits.max_focal_length_ratio, limits.max_extra_param)
+        if bogus or abs(c.mean_focal_length() / focal[i] - 1) > LENS_MAX_FOCAL_CHANGE:
             log.warning("sfm: the lens adjustment moved the focal length from %.0f to %.0f px; kept the model "
                         "as mapped", focal[i], c.mean_focal_length())
             return before

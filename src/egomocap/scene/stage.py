@@ -147,8 +147,9 @@ def attempts(cfg: SfmConfig, T: int) -> list:
 
 def start_from(a, k: int, tried: list, sfm: Path):
     """Attempt ``a`` (the k-th) started from the latest earlier attempt's database that holds the
-    same features (same masks, and plain COLMAP's only from plain COLMAP's) and a subset of its pairs, completed (``matched``): no features
-    extracted again, only the pairs that one did not match; ``a`` itself when there is none."""
+    same features (same masks, and plain COLMAP's only from plain COLMAP's) and a subset of its
+    pairs, completed (``matched``): no features extracted again, only the pairs that one did not
+    match; ``a`` itself when there is none."""
     for j in range(k - 1, -1, -1):
         b, db = tried[j], sfm / f"attempt{j}" / "database.db"
         if ((b.masks, b.plain) == (a.masks, a.plain) and not b.keyframes and a.covers(b)
@@ -156,6 +157,11 @@ def start_from(a, k: int, tried: list, sfm: Path):
             same = b.covers(a)
             return dataclasses.replace(a, database=str(db), match_more=not same)
     return a
+
+
+def attempt_outcomes(records: list[dict]) -> list[str]:
+    """``name: registered`` (or ``failed``, ``skipped``) for each attempt record of ``sfm/report.json``."""
+    return [f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}" for a in records]
 
 
 def _rank(a: dict) -> tuple:
@@ -189,11 +195,11 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     last_error: EgomocapError | None = None
     tried = attempts(cfg, len(names))
     for k, a in enumerate(tried):
-        work = sfm / f"attempt{k}"
-        a = start_from(a, k, tried, sfm)
         if a.keyframes and any(r.get("keyframe_stride", 1) > 1 for r in records):
             records.append({"index": k, "name": a.name, "skipped": "an earlier attempt mapped these keyframes first"})
             continue
+        work = sfm / f"attempt{k}"
+        a = start_from(a, k, tried, sfm)
         log.info("sfm: attempt %d, %s", k, a.name)
         try:
             out = run_colmap_isolated(ws.frames_dir, names, work, cfg, mask_dir if a.masks else None,

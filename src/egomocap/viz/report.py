@@ -47,8 +47,9 @@ def collect(run: Path) -> dict[str, Any]:
                 "gravity_from", "ground_from", "camera_height_m", "features_s", "matching_s", "mapping_s", "rotation_s")
         out["sfm"] = {k: sfm[k] for k in keys if sfm.get(k) is not None}
         if sfm.get("attempts"):
-            out["sfm"]["attempts"] = "; ".join(f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}"
-                                               for a in sfm["attempts"])
+            from ..scene.stage import attempt_outcomes
+
+            out["sfm"]["attempts"] = "; ".join(attempt_outcomes(sfm["attempts"]))
     if ws.cameras_npz.exists():
         src = ws.cameras().pose_source
         if src is not None:
