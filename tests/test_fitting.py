@@ -404,3 +404,31 @@ def test_the_face_landmarks_turn_the_fitted_head(body):
     turned = [i for i, n in enumerate(body.pose_joint_names) if n in ("neck01", "head")]
     assert np.abs(on.params["body_pose"][:, turned] - off.params["body_pose"][:, turned]).max() > 0.01
     assert "face" not in on.params  # anny has no face parameters
+
+
+def test_people_fitted_together_share_one_world_and_each_follows_their_own_keypoints(body):
+    from egomocap.fitting.optimise import run_together
+    from egomocap.projection import project
+
+    spec = SynthSpec(interaction="greeting", frames=12, seed=2, companions=1, lost_run_chance=0.0)
+    seq = make_sequence(spec, body)
+    assert seq.gt["companion_keypoints_world"].shape == (1, *seq.gt["keypoints_world"].shape)
+    # the companion stands beside the partner, not on them
+    gap = np.linalg.norm(seq.gt["companion_joints_world"][0, :, 0] - seq.gt["joints_world"][:, 0], axis=-1)
+    assert (gap > 0.6).all()
+    cfg = FitConfig()
+    cfg.stages = [dataclasses.replace(s, iterations=s.iterations // 4) for s in cfg.stages]
+    fitters = [Fitter(body, k, seq.cameras, seq.scene, cfg) for k in [seq.keypoints] + seq.companions]
+    run_together(fitters)
+    a, b = (f.result() for f in fitters)
+    assert a.scale == b.scale and np.array_equal(a.world_from_cam, b.world_from_cam)
+    assert len(fitters[0].scale_cues["contact_per_person"]) == 2
+    # each body lies on its own person's detections, far from the other's
+    for r, own, other in ((a, seq.keypoints, seq.companions[0]), (b, seq.companions[0], seq.keypoints)):
+        uv = project(r.keypoints_cam, seq.cameras.K)
+        err = lambda k: np.median(np.linalg.norm(uv - k.xyc[..., :2], axis=-1)[k.xyc[..., 2] > 0])  # noqa: E731
+        assert err(own) < 15 and err(other) > 60
+    # and the two stand on the ground, apart, in the metric world
+    feet = lambda r: r.keypoints_world[..., 2].min(1)  # noqa: E731 (the world is +Z up, ground at the fit's)
+    assert abs(np.median(feet(a)) - np.median(feet(b))) < 0.1
+    assert np.median(np.linalg.norm(a.joints_world[:, 0, :2] - b.joints_world[:, 0, :2], axis=-1)) > 0.5

@@ -51,7 +51,7 @@ def test_openpose_round_trip_is_exact(tmp_path):
     frames = _frames(T)
     write_openpose_folder(kps, frames, tmp_path / "op")
     assert len(list((tmp_path / "op").glob("*_keypoints.json"))) == T
-    back, info = read_openpose_folder(tmp_path / "op", frames, DetectConfig(), skeleton="body25")
+    back, info, _ = read_openpose_folder(tmp_path / "op", frames, DetectConfig(), skeleton="body25")
     assert back.joint_set == "body25+hands"
     np.testing.assert_allclose(back.xyc, xyc, atol=1e-6, rtol=0)
 
@@ -97,8 +97,8 @@ def _as_body25(p25b):
 def test_pose2sim_partner_is_one_consistent_track(tmp_path):
     folder = shared("openpose_json/pose2sim_cam01")
     frames = _frames(100, size=(540, 960), source=str(folder.parent / "pose2sim_cam01.mp4"), scale=0.5)
-    kps, info = read_openpose_folder(folder, frames, DetectConfig())
-    assert kps.joint_set == "body25b" and info["skeleton"] == "body25b"
+    kps, info, others = read_openpose_folder(folder, frames, DetectConfig())
+    assert kps.joint_set == "body25b" and info["skeleton"] == "body25b" and others == {}
     assert len(info["tracks"]) == 2 and info["partner"] == 0
     body = kps.xyc
     assert (body[..., 2] > 0).any(1).all()
@@ -107,11 +107,30 @@ def test_pose2sim_partner_is_one_consistent_track(tmp_path):
     assert body[..., 0].max() <= 540 and body[..., 1].max() <= 960
     # --person 1 gives the other person (standing at the left edge, x about 30 px at half size);
     # in no frame does either track take the other's keypoints
-    other, _ = read_openpose_folder(folder, frames, DetectConfig(person=1))
+    other, _, _ = read_openpose_folder(folder, frames, DetectConfig(person=1))
     oc = np.array([other.xyc[t][other.xyc[t, :, 2] > 0.1, :2].mean(0) for t in range(100)])
     assert oc[:, 0].max() < 60 and centres[:, 0].min() > 150
     with pytest.raises(InputError, match="--person 7"):
         read_openpose_folder(folder, frames, DetectConfig(person=7))
+    # --people all: the partner as before, and the other person's keypoints beside, by track id
+    same, info, others = read_openpose_folder(folder, frames, DetectConfig(people="all"))
+    np.testing.assert_array_equal(same.xyc, kps.xyc)
+    assert list(others) == [1] and info["people_fitted"] == [1]
+    np.testing.assert_array_equal(others[1].xyc, other.xyc)
+    _, _, listed = read_openpose_folder(folder, frames, DetectConfig(people="1"))
+    assert list(listed) == [1]
+    with pytest.raises(InputError, match="no track 4; the tracks are 0, 1"):
+        read_openpose_folder(folder, frames, DetectConfig(people="1,4"))
+
+
+@pytest.mark.parametrize("bad", ["everyone", "1,x", "-2", ""])
+def test_people_option_names_what_it_expects(bad):
+    from egomocap.config import RunConfig, validate
+
+    cfg = RunConfig()
+    cfg.detect.people = bad
+    with pytest.raises(InputError, match="expected partner, all, or track ids"):
+        validate(cfg, flags={"detect.people": "--people"})
 
 
 def test_tracks_link_over_gaps_drop_ghosts_and_pick_the_large_central_one():

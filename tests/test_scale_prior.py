@@ -63,3 +63,12 @@ def test_synthetic_wearers_are_drawn_adults_and_deterministic():
     assert SynthSpec(seed=3).wearer_eye_height() == SynthSpec(seed=3).wearer_eye_height()
     assert SynthSpec(seed=3, eye_height=2.1).wearer_eye_height() == 2.1
     assert sample_eye_height(np.random.default_rng(0)) == sample_eye_height(np.random.default_rng(0))
+
+
+def test_body_cues_of_several_people_combine_by_variance():
+    S, sd = scale_prior.combine_body_cues([(0.5, 0.06), (0.5 * math.exp(0.1), 0.06)])
+    assert S == pytest.approx(0.5 * math.exp(0.05)) and sd == pytest.approx(0.06 / math.sqrt(2))
+    # a person of given height (sd 0.02) outweighs one of unknown height nine to one
+    S, sd = scale_prior.combine_body_cues([(1.0, 0.02), (math.exp(0.1), 0.06)])
+    assert math.log(S) == pytest.approx(0.01) and sd == pytest.approx((0.02 ** -2 + 0.06 ** -2) ** -0.5)
+    assert scale_prior.combine_body_cues([(0.7, 0.05)]) == (0.7, 0.05)  # one person: their cue as it is

@@ -40,7 +40,7 @@ def _global_options(threads: Optional[int] = typer.Option(
 
 # -- shared options: declared once in cli_options, typed by the config ---------------------------
 PIPELINE = ("out", "config", "fps", "all_frames", "max_size", "max_frames", "source_fps", "force")
-DETECT = ("keypoints", "person", "detect_mode")
+DETECT = ("keypoints", "person", "people", "detect_mode")
 SFM = ("colmap_model", "scene_mesh", "intrinsics", "matcher", "dense", "trajectory", "trajectory_offset")
 FIT = ("body", "body_model_path", "method", "partner_height", "wearer_height")
 ConfigOpt = cli_options.parameter("config").default
@@ -208,6 +208,9 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
                                      "own), standing, turning, sitting or walk_stop_look."),
           distractors: int = typer.Option(0, help="Other people in the renders: walkers crossing in front of and "
                                           "behind the partner, bystanders (people.npz: each one's silhouette)."),
+          companions: int = typer.Option(0, help="Other people beside the partner, seen by the same cameras, with "
+                                         "keypoints of their own (keypoints_<id>.npz: fit everyone with --people; "
+                                         "gt.npz: companion_*)."),
           fingers: bool = typer.Option(False, help="The partner's fingers move (waving, pointing, grasping, fists, "
                                        "counting; gt.npz: hand_pose), and keypoints.npz has hand points "
                                        "(mediapipe33+hands) for the fit's fingers."),
@@ -224,10 +227,10 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
             check_height(eye_height, "--eye-height")
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
-                         distractors=distractors, fingers=fingers, face=face,
+                         distractors=distractors, companions=companions, fingers=fingers, face=face,
                          **({"joint_set": "mediapipe33+hands"} if fingers else {}))
-        if distractors < 0:
-            raise ValueError(f"--distractors must be 0 or more, got {distractors}")
+        if distractors < 0 or companions < 0:
+            raise ValueError(f"--distractors and --companions must be 0 or more, got {distractors} and {companions}")
         ws, seq = write_synthetic_run(out, spec, render=render)
     except ValueError as e:
         raise InputError(str(e)) from None

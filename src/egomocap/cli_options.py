@@ -45,6 +45,8 @@ OPTIONS: dict[str, Option] = {
     "keypoints": Option("Use these keypoints instead of the detector: openpose:DIR (OpenPose JSON folder) or a "
                         "keypoints .npz.", type=Optional[str]),
     "person": Option("Track id of the person to follow when several are in view.", key="detect.person"),
+    "people": Option("Who to fit: partner, all (everyone tracked, in one world with one scale), or track ids "
+                     "3,5 besides the partner.", key="detect.people"),
     "detect_mode": Option("MediaPipe mode: video (tracking) or image (per frame).", key="detect.mode"),
     "colmap_model": Option("Use this COLMAP sparse model folder instead of running SfM.", type=Optional[Path]),
     "scene_mesh": Option("Use this scene mesh (PLY/OBJ) instead of building one.", type=Optional[Path]),

@@ -35,6 +35,10 @@ class DetectConfig:
     """``video`` (tracking between frames) or ``image`` (each frame on its own)."""
     person: int | None = None
     """Track id to follow when several people are in view; None picks the partner automatically."""
+    people: str = "partner"
+    """Who is detected and fitted: ``partner`` (the one the wearer is with, or ``person``),
+    ``all`` (every tracked person besides, all in one world with one scale), or track ids
+    ``3,5`` (those besides the partner; ids as in ``keypoints_tracks.png``)."""
     min_confidence: float = 0.3
     """Joints below this confidence are set to 0 (not observed)."""
     max_people: int = 3
@@ -239,6 +243,21 @@ NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height"
                 "fit.w_finger_smoothness", "fit.w_face", "fit.w_face_smoothness")
 
 
+def people_ids(people: str, where: str = "detect.people") -> str | list[int]:
+    """``partner``, ``all``, or the track ids of ``detect.people`` ("3,5" -> [3, 5]); raises
+    :class:`InputError` naming ``where`` for anything else."""
+    if people in ("partner", "all"):
+        return people
+    try:
+        ids = [int(x) for x in str(people).split(",") if x.strip()]
+    except ValueError:
+        ids = []
+    if not ids or any(i < 0 for i in ids):
+        raise InputError(f"{where} {people!r}: expected partner, all, or track ids such as 3,5 "
+                         "(see keypoints_tracks.png)")
+    return ids
+
+
 def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | None = None) -> None:
     """Raise :class:`InputError` naming the key if any value is out of its range.
 
@@ -271,6 +290,7 @@ def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | No
         v = get(key)
         if not (math.isfinite(v) and v >= 0):
             raise InputError(f"{at(key)}: must be zero or positive")
+    people_ids(cfg.detect.people, flags.get("detect.people", f"{where}: detect.people"))
     check_height(cfg.fit.partner_height, flags.get("fit.partner_height", f"{where}: fit.partner_height"))
     check_height(cfg.fit.wearer_height, flags.get("fit.wearer_height", f"{where}: fit.wearer_height"))
     for i, st in enumerate(cfg.fit.stages):

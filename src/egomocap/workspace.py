@@ -98,6 +98,22 @@ class Workspace:
     def keypoints_npz(self) -> Path:
         return self.root / "keypoints.npz"
 
+    def person_keypoints_npz(self, track_id: int) -> Path:
+        """The keypoints of a person fitted besides the partner (``--people``), by track id."""
+        return self.root / f"keypoints_{track_id}.npz"
+
+    def person_bodies_npz(self, track_id: int, fit_dir: str = "fit") -> Path:
+        """The fitted bodies of a person besides the partner (``--people``), by track id."""
+        return self.root / fit_dir / f"bodies_{track_id}.npz"
+
+    def people(self) -> dict[int, "Keypoints2D"]:
+        """The keypoints of the people fitted besides the partner (``--people``; the detect stage's
+        ``keypoints_tracks.json: people_fitted``), by track id; empty for the partner alone."""
+        from .types import Keypoints2D
+
+        ids = (read_json(self.tracks_json) or {}).get("people_fitted", [])
+        return {int(t): Keypoints2D.load(self.require(self.person_keypoints_npz(t), "detect")) for t in ids}
+
     @property
     def keypoints_png(self) -> Path:
         return self.root / "keypoints.png"
@@ -313,10 +329,6 @@ class Workspace:
         The pipeline's ``fit/`` is only read when run.json does not say its last fit failed or is
         still running; every array must be finite.
         """
-        import numpy as np
-
-        from .types import BodySequence
-
         path = self.root / fit_dir / "bodies.npz"
         if not path.exists():
             raise EgomocapError(f"{self.root}: no {fit_dir}/bodies.npz; run the fit first (egomocap fit {self.root})")
@@ -325,6 +337,23 @@ class Workspace:
             why = f": {st['error']}" if st.get("error") else ""
             raise EgomocapError(f"{self.run_json}: the last fit is {st['status']}{why}; "
                                 f"re-run 'egomocap fit {self.root}' before using {path.name}")
+        return self._finite_bodies(path)
+
+    def people_bodies(self, fit_dir: str = "fit") -> dict[int, Any]:
+        """The fitted bodies (BodySequence) of the people fitted besides the partner (``--people``;
+        ``FIT_DIR/summary.json: people``), by track id; empty for the partner alone. Read after
+        :meth:`bodies`, which refuses an unfinished fit."""
+        people = self.fit_summary_of(fit_dir).get("people") or {}
+        return {int(t): self._finite_bodies(self.root / fit_dir / v["bodies"]) for t, v in people.items()}
+
+    @staticmethod
+    def _finite_bodies(path: Path):
+        import numpy as np
+
+        from .types import BodySequence
+
+        if not path.exists():
+            raise EgomocapError(f"{path}: not found; re-run the fit")
         b = BodySequence.load(path)
         if not (np.isfinite(b.joints_world).all() and np.isfinite(b.scale)):
             raise EgomocapError(f"{path}: holds non-finite values (a diverged fit); re-run the fit")

@@ -142,6 +142,46 @@ def truth_joint_set(truth: dict) -> str:
     return spec.get("joint_set", "body25")
 
 
+def fit_points(bodies, js: str) -> tuple[np.ndarray, np.ndarray]:
+    """A fit's keypoints in the camera frames and the metric world [T, K, 3], in joint set ``js``
+    (the truth's; posed again from the parameters where the fit's keypoints are another set)."""
+    if js == bodies.joint_set:
+        kworld = bodies.keypoints_world
+        return transform(inverse(bodies.metric_world_from_cam()), kworld), kworld
+    import torch
+
+    from ..body.base import BodyParams
+    from ..config import FitConfig
+    from ..fitting.stage import make_body
+
+    body = make_body(FitConfig(body=bodies.model))
+    with torch.no_grad():
+        kcam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), js
+                    ).keypoints.double().numpy()
+    return kcam, bodies.cam_to_metric_world(kcam)
+
+
+def people_metrics(people: dict, truth: dict, scored) -> dict[str, float]:
+    """The people fitted besides the partner against the truth's companions (``synth.companions``):
+    each fitted person is matched to the companion it is nearest (W-MPJPE, greedily, each
+    companion once) and scored as the partner is (``scored(bodies, gt)``); per person
+    ``person_<id>_W-MPJPE`` and ``_PA-MPJPE``, and their mean ``people_W-MPJPE``."""
+    from ..synth.companions import companion_truth
+
+    n = len(truth.get("companion_keypoints_world", ()))
+    if not people or not n:
+        return {}
+    scores = {(tid, k): scored(b, companion_truth(truth, k)) for tid, b in people.items() for k in range(n)}
+    out, used = {}, set()
+    for (tid, k), m in sorted(scores.items(), key=lambda kv: kv[1]["W-MPJPE"]):
+        if f"person_{tid}_W-MPJPE" in out or k in used:
+            continue
+        used.add(k)
+        out[f"person_{tid}_W-MPJPE"], out[f"person_{tid}_PA-MPJPE"] = m["W-MPJPE"], m["PA-MPJPE"]
+    out["people_W-MPJPE"] = float(np.mean([v for key, v in out.items() if key.endswith("_W-MPJPE")]))
+    return out
+
+
 def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> dict[str, float]:
     """``egomocap eval``: a run folder's fit against a gt.npz, written to RUN/eval.json.
 
@@ -173,25 +213,15 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
                                                      truth["world_from_cam"][cams.registered])
         truth["scene_scale"] = np.array(1.0 / s)
     js = truth_joint_set(truth)
-    if js != bodies.joint_set:
-        import torch
+    kp = ws.keypoints()
 
-        from ..body.base import BodyParams
-        from ..config import FitConfig
-        from ..fitting.stage import make_body
+    def scored(b, gt) -> dict[str, float]:
+        kcam, kworld = fit_points(b, js)
+        return evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": b.world_from_cam,
+                         "scale": b.scale}, gt, kp.image_size)
 
-        body = make_body(FitConfig(body=bodies.model))
-        with torch.no_grad():
-            kcam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), js
-                        ).keypoints.double().numpy()
-        kworld = bodies.cam_to_metric_world(kcam)
-    else:
-        kworld = bodies.keypoints_world
-        metric = bodies.metric_world_from_cam()
-        kcam = transform(inverse(metric), kworld)
-    kp = Workspace(run_dir).keypoints()
-    m = evaluate({"keypoints_cam": kcam, "keypoints_world": kworld, "world_from_cam": bodies.world_from_cam,
-                  "scale": bodies.scale}, truth, kp.image_size)
+    m = scored(bodies, truth)
+    m.update(people_metrics(ws.people_bodies(fit_dir), truth, scored))
     if write:
         write_json(ws.eval_json, m)
     return m

@@ -10,6 +10,8 @@ Writes into ``RUN/export/``:
   S, fps and frame indices; for SMPL-X also ``amass.npz`` with AMASS-style keys
   (:func:`amass_params`).
 * ``motion.bvh``: the skeleton's motion at the video's frame rate (:mod:`.bvh`).
+* with people fitted besides the partner (``--people``): each one in ``motion.glb`` beside the
+  partner, and ``motion_<id>.bvh`` and ``params_<id>.npz`` per track id.
 * ``obj/NNNNNN.obj`` per frame with ``--obj``.
 """
 
@@ -40,8 +42,10 @@ def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, n
 
 
 def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: float,
-              scene: tuple[np.ndarray, np.ndarray] | None = None) -> None:
-    """Animated GLB: one mesh node per frame, shown one at a time by STEP scale keys."""
+              scene: tuple[np.ndarray, np.ndarray] | None = None, others: list[np.ndarray] = ()) -> None:
+    """Animated GLB: one mesh node per frame, shown one at a time by STEP scale keys; ``others``:
+    the world vertices [T, V, 3] of the people fitted besides the partner, one primitive each
+    in every frame's mesh (their own colours)."""
     T = len(frames_vertices)
     blob = bytearray()
     views, accessors, meshes, nodes = [], [], [], []
@@ -65,20 +69,24 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
     FLOAT, UINT = 5126, 5125
     ARRAY, ELEMENT = 34962, 34963
     body_idx = add(faces.astype(np.uint32).reshape(-1), ELEMENT, UINT, "SCALAR")
-    material = [{"pbrMetallicRoughness": {"baseColorFactor": [0.55, 0.75, 1.0, 1.0], "metallicFactor": 0.0,
-                                          "roughnessFactor": 0.8}},
-                {"pbrMetallicRoughness": {"baseColorFactor": [0.62, 0.6, 0.55, 1.0], "metallicFactor": 0.0,
-                                          "roughnessFactor": 1.0}}]
+    from ..viz.run_render import person_colour
+
+    material = [{"pbrMetallicRoughness": {"baseColorFactor": [0.62, 0.6, 0.55, 1.0], "metallicFactor": 0.0,
+                                          "roughnessFactor": 1.0}}]  # the scene's; then one per person
+    material += [{"pbrMetallicRoughness": {"baseColorFactor": list(person_colour(k)), "metallicFactor": 0.0,
+                                           "roughnessFactor": 0.8}} for k in range(1 + len(others))]
     for t in range(T):
-        pos = add(frames_vertices[t].astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
-        meshes.append({"name": f"body_{t:06d}", "primitives": [{"attributes": {"POSITION": pos},
-                                                                 "indices": body_idx, "material": 0}]})
+        prims = []
+        for k, v in enumerate([frames_vertices, *others]):
+            pos = add(v[t].astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
+            prims.append({"attributes": {"POSITION": pos}, "indices": body_idx, "material": 1 + k})
+        meshes.append({"name": f"body_{t:06d}", "primitives": prims})
         nodes.append({"name": f"frame_{t:06d}", "mesh": t, "scale": [1.0, 1.0, 1.0] if t == 0 else [0.0, 0.0, 0.0]})
     if scene is not None:
         sv, sf = scene
         pos = add(sv.astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
         idx = add(sf.astype(np.uint32).reshape(-1), ELEMENT, UINT, "SCALAR")
-        meshes.append({"name": "scene", "primitives": [{"attributes": {"POSITION": pos}, "indices": idx, "material": 1}]})
+        meshes.append({"name": "scene", "primitives": [{"attributes": {"POSITION": pos}, "indices": idx, "material": 0}]})
         nodes.append({"name": "scene", "mesh": len(meshes) - 1})
     times = add((np.arange(T, dtype=np.float32) / fps).reshape(-1), None, FLOAT, "SCALAR")
     accessors[times]["min"], accessors[times]["max"] = [0.0], [float((T - 1) / fps)]
@@ -165,6 +173,14 @@ def write_skeleton_bvh(path: Path, bodies: BodySequence, metric_world_from_cam: 
     write_bvh(path, list(body.joint_names), body.skeleton_parents, rest, posed, fps)
 
 
+def person_params(bodies: BodySequence, metric: np.ndarray, fps: float) -> dict[str, np.ndarray]:
+    """``params.npz``'s arrays of one person: parameters, world joints and keypoints, metric cameras."""
+    return {**{f"param_{k}": np.asarray(v) for k, v in bodies.params.items()},
+            "joints_world": bodies.joints_world, "keypoints_world": bodies.keypoints_world,
+            "joint_set": np.array(bodies.joint_set), "world_from_cam": metric, "scale": np.array(bodies.scale),
+            "fps": np.array(fps), "frame_indices": bodies.frame_indices, "model": np.array(bodies.model)}
+
+
 def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     import trimesh
 
@@ -177,15 +193,21 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     out = ws.export_dir
     out.mkdir(exist_ok=True)
     verts, faces, metric = metric_body_vertices(run, bodies)
+    people = ws.people_bodies()  # besides the partner (--people): in the GLB, and a BVH and params each
+    for old in [*out.glob("motion_[0-9]*.bvh"), *out.glob("params_[0-9]*.npz")]:  # an earlier fit's
+        old.unlink()
+    others = []
+    for tid, b in people.items():
+        v, _, m = metric_body_vertices(run, b)
+        others.append(v)
+        write_npz(out / f"params_{tid}.npz", **person_params(b, m, fps))
+        write_skeleton_bvh(out / f"motion_{tid}.bvh", b, m, fps)
     scene_m = (bodies.to_metric(scene.vertices), scene.faces) if scene is not None and len(scene.faces) else None
-    write_glb(out / "motion.glb", verts, faces, fps, scene_m)
+    write_glb(out / "motion.glb", verts, faces, fps, scene_m, others)
     if scene_m is not None:
         with atomic_path(out / "scene.ply") as tmp:
             trimesh.Trimesh(*scene_m, process=False).export(tmp)
-    write_npz(out / "params.npz", **{f"param_{k}": np.asarray(v) for k, v in bodies.params.items()},
-              joints_world=bodies.joints_world, keypoints_world=bodies.keypoints_world,
-              joint_set=np.array(bodies.joint_set), world_from_cam=metric, scale=np.array(bodies.scale),
-              fps=np.array(fps), frame_indices=bodies.frame_indices, model=np.array(bodies.model))
+    write_npz(out / "params.npz", **person_params(bodies, metric, fps))
     write_skeleton_bvh(out / "motion.bvh", bodies, metric, fps)
     if bodies.model == "smplx":
         write_npz(out / "amass.npz", **amass_params(bodies, metric, fps))

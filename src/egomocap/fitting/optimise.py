@@ -224,15 +224,16 @@ class Fitter:
                         contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
                         scale=S, hand_pose=params.hand_pose, face_cam=out.face, face=params.face)
 
-    def energy(self, stage: FitStage) -> tuple[torch.Tensor, dict[str, float]]:
-        """This stage's energy (:mod:`.energy`) at the current variables."""
+    def energy(self, stage: FitStage, camera_prior: bool = True) -> tuple[torch.Tensor, dict[str, float]]:
+        """This stage's energy (:mod:`.energy`) at the current variables (``camera_prior``: with the
+        camera corrections' prior, which people fitted together count once)."""
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
                  "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
                  "finger_smoothness": self.finger_smoothness, "face": self.face_shape,
                  "face_smoothness": self.face_smoothness}
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
-        camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras else None
+        camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras and camera_prior else None
         # the hands' and the face's terms are there only when the fingers and the face are fitted
         return energies.energy(self.state(face="face" in weights and self.face_shape is not None),
                                {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None}, camera)
@@ -250,22 +251,17 @@ class Fitter:
 
     def run(self, progress=None) -> FitResult:
         """Run every stage of the method that has not run yet (all of them on a new Fitter)."""
-        for stage in self.stages():
-            if stage.name in self.history:
-                continue
-            self.before_stage(stage)
-            self.run_stage(stage, progress)
+        run_together([self], progress)
         return self.result()
 
     def before_stage(self, stage: FitStage) -> None:
         """The hooks between stages: one shared shape after the data stage (the paper: the median
         of the per-frame shapes); S chosen before the first stage that solves it; undetected
         frames placed between their neighbours at the current S (methods with the temporal term)."""
-        if stage.name != "data" and self.v.shape.shape[0] > 1:
-            self.v.shape = self.v.shape.median(0, keepdim=True).values
-        if "contact" in energies.stage_weights(self.cfg, stage, self.contact is not None, False) \
-                and self.scale_init is None:
-            self.choose_initial_scale()
+        before_stage_together([self], stage)
+
+    def place_undetected(self, stage: FitStage) -> None:
+        """Undetected frames (and hands) placed between their neighbours, by methods that fill."""
         if self.fills():
             self.fill_undetected()
             if self.fingers and stage.name != "data":
@@ -355,23 +351,8 @@ class Fitter:
         return self.metric or bool(self.cfg.hold_scale and self.scale_cues and self.scale_cues["contact"] is not None)
 
     def choose_initial_scale(self) -> None:
-        """S before the first stage with the contact term (:func:`scale_prior.choose`: the body
-        cue fused with the eye cue), the body rescaled to match and held at that stature. With
-        ``fit.hold_scale`` S then stays. Without a ground plane: the eye-height guess
-        (:func:`scale_prior.initial_scale`), which the stages then solve."""
-        S_eye = float(self.v.log_scale.exp())  # initial_scale: camera height / eye height
-        S_c = self.contact_scale()
-        if self.metric:  # S is 1; the cues say how far the eye height and the partner's size agree
-            S_eye = self.S_eye if self.S_eye is not None else S_eye
-            S0, p_eye = 1.0, None
-            if S_c is not None:
-                log.info("metric world: S = 1; the partner's size says %.3g, the camera's height %.3g", S_c, S_eye)
-        else:
-            S0, p_eye = scale_prior.choose(S_eye, S_c, self.camera_height, self.cfg)
-        if S_c is not None:
-            self.rescale_body(S_c / S0)
-        self.v.log_scale = torch.tensor(math.log(S0), dtype=self.body.dtype)
-        self.scale_init, self.scale_cues = S0, {"eye": S_eye, "contact": S_c, "p_at_eye": p_eye}
+        """S before the first stage with the contact term (:func:`choose_initial_scale_together`)."""
+        choose_initial_scale_together([self])
 
     def rescale_body(self, k: float) -> None:
         """Make every body k times larger and k times farther from its camera (the same image, the
@@ -443,48 +424,19 @@ class Fitter:
         return bad
 
     def run_stage(self, stage: FitStage, progress=None) -> None:
-        t0 = time.perf_counter()
-        names = self.trainable(stage)
-        for k, t in self.v.items():
-            self.v[k] = t.detach().requires_grad_(k in names)
-        opt = torch.optim.Adam([self.v[k] for k in names], lr=stage.lr)
-        hist = self.history.setdefault(stage.name, [])
-        good = {k: t.detach().clone() for k, t in self.v.items()}
-        first = None
-        reject_its = {int(f * stage.iterations) for f in REJECT_AT} \
-            if stage.name == "data" and self.cfg.outlier_px is not None else set()
-        for it in range(stage.iterations):
-            if stage.name == "data":
-                a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
-                limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
-                self.reproj = self.reproj.weighted(self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k))
-                if it in reject_its:
-                    self.reject_outliers()
-            elif self.reproj.k is not self.base_k:
-                self.reproj = self.reproj.weighted(self.base_k)
-            opt.zero_grad()
-            total, logs = self.energy(stage)
-            val = float(total.detach())
-            if first is None:
-                first = val
-            if not math.isfinite(val) or val > 1e4 * max(first, 1.0):
-                bad = [k for k, x in logs.items() if not math.isfinite(x)] or ["total"]
-                for k, t in good.items():
-                    self.v[k] = t
-                raise FitDivergedError(f"fit diverged in stage '{stage.name}' at iteration {it}: "
-                                       f"term {bad[0]} = {logs.get(bad[0], val)}")
-            total.backward()
-            if stage.name == energies.FACE_STAGE:  # only the neck and the head turn (Adam: no gradient, no step)
-                self.v.body_pose.grad[:, ~self.head_joints] = 0.0
-            opt.step()
-            if it % 10 == 0 or it == stage.iterations - 1:
-                good = {k: t.detach().clone() for k, t in self.v.items()}
-                logs = {"iteration": it, "total": val, **logs,
-                        "scale": float(self.v["log_scale"].detach().exp())}
-                hist.append(logs)
-                if progress is not None:
-                    progress(stage.name, it, logs)
-        self.wall[stage.name] = time.perf_counter() - t0
+        run_stage_together([self], stage, progress)
+
+    def prepare_iteration(self, stage: FitStage, it: int) -> None:
+        """The data stage's per-iteration weights: limbs annealed in, gross detections dropped at
+        ``REJECT_AT``; every later stage at the base weights."""
+        if stage.name == "data":
+            a = min(1.0, it / max(1, ANNEAL_FRACTION * stage.iterations))
+            limb = LIMB_WEIGHT_START + (1 - LIMB_WEIGHT_START) * a
+            self.reproj = self.reproj.weighted(self.base_k * torch.where(self.torso, 1.0, limb).to(self.base_k))
+            if self.cfg.outlier_px is not None and it in {int(f * stage.iterations) for f in REJECT_AT}:
+                self.reject_outliers()
+        elif self.reproj.k is not self.base_k:
+            self.reproj = self.reproj.weighted(self.base_k)
 
     def result(self) -> FitResult:
         with torch.no_grad():
@@ -508,3 +460,138 @@ class Fitter:
             keypoints_cam=s.keypoints_cam.numpy(), joints_world=joints_world.numpy(),
             joints_cam=joints_cam.numpy(), face_cam=None if face_cam is None else face_cam.numpy(),
             history=self.history, wall_s=self.wall)
+
+
+# -- one world: people fitted together ---------------------------------------------------------
+
+# What people fitted together share: the one scale S and the one correction per camera (every
+# person is seen by the same cameras); the rest (pose, place, shape, hands, face) is each one's.
+SHARED = ("log_scale", "cam_rot", "cam_t")
+
+
+def share_world(fitters: list[Fitter]) -> None:
+    """Make every fitter hold the first one's shared variables (the same tensors)."""
+    for f in fitters[1:]:
+        for k in SHARED:
+            f.v[k] = fitters[0].v[k]
+
+
+def run_together(fitters: list[Fitter], progress=None) -> None:
+    """Run every stage not run yet of people fitted together (one :class:`Fitter` each, the same
+    cameras, scene and method; the first is the partner): the method's stages on all of them at
+    once, the sum of their energies, one S; then each one's face stage on its own (it moves the
+    neck, the head and the face only). One fitter is the fit of one person."""
+    share_world(fitters)
+    for stage in energies.stages(fitters[0].cfg):
+        todo = [f for f in fitters if stage.name not in f.history]
+        if todo:
+            before_stage_together(todo, stage)
+            run_stage_together(todo, stage, progress)
+    for f in fitters:
+        for stage in f.stages():
+            if stage.name not in f.history:
+                before_stage_together([f], stage)
+                run_stage_together([f], stage, progress)
+
+
+def before_stage_together(fitters: list[Fitter], stage: FitStage) -> None:
+    """The hooks between stages (:meth:`Fitter.before_stage`) for people fitted together."""
+    for f in fitters:
+        if stage.name != "data" and f.v.shape.shape[0] > 1:
+            f.v.shape = f.v.shape.median(0, keepdim=True).values
+    lead = fitters[0]
+    if "contact" in energies.stage_weights(lead.cfg, stage, lead.contact is not None, False) \
+            and lead.scale_init is None:
+        choose_initial_scale_together(fitters)
+    for f in fitters:
+        f.place_undetected(stage)
+
+
+def choose_initial_scale_together(fitters: list[Fitter]) -> None:
+    """S before the first stage with the contact term, for people fitted together.
+
+    Each person's feet on the ground give a body cue to S (:meth:`Fitter.contact_scale`), whose
+    error is mostly that person's unknown stature, independent between people: the cues are
+    combined in log space weighted by their variances (:func:`scale_prior.combine_body_cues`) and
+    fused with the eye cue (:func:`scale_prior.choose`). Every body is then rescaled to S (``k =
+    S_c,i / S``) and held at that stature; with ``fit.hold_scale`` S then stays. Without a
+    ground plane: the eye-height guess (:func:`scale_prior.initial_scale`), which the stages then
+    solve. A metric world (a headset's trajectory) keeps S = 1, its cues logged as checks."""
+    lead = fitters[0]
+    S_eye = float(lead.v.log_scale.exp())  # initial_scale: camera height / eye height
+    cues = [f.contact_scale() for f in fitters]
+    given = [(S, scale_prior.body_cue_log_sd(f.cfg.partner_height)) for f, S in zip(fitters, cues) if S is not None]
+    S_c, sd_c = scale_prior.combine_body_cues(given) if given else (None, None)
+    if lead.metric:  # S is 1; the cues say how far the eye height and the people's size agree
+        S_eye = lead.S_eye if lead.S_eye is not None else S_eye
+        S0, p_eye = 1.0, None
+        if S_c is not None:
+            log.info("metric world: S = 1; the people's size says %.3g, the camera's height %.3g", S_c, S_eye)
+    else:
+        S0, p_eye = scale_prior.choose(S_eye, S_c, lead.camera_height, lead.cfg, sd_body=sd_c)
+    for f, S_i in zip(fitters, cues):
+        if S_i is not None:
+            f.rescale_body(S_i / S0)
+    lead.v.log_scale = torch.tensor(math.log(S0), dtype=lead.body.dtype)
+    share_world(fitters)
+    scale_cues = {"eye": S_eye, "contact": S_c, "p_at_eye": p_eye}
+    if len(fitters) > 1:
+        scale_cues["contact_per_person"] = cues
+    for f in fitters:
+        f.scale_init, f.scale_cues = S0, scale_cues
+
+
+def run_stage_together(fitters: list[Fitter], stage: FitStage, progress=None) -> None:
+    """One stage of Adam on people fitted together: the sum of their energies (the camera
+    corrections' prior counted once), the shared variables moved once. Each fitter's history
+    logs its own terms; ``progress`` gets the sum."""
+    t0 = time.perf_counter()
+    lead = fitters[0]
+    params = []
+    for f in fitters:
+        names = f.trainable(stage)
+        for k, t in f.v.items():
+            if k in SHARED and f is not lead:
+                continue
+            f.v[k] = t.detach().requires_grad_(k in names)
+            if k in names:
+                params.append(f.v[k])
+    share_world(fitters)
+    opt = torch.optim.Adam(params, lr=stage.lr)
+    hists = [f.history.setdefault(stage.name, []) for f in fitters]
+    good = [{k: t.detach().clone() for k, t in f.v.items()} for f in fitters]
+    first = None
+    for it in range(stage.iterations):
+        for f in fitters:
+            f.prepare_iteration(stage, it)
+        opt.zero_grad()
+        parts = [f.energy(stage, camera_prior=f is lead) for f in fitters]
+        total = sum((e for e, _ in parts[1:]), parts[0][0])
+        val = float(total.detach())
+        if first is None:
+            first = val
+        if not math.isfinite(val) or val > 1e4 * max(first, 1.0):
+            logs = {k: x for _, lg in parts for k, x in lg.items() if not math.isfinite(x)}
+            bad = list(logs) or ["total"]
+            for f, g in zip(fitters, good):
+                for k, t in g.items():
+                    f.v[k] = t
+            share_world(fitters)
+            raise FitDivergedError(f"fit diverged in stage '{stage.name}' at iteration {it}: "
+                                   f"term {bad[0]} = {logs.get(bad[0], val)}")
+        total.backward()
+        if stage.name == energies.FACE_STAGE:  # only the neck and the head turn (Adam: no gradient, no step)
+            for f in fitters:
+                f.v.body_pose.grad[:, ~f.head_joints] = 0.0
+        opt.step()
+        if it % 10 == 0 or it == stage.iterations - 1:
+            good = [{k: t.detach().clone() for k, t in f.v.items()} for f in fitters]
+            S = float(lead.v["log_scale"].detach().exp())
+            for (e, lg), h in zip(parts, hists):
+                h.append({"iteration": it, "total": float(e.detach()), **lg, "scale": S})
+            if progress is not None:
+                summed = {k: sum(lg.get(k, 0.0) for _, lg in parts) for k in parts[0][1]}
+                progress(stage.name, it, {"iteration": it, "total": val, **summed, "scale": S})
+    wall = time.perf_counter() - t0
+    for f in fitters:
+        f.wall[stage.name] = wall

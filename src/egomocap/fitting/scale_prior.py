@@ -103,16 +103,18 @@ def body_cue(contact_world: torch.Tensor, cam_t: torch.Tensor, S: torch.Tensor, 
         return float((-cam_h[ok] / low[ok]).median())
 
 
-def choose(S_eye: float, S_body: float | None, camera_h: float | None, cfg) -> tuple[float, float]:
+def choose(S_eye: float, S_body: float | None, camera_h: float | None, cfg,
+           sd_body: float | None = None) -> tuple[float, float]:
     """S before the first stage with the contact term, and the chance the camera is at eye
     height: the body cue fused with the eye cue (``fit.w_eye_height`` 0: the body cue alone);
-    without a body cue, the eye cue."""
+    without a body cue, the eye cue. ``sd_body``: the body cue's log sd (default: one partner's,
+    :func:`body_cue_log_sd`; several people's combined: :func:`combine_body_cues`)."""
     if S_body is None:
         return S_eye, 0.0
     if camera_h is None or cfg.w_eye_height <= 0:
         return S_body, 0.0
     sd_eye = eye_height(cfg.wearer_height)[1] / math.sqrt(cfg.w_eye_height)
-    S0, p_eye = fuse(S_body, body_cue_log_sd(cfg.partner_height), S_eye, sd_eye,
+    S0, p_eye = fuse(S_body, body_cue_log_sd(cfg.partner_height) if sd_body is None else sd_body, S_eye, sd_eye,
                      may_not_be_at_eye=cfg.wearer_height is None)
     if p_eye < 0.5:
         log.warning("the camera's height above the ground says S %.3g, the partner's size %.3g: "
@@ -148,6 +150,17 @@ def body_cue_log_sd(partner_height: float | None) -> float:
     contact estimate's own error."""
     size = GIVEN_PARTNER_LOG_SD if partner_height is not None else POPULATION_LOG_SD
     return math.hypot(size, CONTACT_LOG_SD)
+
+
+def combine_body_cues(cues: list[tuple[float, float]]) -> tuple[float, float]:
+    """Several people's body cues (S_i, log sd_i) as one (S, log sd): their variance-weighted
+    mean in log space. Each cue's error is mostly that person's unknown stature, independent
+    between people, so n people of unknown height give sd / sqrt(n) (``benchmarks/people_scale.py``)."""
+    if len(cues) == 1:
+        return cues[0]
+    w = np.array([sd ** -2 for _, sd in cues])
+    a = np.log([S for S, _ in cues])
+    return float(np.exp((w * a).sum() / w.sum())), float(w.sum() ** -0.5)
 
 
 def fuse(S_body: float, sd_body: float, S_eye: float, sd_eye: float,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import logging
 from pathlib import Path
@@ -52,16 +53,29 @@ def usable_keypoints(kps: Keypoints2D, path) -> Keypoints2D:
 
 
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
-    """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it)."""
-    from .optimise import FitDivergedError, Fitter
+    """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it).
+
+    With people besides the partner (``--people``, :meth:`Workspace.people`) everyone is fitted
+    together in one world (:func:`.optimise.run_together`: one S, one camera correction per
+    frame); the partner's bodies stay ``bodies.npz``, each other person's is ``bodies_<id>.npz``."""
+    from .optimise import FitDivergedError, Fitter, run_together
 
     kps = usable_keypoints(ws.keypoints(), ws.keypoints_npz)
     cams = ws.cameras()
     scene = ws.scene()
     if len(kps) != len(cams):
         raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(cams)}")
+    others = {}
+    for tid, k in ws.people().items():
+        if not (k.xyc[..., 2] > 0).any():
+            log.warning("%s: person %d was never detected; not fitted", ws.person_keypoints_npz(tid), tid)
+        else:
+            others[tid] = usable_keypoints(k, ws.person_keypoints_npz(tid))
     body = make_body(cfg)
     fitter = Fitter(body, kps, cams, scene, cfg)
+    # the partner's height, where given, is the partner's alone
+    fitters = [fitter] + [Fitter(body, k, cams, scene, dataclasses.replace(cfg, partner_height=None))
+                          for k in others.values()]
     bars: dict[str, Any] = {}
 
     def progress(stage, it, logs):
@@ -72,26 +86,39 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
         b.update(it + 1 - b.n)
         b.set_postfix({k: f"{v:.3g}" for k, v in logs.items() if k in ("total", "reprojection", "scale")})
 
+    out = Path(out_dir) if out_dir is not None else ws.fit_dir
     try:
-        result = fitter.run(progress)
+        run_together(fitters, progress)
     except FitDivergedError as e:
         # kept for inspection, never at the normal path: fit/diverged/ (or FIT_DIR/diverged/)
-        where = (Path(out_dir) if out_dir is not None else ws.fit_dir) / "diverged"
+        where = out / "diverged"
         _write(ws, fitter.result(), kps, cams, cfg, fitter, diverged=True, out_dir=where)
         raise FitDivergedError(f"{ws.keypoints_npz}: {e}; the diverged state is in {where}") from None
     finally:
         for b in bars.values():
             b.close()
-    return _write(ws, result, kps, cams, cfg, fitter, out_dir=out_dir)
+    for old in out.glob("bodies_[0-9]*.npz"):  # an earlier fit's other people
+        old.unlink()
+    people = {tid: _write_person(ws, f.result(), k, cams, cfg, f, out / ws.person_bodies_npz(tid).name)
+              for (tid, k), f in zip(others.items(), fitters[1:])}
+    return _write(ws, fitter.result(), kps, cams, cfg, fitter, out_dir=out, people=people)
 
 
-def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) -> dict[str, Any]:
+def _write_person(ws, r, kps, cams, cfg, fitter, path: Path) -> dict[str, Any]:
+    """One person's bodies (:func:`bodies_of`) at ``path`` and their world check."""
+    seq, detected = bodies_of(r, kps, cams, cfg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    seq.save(path)
+    world = world_check(r, kps, cfg, fitter, detected, path)
+    return {"bodies": path.name, "frames_detected": int(detected.sum()), "filled_frames": int((~detected).sum()),
+            "plausibility": world, "stature_m": float(fitter.body.stature(fitter.v.shape[:1].detach())[0])}
+
+
+def bodies_of(r, kps, cams, cfg) -> tuple[BodySequence, np.ndarray]:
+    """A fit's :class:`BodySequence` of one person, and the frames with their detections [T]."""
     from ..keypoints.head_pose import head_directions
     from .optimise import MIN_FOUND
-    from .plausibility import check_world
 
-    out = Path(out_dir) if out_dir is not None else ws.fit_dir
-    out.mkdir(parents=True, exist_ok=True)
     detected = (kps.xyc[..., 2] > 0).sum(1) >= MIN_FOUND
     # the intrinsics the fit used (it corrects the poses only)
     head = head_directions(kps.face, cams.K, r.world_from_cam, dist=cams.dist, frames=len(kps))
@@ -100,26 +127,41 @@ def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) 
                        frame_indices=kps.frame_indices, world_from_cam=r.world_from_cam, filled=~detected,
                        head_forward_world=head["head_forward_world"], looks_at_wearer_deg=head["looks_at_wearer_deg"],
                        **fitted_face(r))
+    return seq, detected
+
+
+def world_check(r, kps, cfg, fitter, detected, path) -> dict[str, Any]:
+    """:func:`.plausibility.check_world` of one person's fit, warned about when it fails."""
+    from .plausibility import check_world
+
+    scene = fitter.scene  # the one the fit used
+    ground = None
+    if scene is not None and scene.ground is not None:
+        ground = metric_plane(scene.ground, r.scale)
+    world = check_world(r.keypoints_world, kps.joint_set, detected, ground,
+                        metric_cameras(r.world_from_cam, r.scale)[:, :3, 3],
+                        metric=cfg.method in ("em+ec", "full"))
+    if not world["ok"]:
+        log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "
+                    "likely wrong (see the report's world check)", path, "; ".join(world["problems"]))
+    return world
+
+
+def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None,
+           people: dict[int, dict] | None = None) -> dict[str, Any]:
+    out = Path(out_dir) if out_dir is not None else ws.fit_dir
+    out.mkdir(parents=True, exist_ok=True)
+    seq, detected = bodies_of(r, kps, cams, cfg)
     seq.save(out / "bodies.npz")
-    world = None
-    if not diverged:
-        scene = fitter.scene  # the one the fit used
-        ground = None
-        if scene is not None and scene.ground is not None:
-            ground = metric_plane(scene.ground, r.scale)
-        world = check_world(r.keypoints_world, kps.joint_set, detected, ground,
-                            metric_cameras(r.world_from_cam, r.scale)[:, :3, 3],
-                            metric=cfg.method in ("em+ec", "full"))
-        if not world["ok"]:
-            log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "
-                        "likely wrong (see %s and the report's world check)", out / "bodies.npz",
-                        "; ".join(world["problems"]), ws.sfm_dir / "scene.png")
+    world = None if diverged else world_check(r, kps, cfg, fitter, detected, out / "bodies.npz")
     summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
                # the two cues S came from (fitting.scale_prior): S from the partner's size ("contact"),
                # from the camera's height at eye level ("eye"), and the chance the camera is at eye level
                "scale_cues": fitter.scale_cues,
                # fitting.plausibility: upright partner, feet on the ground, camera at a person's height
                "plausibility": world, "filled_frames": int((~detected).sum()),
+               # the people fitted besides the partner, in the same world (--people), by track id
+               "people": {str(t): v for t, v in (people or {}).items()},
                "stages": {name: {"iterations": len(h) and h[-1]["iteration"] + 1, "final": h[-1] if h else {}}
                           for name, h in r.history.items()},
                "history": r.history}
@@ -127,7 +169,9 @@ def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None) 
     plot_losses(r.history, out / "loss.png")
     return {"scale": r.scale, "method": cfg.method, "frames": len(kps), "filled_frames": int((~detected).sum()),
             "world_ok": None if world is None else world["ok"],
-            "world_problems": None if world is None else world["problems"]}
+            "world_problems": None if world is None else world["problems"],
+            **({"people": {str(t): {"filled_frames": v["filled_frames"], "world_ok": v["plausibility"]["ok"]}
+                           for t, v in people.items()}} if people else {})}
 
 
 def fitted_face(r) -> dict[str, np.ndarray]:

@@ -119,9 +119,8 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                     continue
                 box = partner.box_at(i)
                 if box is not None:
-                    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
-                    kp, fc = det.holistic_crop(load(i), box, paint=paint)
-                    if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, partner, tracks):
+                    kp, fc = person_crop(det, load(i), i, partner, tracks)
+                    if kp is not None:
                         xyc[i], face[i], source[i] = kp, fc, "crop"
                         continue
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
@@ -132,6 +131,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                 if (plain[i, :, 2] > 0).any():
                     rejected += 1  # plain was on someone else, and the crop found nobody
                 xyc[i], face[i], source[i] = 0.0, 0.0, "none"
+        others = {}
+        for tr in people_besides(tracks, partner, cfg.people):
+            others[tr.id] = others_keypoints(det, load, tr, tracks, owner, plain, plain_face)
     info = tracks_info(tracks, partner, frames.image_size)
     info["rule"] = rule
     info["plain_frames_per_track"] = {str(tr.id): int(n) for tr, n in zip(tracks, followed)}
@@ -142,10 +144,59 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     info["people_boxes"] = [[[round(float(v), 1) for v in b] for b in (tr.box_at(i) for tr in tracks) if b is not None]
                             for i in range(T)]
     info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)  # plain + scan
-    info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
                       image_size=frames.image_size, face=face)
-    return kps, info
+    info["people_fitted"] = [tid for tid in others]
+    info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
+    return kps, info, {tid: Keypoints2D(xyc=a, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
+                                        image_size=frames.image_size, face=f) for tid, (a, f) in others.items()}
+
+
+def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]):
+    """Holistic on a crop around ``person``'s box at frame i with everyone else painted out:
+    (keypoints [75, 3], face [468, 3]) where it found someone who is that person
+    (:func:`belongs_to_partner`), else (None, None)."""
+    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not person) if b is not None]
+    kp, fc = det.holistic_crop(rgb, person.box_at(i), paint=paint)
+    if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, person, tracks):
+        return kp, fc
+    return None, None
+
+
+def people_besides(tracks: list[Track], partner: Track | None, people: str) -> list[Track]:
+    """The tracks fitted besides the partner (``detect.people``): none, all, or those ids (an id
+    no track has is an error naming the ids there are)."""
+    from ..config import people_ids
+
+    want = people_ids(people)
+    if want == "partner":
+        return []
+    if want == "all":
+        return [tr for tr in tracks if tr is not partner]
+    ids = {tr.id: tr for tr in tracks}
+    missing = [i for i in want if i not in ids]
+    if missing:
+        raise InputError(f"--people {people}: no track {', '.join(map(str, missing))}; the tracks are "
+                         f"{', '.join(map(str, sorted(ids))) or 'none'} (see keypoints_tracks.png)")
+    return [ids[i] for i in want if ids[i] is not partner]
+
+
+def others_keypoints(det, load, person: Track, tracks: list[Track], owner: list, plain: np.ndarray,
+                     plain_face: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The keypoints [T, 75, 3] and face [T, 468, 3] of a person other than the partner: plain
+    MediaPipe's detection where it is on them, else a crop around their box with the others
+    painted out (:func:`person_crop`), else nothing (a frame between their sightings is filled by
+    the fit, never given someone else's detection)."""
+    T = len(plain)
+    xyc, face = np.zeros_like(plain), np.zeros_like(plain_face)
+    for i in bar(range(T), desc=f"detect:person {person.id}", unit="frame", leave=False):
+        if owner[i] is person:
+            xyc[i], face[i] = plain[i], plain_face[i]
+        elif person.box_at(i) is not None:
+            kp, fc = person_crop(det, load(i), i, person, tracks)
+            if kp is not None:
+                xyc[i], face[i] = kp, fc
+    return xyc, face
 
 
 DUPLICATE_IOU = 0.5  # a scan box overlapping plain's box this much is the same person
@@ -313,9 +364,10 @@ def read_openpose_folder(folder: Path, frames: Frames, cfg: DetectConfig,
                 fb[k] = np.array([-1e6, -1e6, -1e6 + 1, -1e6 + 1])
     tracks = build_tracks([[b * s for b in fb] for fb in boxes])
     partner = choose_partner(tracks, frames.image_size, cfg.person)
-    xyc = np.zeros((len(chosen), J, 3))
-    if partner is not None:
-        for t, j in zip(partner.frames, partner.members):
+
+    def person(tr: Track | None) -> Keypoints2D:
+        xyc = np.zeros((len(chosen), J, 3))
+        for t, j in zip(tr.frames, tr.members) if tr is not None else ():
             p = per_frame[t][j]
             parts = [p["pose"]]
             if has_hands:
@@ -324,11 +376,14 @@ def read_openpose_folder(folder: Path, frames: Frames, cfg: DetectConfig,
             a = np.concatenate(parts)
             a[:, :2] *= s
             xyc[t] = a
-    kps = Keypoints2D(xyc=xyc, joint_set=joint_set, frame_indices=frames.frame_indices,
-                      image_size=frames.image_size)
+        return Keypoints2D(xyc=xyc, joint_set=joint_set, frame_indices=frames.frame_indices,
+                           image_size=frames.image_size)
+
     info = tracks_info(tracks, partner, frames.image_size)
     info["skeleton"] = body
-    return kps, info
+    others = {tr.id: person(tr) for tr in people_besides(tracks, partner, cfg.people)}
+    info["people_fitted"] = list(others)
+    return person(partner), info, others
 
 
 # -- writing --------------------------------------------------------------------------------
@@ -383,10 +438,11 @@ def check_detection_rate(found: np.ndarray, floor: float, source: str, frames: F
 
 def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, Any]:
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
+    others: dict[int, Keypoints2D] = {}
     if source is None or source == "mediapipe":
-        kps, info = detect_mediapipe(frames, ws.frames_dir, cfg)
+        kps, info, others = detect_mediapipe(frames, ws.frames_dir, cfg)
     elif source.startswith("openpose:"):
-        kps, info = read_openpose_folder(Path(source.split(":", 1)[1]), frames, cfg,
+        kps, info, others = read_openpose_folder(Path(source.split(":", 1)[1]), frames, cfg,
                                          None if cfg.openpose_skeleton == "auto" else cfg.openpose_skeleton)
     elif source.endswith(".npz"):
         kps = Keypoints2D.load(source)
@@ -398,12 +454,19 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
         from ..fitting.stage import usable_keypoints
 
         usable_keypoints(kps, source)
+        if cfg.people != "partner":
+            raise InputError(f"--people {cfg.people}: {source} holds one person's keypoints; detect everyone "
+                             "(the default detector, or openpose:DIR) to fit several")
         info = {}
     else:
         raise InputError(f"--keypoints {source}: expected openpose:DIR or a keypoints .npz file")
     kps = clean(kps, cfg.min_confidence)
     found = (kps.xyc[..., 2] > 0).any(1)
     kps.save(ws.keypoints_npz)
+    for old in ws.root.glob("keypoints_[0-9]*.npz"):  # an earlier detect's other people
+        old.unlink()
+    for tid, other in others.items():
+        clean(other, cfg.min_confidence).save(ws.person_keypoints_npz(tid))
     write_json(ws.tracks_json, info)
     write_contact_sheet(kps, frames, ws.frames_dir, ws.keypoints_png)
     if info.get("tracks"):
@@ -415,4 +478,5 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
     return {"joint_set": kps.joint_set, "frames": len(kps), "detected": int(found.sum()),
             "detection_rate": float(found.mean()), "partial": int(kps.partial.sum()),
             "partner_track": info.get("partner"), "tracks": len(info.get("tracks", [])),
+            "people_fitted": {str(t): round(float((k.xyc[..., 2] > 0).any(1).mean()), 3) for t, k in others.items()},
             **{k: info[k] for k in ("scan_ms_per_frame", "keypoints_ms_per_frame") if k in info}}

@@ -25,10 +25,20 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: boo
     seq.cameras.save(ws.cameras_npz)
     seq.scene.save(ws.scene_npz)
     seq.save_gt(ws.root / "gt.npz")
+    if seq.companions:  # as the detect stage writes people besides the partner (--people): companion k is track k + 1
+        from ..atomic import write_json
+
+        for k, kp in enumerate(seq.companions):
+            kp.save(ws.person_keypoints_npz(k + 1))
+        write_json(ws.tracks_json, {"partner": 0, "people_fitted": list(range(1, len(seq.companions) + 1))})
     ws.set_config({}, {"synthetic": asdict(spec)})
     if render:
+        from .companions import looks
         from .render_frames import render_sequence
 
+        # people.npz: the partner's silhouette, the crowd's, then the companions'
         render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed,
-                        crowd=seq.crowd, crowd_vertices=seq.crowd_vertices, people=ws.root / "people.npz")
+                        crowd=list(seq.crowd) + looks(len(seq.companions)),
+                        crowd_vertices=list(seq.crowd_vertices) + list(seq.companion_vertices),
+                        people=ws.root / "people.npz")
     return ws, seq

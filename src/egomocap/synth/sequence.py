@@ -75,6 +75,10 @@ class SynthSpec:
     distractors: int = 0
     """other people in the renders (``crowd.py``): walkers crossing in front of and behind the
     partner, bystanders standing; the keypoints stay the partner's alone."""
+    companions: int = 0
+    """other people with the partner, beside them (``companions.py``): seen by the same cameras,
+    with keypoints of their own (``Sequence.companions``) and truth (``gt``'s ``companion_*``), for
+    fitting everyone in one world; 0: the partner alone."""
     eye_height: float | None = None
     """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
     adult population (``population.sample_eye_height``, from its own seeded stream)."""
@@ -94,6 +98,8 @@ class Sequence:
     gt: dict[str, np.ndarray]
     crowd: list = field(default_factory=list)  # crowd.Distractor of each other person
     crowd_vertices: list = field(default_factory=list)  # [T, V, 3] world vertices of each (renders only)
+    companions: list = field(default_factory=list)  # Keypoints2D of each companion (``companions.py``)
+    companion_vertices: list = field(default_factory=list)  # [T, V, 3] world vertices of each (renders only)
 
     def save_gt(self, path: str | Path) -> None:
         write_npz(path, **self.gt, spec=np.array(repr(asdict(self.spec))))
@@ -241,6 +247,41 @@ def hands_lost(spec: SynthSpec, T: int) -> np.ndarray:
     return out
 
 
+def detections(uv: np.ndarray, kp_c: np.ndarray, spec: SynthSpec, rng: np.random.Generator,
+               lost_rng: np.random.Generator, hand_lost: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A detector's keypoints [T, J, 3] from the true projections ``uv`` [T, J, 2] of points
+    ``kp_c`` [T, J, 3] in the camera frame, with the errors of ``SynthSpec`` (noise, dropout, gross
+    errors, hallucinated out-of-view points, a run of lost frames drawn from ``lost_rng``, the
+    ``hand_lost`` [T, J] points); and which points are in view [T, J], and the lost frames [T]."""
+    T, J = uv.shape[:2]
+    in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
+    W, H = spec.image_size
+    conf = rng.uniform(0.55, 1.0, (T, J))
+    px = hand_error_scale(uv, spec.joint_set)  # 1 for body points
+    noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * px * (1 + 3 * (1 - conf)))[..., None]
+    xy = uv + noise
+    drop = rng.random((T, J)) < spec.dropout
+    gross = (rng.random((T, J)) < spec.gross_errors) & in_view
+    size = np.exp(rng.uniform(np.log(30.0), np.log(130.0), gross.sum())) * px[gross]
+    ang = rng.uniform(0, 2 * np.pi, gross.sum())
+    xy[gross] += size[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)
+    conf[gross] = rng.uniform(0.8, 1.0, gross.sum())  # confidence does not flag them
+    # out-of-view joints reported just inside the border, confidently
+    hall = ~in_view & (kp_c[..., 2] > 0.05) & (rng.random((T, J)) < spec.hallucinated)
+    xy[hall] = np.clip(uv[hall], [0, 0], [W - 1, H - 1]) + rng.normal(0, 8.0, (hall.sum(), 2))
+    conf[hall] = rng.uniform(0.6, 1.0, hall.sum())
+    # the detector losing the person for a run of frames
+    # (its own stream: whether a run is lost must not hang on how many gross errors came before)
+    lost = np.zeros(T, bool)
+    if T > 1 and lost_rng.random() < spec.lost_run_chance:
+        n = int(lost_rng.integers(5, 16))
+        start = int(lost_rng.integers(0, max(1, T - n + 1)))
+        lost[start:start + n] = True
+    conf[drop | (~in_view & ~hall) | lost[:, None] | hand_lost] = 0.0
+    xy[conf == 0] = 0.0
+    return np.concatenate([xy, conf[..., None]], -1), in_view, lost
+
+
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
@@ -278,36 +319,10 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     K = np.array([[spec.focal, 0, spec.image_size[0] / 2], [0, spec.focal, spec.image_size[1] / 2], [0, 0, 1.0]])
     kp_c = transform(c_from_w, kp_w)
     uv = project(kp_c, K)
-    in_view = inside_image(uv, spec.image_size) & (kp_c[..., 2] > 0.05)
 
     # detections, modelled on MediaPipe's errors on our rendered sequences (see SynthSpec)
-    J = kp_w.shape[1]
-    W, H = spec.image_size
-    conf = rng.uniform(0.55, 1.0, (T, J))
-    px = hand_error_scale(uv, spec.joint_set)  # 1 for body points
-    noise = rng.normal(0, 1, (T, J, 2)) * (spec.pixel_noise * px * (1 + 3 * (1 - conf)))[..., None]
-    xy = uv + noise
-    drop = rng.random((T, J)) < spec.dropout
-    gross = (rng.random((T, J)) < spec.gross_errors) & in_view
-    size = np.exp(rng.uniform(np.log(30.0), np.log(130.0), gross.sum())) * px[gross]
-    ang = rng.uniform(0, 2 * np.pi, gross.sum())
-    xy[gross] += size[:, None] * np.stack([np.cos(ang), np.sin(ang)], 1)
-    conf[gross] = rng.uniform(0.8, 1.0, gross.sum())  # confidence does not flag them
-    # out-of-view joints reported just inside the border, confidently
-    hall = ~in_view & (kp_c[..., 2] > 0.05) & (rng.random((T, J)) < spec.hallucinated)
-    xy[hall] = np.clip(uv[hall], [0, 0], [W - 1, H - 1]) + rng.normal(0, 8.0, (hall.sum(), 2))
-    conf[hall] = rng.uniform(0.6, 1.0, hall.sum())
-    # the detector losing the person for a run of frames
-    # (its own stream: whether a run is lost must not hang on how many gross errors came before)
-    lost = np.zeros(T, bool)
-    lost_rng = np.random.default_rng([spec.seed, 1])
-    if T > 1 and lost_rng.random() < spec.lost_run_chance:
-        n = int(lost_rng.integers(5, 16))
-        start = int(lost_rng.integers(0, max(1, T - n + 1)))
-        lost[start:start + n] = True
-    conf[drop | (~in_view & ~hall) | lost[:, None] | hands_lost(spec, T)] = 0.0
-    xy[conf == 0] = 0.0
-    xyc = np.concatenate([xy, conf[..., None]], -1)
+    # (the lost run: its own stream: whether a run is lost must not hang on how many gross errors came before)
+    xyc, in_view, lost = detections(uv, kp_c, spec, rng, np.random.default_rng([spec.seed, 1]), hands_lost(spec, T))
     true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
     partial = partial_frames(true_xyc, spec.joint_set, spec.image_size)
     face = face_cam = face_found = None
@@ -355,4 +370,13 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
     crowd, crowd_vertices = [], []
     if spec.distractors:
         crowd, gt["distractor_joints_world"], crowd_vertices = crowd_in_world(spec, body, m.eye, pelvis[:, :2])
-    return Sequence(spec, kps, cams, scene, gt, crowd, crowd_vertices)
+    companions, companion_vertices = [], []
+    if spec.companions:
+        from .companions import make_companions
+
+        R_wb = roma.rotvec_to_rotmat(torch.as_tensor(np.asarray(orient, float))).numpy()
+        forward = R_wb @ np.array([0.0, -1.0, 0.0])  # anny faces -Y at heading 0
+        heading = np.arctan2(forward[:, 0], -forward[:, 1])
+        companions, truth, companion_vertices = make_companions(spec, body, m.eye, pelvis[:, :2], heading, w_from_c, K)
+        gt.update(truth)
+    return Sequence(spec, kps, cams, scene, gt, crowd, crowd_vertices, companions, companion_vertices)

@@ -3,7 +3,8 @@
 Open it with ``rerun RUN/render/motion.rrd`` (the ``rerun`` viewer comes with the
 ``rerun-sdk`` package) and scrub the ``frame`` timeline. It holds, in the metric world (+Z up):
 the scene mesh; per frame the egocentric camera (pose and pinhole, with the input frame and the
-detected keypoints in its image) and the fitted body mesh.
+detected keypoints in its image) and the fitted body mesh, and each other person fitted
+(``--people``: ``world/person_<id>``).
 """
 
 from __future__ import annotations
@@ -13,12 +14,14 @@ from pathlib import Path
 import numpy as np
 
 
-
 def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metric_world_from_cam: np.ndarray,
-                    path: Path | None = None) -> Path:
+                    path: Path | None = None, people: dict[int, np.ndarray] | None = None) -> Path:
+    """``people``: the world vertices [T, V, 3] of each person fitted besides the partner, by
+    track id (``world/person_<id>``)."""
     import rerun as rr
 
     from ..workspace import Workspace
+    from .run_render import person_colour
 
     ws = Workspace(run)
     path = path or ws.render_dir / "motion.rrd"
@@ -45,5 +48,9 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
             rec.log("world/camera/image/keypoints", rr.Points2D(kps.xyc[t, seen, :2], radii=2.0))
         rec.log("world/body", rr.Mesh3D(vertex_positions=verts_world[t], triangle_indices=faces,
                                         vertex_colors=np.tile([140, 190, 255], (len(verts_world[t]), 1))))
+        for k, (tid, v) in enumerate((people or {}).items()):
+            colour = (np.array(person_colour(k + 1)[:3]) * 255).astype(np.uint8)
+            rec.log(f"world/person_{tid}", rr.Mesh3D(vertex_positions=v[t], triangle_indices=faces,
+                                                     vertex_colors=np.tile(colour, (len(v[t]), 1))))
     rec.flush()
     return path

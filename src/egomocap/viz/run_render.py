@@ -25,6 +25,8 @@ from .render import Mesh, Renderer, composite
 
 log = logging.getLogger(__name__)
 BODY_COLOUR = (0.55, 0.75, 1.0, 1.0)
+# the people fitted besides the partner (--people), in turn
+PEOPLE_COLOURS = ((1.0, 0.6, 0.45, 1.0), (0.55, 0.9, 0.55, 1.0), (0.95, 0.85, 0.45, 1.0), (0.85, 0.6, 0.95, 1.0))
 SCENE_COLOUR = (0.62, 0.6, 0.55, 1.0)
 WORLD_SIZE = (640, 480)
 STILLS = 3
@@ -66,13 +68,20 @@ def frustum_segments(world_from_cam: np.ndarray, K: np.ndarray, size, depth: flo
     return np.array(segs)
 
 
+def person_colour(k: int) -> tuple[float, float, float, float]:
+    """The colour of person ``k`` in the renders: 0 the partner, then the others in turn."""
+    return BODY_COLOUR if k == 0 else PEOPLE_COLOURS[(k - 1) % len(PEOPLE_COLOURS)]
+
+
 def overlay_frame(ws, frames: Frames | None, t: int, verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray,
-                  renderer: Renderer, opacity: float = 0.7) -> np.ndarray:
-    """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it."""
+                  renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray] = ()) -> np.ndarray:
+    """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it
+    (and ``others``' [V, 3], the people fitted besides the partner, in their colours)."""
     img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
     if img is None:
         img = np.full((renderer.height, renderer.width, 3), 40, np.uint8)
-    return composite(img, renderer.draw([Mesh(verts_cam, faces, BODY_COLOUR)], K), opacity)
+    meshes = [Mesh(v, faces, person_colour(k)) for k, v in enumerate([verts_cam, *others])]
+    return composite(img, renderer.draw(meshes, K), opacity)
 
 
 def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
@@ -82,9 +91,12 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
 
     ws = Workspace(run)
     bodies, cams, kps, scene, frames = ws.bodies(), ws.cameras(), ws.keypoints(required=False), ws.scene(), ws.frames()
+    people = ws.people_bodies()  # besides the partner (--people), all in the same world
+    people_kps = ws.people() if kps is not None and people else {}
     out = ws.render_dir
     out.mkdir(exist_ok=True)
     verts_cam, faces = body_vertices(bodies)
+    others_cam = [body_vertices(b)[0] for b in people.values()]
     T = len(bodies)
     W, H = (int(v) for v in cams.image_size)
     fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
@@ -94,9 +106,10 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     r = Renderer(W, H)
     vw = _writer(out / "overlay.mp4", fps, (W, H))
     for t in range(T):
-        img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity)
-        if kps is not None:
-            draw_keypoints(img, kps.xyc[t], kps.joint_set)
+        img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity, [v[t] for v in others_cam])
+        for k in [kps, *(people_kps.get(tid) for tid in people)]:
+            if k is not None:
+                draw_keypoints(img, k.xyc[t], k.joint_set)
         vw.write(img)
         if t in still_at:
             cv2.imwrite(str(out / f"overlay_{int(bodies.frame_indices[t]):06d}.png"), img)
@@ -107,6 +120,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     w2c = bodies.world_from_cam if bodies.world_from_cam is not None else cams.world_from_cam
     metric = bodies.metric_world_from_cam(w2c)
     verts_world = bodies.cam_to_metric_world(verts_cam, w2c)
+    others_world = [b.cam_to_metric_world(v, w2c) for b, v in zip(people.values(), others_cam)]
     scene_mesh = None
     if scene is not None and len(scene.faces):
         scene_mesh = (bodies.to_metric(scene.vertices), scene.faces)
@@ -124,7 +138,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
             else:
                 eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
                 cam_from_world = np.linalg.inv(look_at(eye, centre, up=(1.0, 0.0, 0.0)))
-            meshes = [Mesh(transform(cam_from_world, verts_world[t]), faces, BODY_COLOUR)]
+            meshes = [Mesh(transform(cam_from_world, v[t]), faces, person_colour(k))
+                      for k, v in enumerate([verts_world, *others_world])]
             if scene_mesh is not None:
                 meshes.append(Mesh(transform(cam_from_world, scene_mesh[0]), scene_mesh[1], SCENE_COLOUR))
             path = np.stack([metric[:-1, :3, 3], metric[1:, :3, 3]], 1)
@@ -142,7 +157,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
         render_side_by_side(run, ["fit", *compare], out / "compare_chase.mp4", fps, cams.K, (W, H))
     from .rrd import write_recording
 
-    write_recording(run, verts_world, faces, metric, out / "motion.rrd")
+    write_recording(run, verts_world, faces, metric, out / "motion.rrd", dict(zip(people, others_world)))
     return {"frames": T, "files": sorted(p.name for p in out.iterdir())}
 
 
