@@ -516,3 +516,24 @@ def test_the_tracks_sheet_shows_each_tracked_person_with_the_partner_framed_gree
     assert (np.abs(right - blue).sum(-1) < 60).mean() > 0.2
     assert (np.abs(right[2, 2:-8] - PARTNER_COLOUR).sum(-1) < 40).all()  # the partner's tile is framed green
     assert not (np.abs(left[2, 2:-2] - PARTNER_COLOUR).sum(-1) < 40).any()
+
+
+def test_a_second_track_of_the_partner_is_not_fitted_as_another_person():
+    from egomocap.keypoints.stage import distinct_people
+
+    rng = np.random.default_rng(0)
+    T = 10
+    person = lambda x: np.concatenate([rng.uniform([x, 100], [x + 60, 300], (T, 33, 2)),  # noqa: E731
+                                       np.full((T, 33, 1), 0.9)], -1)
+    partner, other, echo = person(400), person(100), person(700)
+    echo[:6] = partner[:6] + rng.normal(0, 2, (6, 33, 3)) * [1, 1, 0]  # on the partner for 6 frames
+    face = np.ones((T, 468, 3))
+    kept, skipped = distinct_people({1: (other, face), 2: (echo, face)}, partner, 33, 0.3)
+    assert list(kept) == [1, 2] and skipped == {}
+    assert not (kept[2][0][:6, :, 2] > 0).any() and (kept[2][0][6:, :, 2] > 0).all()
+    assert not kept[2][1][:6].any() and kept[2][1][6:].all()  # its face dropped alike
+    np.testing.assert_array_equal(kept[1][0], other)
+    # on the partner in 8 of 10 frames: seen on its own in 20%, below the floor: not fitted
+    echo[:8] = partner[:8]
+    kept, skipped = distinct_people({2: (echo, face)}, partner, 33, 0.3)
+    assert kept == {} and "seen in 20%" in skipped["2"] and "8 frames" in skipped["2"]

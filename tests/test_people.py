@@ -90,3 +90,11 @@ def test_a_later_fit_of_the_partner_alone_leaves_no_other_person_behind(people_r
         st.iterations = 2
     run_stages(ws, cfg, None, until="fit", given=("frames", "detect", "sfm"), force=("fit",))
     assert not (run / "fit" / "bodies_1.npz").exists() and ws.people_bodies() == {}
+
+
+def test_a_person_is_shown_from_their_first_sighting_to_their_last():
+    from egomocap.viz.run_render import shown_frames
+
+    filled = np.array([1, 1, 0, 1, 0, 0, 1, 1], bool)
+    bodies = type("Bodies", (), {"filled": filled, "__len__": lambda self: len(filled)})()
+    np.testing.assert_array_equal(shown_frames(bodies), [0, 0, 1, 1, 1, 1, 0, 0])

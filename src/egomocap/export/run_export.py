@@ -42,10 +42,12 @@ def metric_body_vertices(run: Path, bodies: BodySequence) -> tuple[np.ndarray, n
 
 
 def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: float,
-              scene: tuple[np.ndarray, np.ndarray] | None = None, others: list[np.ndarray] = ()) -> None:
+              scene: tuple[np.ndarray, np.ndarray] | None = None, others: list[np.ndarray] = (),
+              others_shown: list[np.ndarray] | None = None) -> None:
     """Animated GLB: one mesh node per frame, shown one at a time by STEP scale keys; ``others``:
     the world vertices [T, V, 3] of the people fitted besides the partner, one primitive each
-    in every frame's mesh (their own colours)."""
+    in the meshes of the frames they are shown in (``others_shown`` [T] each; default all), in
+    their own colours."""
     T = len(frames_vertices)
     blob = bytearray()
     views, accessors, meshes, nodes = [], [], [], []
@@ -77,7 +79,10 @@ def write_glb(path: Path, frames_vertices: np.ndarray, faces: np.ndarray, fps: f
                                            "roughnessFactor": 0.8}} for k in range(1 + len(others))]
     for t in range(T):
         prims = []
-        for k, v in enumerate([frames_vertices, *others]):
+        shown = [None, *(others_shown if others_shown is not None else [None] * len(others))]
+        for k, (v, m) in enumerate(zip([frames_vertices, *others], shown)):
+            if m is not None and not m[t]:
+                continue
             pos = add(v[t].astype(np.float32), ARRAY, FLOAT, "VEC3", minmax=True)
             prims.append({"attributes": {"POSITION": pos}, "indices": body_idx, "material": 1 + k})
         meshes.append({"name": f"body_{t:06d}", "primitives": prims})
@@ -193,6 +198,8 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
     out = ws.export_dir
     out.mkdir(exist_ok=True)
     verts, faces, metric = metric_body_vertices(run, bodies)
+    from ..viz.run_render import shown_frames
+
     people = ws.people_bodies()  # besides the partner (--people): in the GLB, and a BVH and params each
     for old in [*out.glob("motion_[0-9]*.bvh"), *out.glob("params_[0-9]*.npz")]:  # an earlier fit's
         old.unlink()
@@ -203,7 +210,7 @@ def export_run(run: Path, obj: bool = False) -> dict[str, Any]:
         write_npz(out / f"params_{tid}.npz", **person_params(b, m, fps))
         write_skeleton_bvh(out / f"motion_{tid}.bvh", b, m, fps)
     scene_m = (bodies.to_metric(scene.vertices), scene.faces) if scene is not None and len(scene.faces) else None
-    write_glb(out / "motion.glb", verts, faces, fps, scene_m, others)
+    write_glb(out / "motion.glb", verts, faces, fps, scene_m, others, [shown_frames(b) for b in people.values()])
     if scene_m is not None:
         with atomic_path(out / "scene.ply") as tmp:
             trimesh.Trimesh(*scene_m, process=False).export(tmp)

@@ -131,9 +131,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                 if (plain[i, :, 2] > 0).any():
                     rejected += 1  # plain was on someone else, and the crop found nobody
                 xyc[i], face[i], source[i] = 0.0, 0.0, "none"
-        others = {}
-        for tr in people_besides(tracks, partner, cfg.people):
-            others[tr.id] = others_keypoints(det, load, tr, tracks, owner, plain, plain_face)
+        others = {tr.id: others_keypoints(det, load, tr, tracks, owner, plain, plain_face)
+                  for tr in people_besides(tracks, partner, cfg.people)}
+        others, info_people = distinct_people(others, xyc, 33, cfg.min_detected)
     info = tracks_info(tracks, partner, frames.image_size)
     info["rule"] = rule
     info["plain_frames_per_track"] = {str(tr.id): int(n) for tr, n in zip(tracks, followed)}
@@ -147,6 +147,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
                       image_size=frames.image_size, face=face)
     info["people_fitted"] = [tid for tid in others]
+    info["people_skipped"] = info_people
     info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     return kps, info, {tid: Keypoints2D(xyc=a, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
                                         image_size=frames.image_size, face=f) for tid, (a, f) in others.items()}
@@ -179,6 +180,35 @@ def people_besides(tracks: list[Track], partner: Track | None, people: str) -> l
         raise InputError(f"--people {people}: no track {', '.join(map(str, missing))}; the tracks are "
                          f"{', '.join(map(str, sorted(ids))) or 'none'} (see keypoints_tracks.png)")
     return [ids[i] for i in want if ids[i] is not partner]
+
+
+def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: int, floor: float
+                    ) -> tuple[dict[int, tuple], dict[str, str]]:
+    """The people besides the partner worth fitting, and why the others were left out.
+
+    A frame of a person whose body points lie on the partner's there (or on an earlier kept
+    person's; :func:`same_person`) is dropped from that person: a track broken in two gives one
+    person two tracks that overlap for a while, and a body fitted to each (the shared
+    glamr-basketball clip: the partner's tracks 1 and 2 overlap over 32 frames). A person then
+    seen in fewer than ``floor`` (``detect.min_detected``) of the frames is not fitted: a fit
+    over the clip would invent where they are. ``others``: id -> (keypoints [T, J, 3], ...)."""
+    kept, skipped, taken = {}, {}, [partner_xyc]
+    for tid, (xyc, *rest) in others.items():
+        xyc = xyc.copy()
+        dup = [i for i in range(len(xyc)) if any(same_person(xyc[i, :body_n], b[i, :body_n]) for b in taken)]
+        xyc[dup] = 0.0
+        seen = float((xyc[:, :body_n, 2] > 0).any(1).mean())
+        if seen < floor or seen == 0:
+            skipped[str(tid)] = (f"seen in {seen:.0%} of the frames (below detect.min_detected {floor:.0%})"
+                                 + (f" once {len(dup)} frames on a person already fitted were dropped" if dup else ""))
+            log.warning("person %d: %s; not fitted", tid, skipped[str(tid)])
+            continue
+        rest = [r.copy() for r in rest]  # the person's other arrays per frame (the face): dropped alike
+        for r in rest:
+            r[dup] = 0.0
+        kept[tid] = (xyc, *rest)
+        taken.append(xyc)
+    return kept, skipped
 
 
 def others_keypoints(det, load, person: Track, tracks: list[Track], owner: list, plain: np.ndarray,
@@ -381,9 +411,12 @@ def read_openpose_folder(folder: Path, frames: Frames, cfg: DetectConfig,
 
     info = tracks_info(tracks, partner, frames.image_size)
     info["skeleton"] = body
-    others = {tr.id: person(tr) for tr in people_besides(tracks, partner, cfg.people)}
+    mine = person(partner)
+    others, info["people_skipped"] = distinct_people({tr.id: (person(tr).xyc,) for tr in people_besides(
+        tracks, partner, cfg.people)}, mine.xyc, n0, cfg.min_detected)
     info["people_fitted"] = list(others)
-    return person(partner), info, others
+    return mine, info, {tid: Keypoints2D(xyc=a, joint_set=joint_set, frame_indices=frames.frame_indices,
+                                         image_size=frames.image_size) for tid, (a,) in others.items()}
 
 
 # -- writing --------------------------------------------------------------------------------

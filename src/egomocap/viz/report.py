@@ -62,6 +62,7 @@ def collect(run: Path) -> dict[str, Any]:
     if fit:
         out["fit"] = {"method": fit.get("method"), "scale": fit.get("scale"), "scale_cues": fit.get("scale_cues"),
                       "wall_s": fit.get("wall_s"), "plausibility": fit.get("plausibility"),
+                      "people": fit.get("people") or {},
                       "final": {s: v.get("final", {}) for s, v in fit.get("stages", {}).items()}}
     metrics = _load(ws.eval_json)
     if metrics:
@@ -102,10 +103,17 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
         rows = [("method", _fmt(f["method"])), ("scale S", _fmt(f["scale"]))]
         cues = f.get("scale_cues") or {}
         if cues.get("contact") is not None:
-            rows += [("S from the partner's size", _fmt(cues["contact"])),
+            who = "the partner's size" if not f.get("people") else "the people's sizes"
+            rows += [(f"S from {who}", _fmt(cues["contact"])),
                      ("S from the camera at eye height", _fmt(cues.get("eye"))),
                      ("chance the camera is at eye height", _fmt(cues.get("p_at_eye")))]
         rows += [(f"stage {k}", _fmt(v)) for k, v in f["final"].items()]
+        for tid, p in (f.get("people") or {}).items():  # fitted besides the partner, the same world (--people)
+            w = p.get("plausibility") or {}
+            rows.append((f"person {tid} (fit/{p['bodies']})",
+                         f"{p['frames_detected']} frames detected, {p['filled_frames']} filled, "
+                         f"{p['stature_m']:.2f} m tall; world check "
+                         + ("plausible" if w.get("ok") else "NOT PLAUSIBLE: " + "; ".join(w.get("problems", [])))))
         t.append(("Fit", rows))
         w = f.get("plausibility")
         if w:

@@ -16,8 +16,8 @@ import numpy as np
 
 def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metric_world_from_cam: np.ndarray,
                     path: Path | None = None, people: dict[int, np.ndarray] | None = None) -> Path:
-    """``people``: the world vertices [T, V, 3] of each person fitted besides the partner, by
-    track id (``world/person_<id>``)."""
+    """``people``: the world vertices [T, V, 3] of each person fitted besides the partner and the
+    frames they are shown in [T] (``run_render.shown_frames``), by track id (``world/person_<id>``)."""
     import rerun as rr
 
     from ..workspace import Workspace
@@ -48,7 +48,10 @@ def write_recording(run: Path, verts_world: np.ndarray, faces: np.ndarray, metri
             rec.log("world/camera/image/keypoints", rr.Points2D(kps.xyc[t, seen, :2], radii=2.0))
         rec.log("world/body", rr.Mesh3D(vertex_positions=verts_world[t], triangle_indices=faces,
                                         vertex_colors=np.tile([140, 190, 255], (len(verts_world[t]), 1))))
-        for k, (tid, v) in enumerate((people or {}).items()):
+        for k, (tid, (v, shown)) in enumerate((people or {}).items()):
+            if not shown[t]:
+                rec.log(f"world/person_{tid}", rr.Clear(recursive=False))
+                continue
             colour = (np.array(person_colour(k + 1)[:3]) * 255).astype(np.uint8)
             rec.log(f"world/person_{tid}", rr.Mesh3D(vertex_positions=v[t], triangle_indices=faces,
                                                      vertex_colors=np.tile(colour, (len(v[t]), 1))))

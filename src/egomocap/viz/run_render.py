@@ -73,6 +73,17 @@ def person_colour(k: int) -> tuple[float, float, float, float]:
     return BODY_COLOUR if k == 0 else PEOPLE_COLOURS[(k - 1) % len(PEOPLE_COLOURS)]
 
 
+def shown_frames(bodies: BodySequence) -> np.ndarray:
+    """[T] the frames from a person's first detection to their last (``filled`` is False at both):
+    where a person fitted besides the partner is drawn and exported. Before and after, the fit
+    carried them on at constant velocity, which is no sighting."""
+    seen = np.flatnonzero(~np.asarray(bodies.filled, bool)) if bodies.filled is not None else np.arange(len(bodies))
+    out = np.zeros(len(bodies), bool)
+    if len(seen):
+        out[seen[0]:seen[-1] + 1] = True
+    return out
+
+
 def overlay_frame(ws, frames: Frames | None, t: int, verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray,
                   renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray] = ()) -> np.ndarray:
     """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it
@@ -97,6 +108,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     out.mkdir(exist_ok=True)
     verts_cam, faces = body_vertices(bodies)
     others_cam = [body_vertices(b)[0] for b in people.values()]
+    others_shown = [shown_frames(b) for b in people.values()]
     T = len(bodies)
     W, H = (int(v) for v in cams.image_size)
     fps = float(frames.fps) if frames is not None and np.isfinite(frames.fps) else 10.0  # unknown: 10
@@ -106,7 +118,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     r = Renderer(W, H)
     vw = _writer(out / "overlay.mp4", fps, (W, H))
     for t in range(T):
-        img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity, [v[t] for v in others_cam])
+        img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity,
+                            [v[t] for v, m in zip(others_cam, others_shown) if m[t]])
         for k in [kps, *(people_kps.get(tid) for tid in people)]:
             if k is not None:
                 draw_keypoints(img, k.xyc[t], k.joint_set)
@@ -139,7 +152,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
                 eye = centre + np.array([0, 0, 0.9 * extent + 2.0])
                 cam_from_world = np.linalg.inv(look_at(eye, centre, up=(1.0, 0.0, 0.0)))
             meshes = [Mesh(transform(cam_from_world, v[t]), faces, person_colour(k))
-                      for k, v in enumerate([verts_world, *others_world])]
+                      for k, (v, m) in enumerate(zip([verts_world, *others_world], [None, *others_shown]))
+                      if m is None or m[t]]
             if scene_mesh is not None:
                 meshes.append(Mesh(transform(cam_from_world, scene_mesh[0]), scene_mesh[1], SCENE_COLOUR))
             path = np.stack([metric[:-1, :3, 3], metric[1:, :3, 3]], 1)
@@ -157,7 +171,8 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
         render_side_by_side(run, ["fit", *compare], out / "compare_chase.mp4", fps, cams.K, (W, H))
     from .rrd import write_recording
 
-    write_recording(run, verts_world, faces, metric, out / "motion.rrd", dict(zip(people, others_world)))
+    write_recording(run, verts_world, faces, metric, out / "motion.rrd",
+                    {tid: (v, m) for tid, v, m in zip(people, others_world, others_shown)})
     return {"frames": T, "files": sorted(p.name for p in out.iterdir())}
 
 
