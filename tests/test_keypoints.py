@@ -537,3 +537,13 @@ def test_a_second_track_of_the_partner_is_not_fitted_as_another_person():
     echo[:8] = partner[:8]
     kept, skipped = distinct_people({2: (echo, face)}, partner, 33, 0.3)
     assert kept == {} and "seen in 20%" in skipped["2"] and "8 frames" in skipped["2"]
+
+
+def test_a_part_of_a_person_inside_their_box_is_that_person():
+    from egomocap.keypoints.stage import one_person
+
+    body = np.array([[500, 300, 0.9], [650, 300, 0.9], [500, 450, 0.9], [650, 450, 0.9], [575, 380, 0.9]])
+    upper = np.array([[580, 320, 0.9], [640, 320, 0.9], [580, 410, 0.9], [640, 410, 0.9], [600, 350, 0.9]])
+    beside = upper + [200, 0, 0]
+    assert one_person(upper, body) and one_person(body, upper)
+    assert not one_person(beside, body)

@@ -52,12 +52,13 @@ def usable_keypoints(kps: Keypoints2D, path) -> Keypoints2D:
     return kps
 
 
-def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
+def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -> dict[str, Any]:
     """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it).
 
     With people besides the partner (``--people``, :meth:`Workspace.people`) everyone is fitted
     together in one world (:func:`.optimise.run_together`: one S, one camera correction per
-    frame); the partner's bodies stay ``bodies.npz``, each other person's is ``bodies_<id>.npz``."""
+    frame); the partner's bodies stay ``bodies.npz``, each other person's is ``bodies_<id>.npz``.
+    ``with_people`` False fits the partner alone whoever was detected (to compare)."""
     from .optimise import FitDivergedError, Fitter, run_together
 
     kps = usable_keypoints(ws.keypoints(), ws.keypoints_npz)
@@ -66,7 +67,7 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None) -> dict[str, Any]:
     if len(kps) != len(cams):
         raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(cams)}")
     others = {}
-    for tid, k in ws.people().items():
+    for tid, k in (ws.people() if with_people else {}).items():
         if not (k.xyc[..., 2] > 0).any():
             log.warning("%s: person %d was never detected; not fitted", ws.person_keypoints_npz(tid), tid)
         else:

@@ -182,20 +182,40 @@ def people_besides(tracks: list[Track], partner: Track | None, people: str) -> l
     return [ids[i] for i in want if ids[i] is not partner]
 
 
+# a detection whose box lies this much inside another's (intersection over its own area) at the
+# same time is a part of that person (the glamr-basketball partner's upper body as a track of its
+# own: its box within the partner's in 32 frames, IoU 0.4-0.6)
+CONTAINED = 0.8
+
+
+def one_person(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two detections [N, 3] of one frame are one person: :func:`same_person`, or one's
+    box lies ``CONTAINED`` inside the other's."""
+    if same_person(a, b):
+        return True
+    ba, bb = box_of(a), box_of(b)
+    if ba is None or bb is None:
+        return False
+    w = max(0.0, min(ba[2], bb[2]) - max(ba[0], bb[0])) * max(0.0, min(ba[3], bb[3]) - max(ba[1], bb[1]))
+    smaller = min((ba[2] - ba[0]) * (ba[3] - ba[1]), (bb[2] - bb[0]) * (bb[3] - bb[1]))
+    return bool(smaller > 0 and w / smaller >= CONTAINED)
+
+
 def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: int, floor: float
                     ) -> tuple[dict[int, tuple], dict[str, str]]:
     """The people besides the partner worth fitting, and why the others were left out.
 
     A frame of a person whose body points lie on the partner's there (or on an earlier kept
-    person's; :func:`same_person`) is dropped from that person: a track broken in two gives one
-    person two tracks that overlap for a while, and a body fitted to each (the shared
-    glamr-basketball clip: the partner's tracks 1 and 2 overlap over 32 frames). A person then
+    person's; :func:`one_person`) is dropped from that person: a track broken in two, or a part
+    of a person tracked on its own, gives one person two tracks that overlap for a while, and a
+    body fitted to each (the shared glamr-basketball clip: the partner's upper body is track 2,
+    inside the partner's box for 32 frames, then on after the partner's track ends). A person then
     seen in fewer than ``floor`` (``detect.min_detected``) of the frames is not fitted: a fit
     over the clip would invent where they are. ``others``: id -> (keypoints [T, J, 3], ...)."""
     kept, skipped, taken = {}, {}, [partner_xyc]
     for tid, (xyc, *rest) in others.items():
         xyc = xyc.copy()
-        dup = [i for i in range(len(xyc)) if any(same_person(xyc[i, :body_n], b[i, :body_n]) for b in taken)]
+        dup = [i for i in range(len(xyc)) if any(one_person(xyc[i, :body_n], b[i, :body_n]) for b in taken)]
         xyc[dup] = 0.0
         seen = float((xyc[:, :body_n, 2] > 0).any(1).mean())
         if seen < floor or seen == 0:
