@@ -24,7 +24,9 @@ import numpy as np
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--interactions", nargs="+", default=["greeting", "touring"])
+    # walking wearers: SfM gives their world, whose similarity to the true cameras is the true S (a
+    # standing wearer's rotation world has no such similarity: its S error is not printed)
+    ap.add_argument("--interactions", nargs="+", default=["touring", "jogging"])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--distance", type=float, default=2.0)
@@ -66,6 +68,8 @@ def main() -> None:
             fit_alone_s = time.perf_counter() - t0
             m_alone = evaluate_run(ws.root, syn / "gt.npz", fit_dir="fit_alone", write=False)
             det = rep["detect"].get("info", {})
+            if rep["sfm"].get("info", {}).get("mode", "sfm") != "sfm":
+                m_all["scale_error"] = m_alone["scale_error"] = float("nan")
             row = {"sequence": key, "fitted": 1 + len(det.get("people_fitted", {})),
                    "partner_detected": det.get("detection_rate"),
                    "S_alone": 100 * m_alone["scale_error"], "S_all": 100 * m_all["scale_error"],
@@ -78,8 +82,7 @@ def main() -> None:
                   f"{row['fit_s_alone']:11.0f} {row['fit_s_all']:9.0f}", flush=True)
     if rows:
         mean = lambda k: float(np.nanmean([r[k] for r in rows]))  # noqa: E731
-        print(f"\nmean over {len(rows)}: |S err| alone {np.mean([abs(r['S_alone']) for r in rows]):.2f}%, "
-              f"all {np.mean([abs(r['S_all']) for r in rows]):.2f}%; partner W-MPJPE alone {mean('W_alone'):.0f} mm, "
+        print(f"\nmean over {len(rows)}: |S err| alone {mean('S_alone'):.2f}%, all {mean('S_all'):.2f}%; partner W-MPJPE alone {mean('W_alone'):.0f} mm, "
               f"all {mean('W_all'):.0f} mm; companions {mean('W_companions'):.0f} mm")
         (args.out / "people_rendered.json").write_text(json.dumps(rows, indent=1))
 

@@ -482,3 +482,25 @@ def test_the_lens_adjustment_keeps_a_good_model_and_undoes_a_runaway(synthetic_s
     undone = colmap_sfm.refine_lens(pycolmap.Reconstruction(ws.sfm_dir / "model"), SfmConfig(threads=1))
     assert adjusted == [pytest.approx(0.1)]  # the adjustment did run away
     assert abs(next(iter(undone.cameras.values())).mean_focal_length() - f0) < 1e-6
+
+
+def test_a_sound_model_of_one_segment_is_merged_and_a_scattered_or_unsound_one_is_not():
+    from egomocap.scene.stage import MERGE_MIN_REGISTERED, mergeable
+
+    cfg, size = SfmConfig(), (640, 360)
+    T = 40
+    report = {"frames": T, "points3D": 500, "K": [[420.0, 0, 320], [0, 420.0, 180], [0, 0, 1]], "parallax": 0.5}
+
+    def reg(idx):
+        r = np.zeros(T, bool)
+        r[idx] = True
+        report["registration_rate"], report["registered"] = r.mean(), int(r.sum())
+        return r
+
+    assert mergeable(report, reg(np.arange(5, 20)), cfg, size)  # 15 of 40 in one run
+    assert not mergeable(report, reg(np.arange(0, 40, 3)), cfg, size)  # 14 of 40, scattered
+    assert not mergeable(report, reg(np.arange(MERGE_MIN_REGISTERED - 1)), cfg, size)  # too few
+    assert not mergeable(report, reg(np.arange(0, 30)), cfg, size)  # enough registered: nothing to merge
+    r = reg(np.arange(5, 20))
+    assert not mergeable({**report, "parallax": 0.001}, r, cfg, size)  # no parallax: no structure to keep
+    assert not mergeable({**report, "K": [[60.0, 0, 320], [0, 60.0, 180], [0, 0, 1]]}, r, cfg, size)  # a 158-deg lens

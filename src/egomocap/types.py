@@ -161,8 +161,9 @@ class CameraTrack(NpzContainer):
     frame_indices: [T] int.
     pose_source: [T] str, where each pose came from: ``sfm`` (registered by COLMAP),
     ``interpolated`` (between registered neighbours), ``given`` (a user's model or trajectory),
-    ``rotation`` / ``static`` (a camera that turns without travelling; in an SfM world, a frame
-    SfM left out, turned from a registered neighbour by a homography: ``scene/bridge.py``).
+    ``rotation`` / ``static`` (a camera that turns without travelling), ``merged`` (in an SfM
+    world, a frame SfM left out, turned from a registered neighbour by a homography:
+    ``scene/bridge.py``).
     metric: True where the world is already metric (a headset's trajectory), so S is 1.
     image_size: (2,) int (width, height).
     """

@@ -11,6 +11,9 @@ gamma); the shape (per frame in the data stage, then the median of those, shared
 S (scene units per metre, optimised as log S); and a per-frame correction of world_from_cam.
 Stages are :class:`~egomocap.config.FitStage` objects; ``method`` picks the paper's ablation rows.
 
+Several people (``--people``) are several Fitters run together (:func:`run_together`): the sum
+of their energies, with S and the camera corrections shared (``SHARED``).
+
 World coordinates: ``X_world_sfm = world_from_cam (S X_cam)``; the metric world is the SfM world
 divided by S, which is where contact and acceleration are measured.
 """

@@ -286,10 +286,26 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     report["parallax"] = parallax_ratio(rec)
     write_json(sfm / "report.json", report)
     why = why_not_sfm(report, cfg, frames.image_size) if colmap_model is None else None
+    bridged_poses = None
+    if why is not None and cfg.rotation_fallback and mergeable(report, poses.registered, cfg, frames.image_size):
+        # too few frames registered, but a sound model: the other frames turned from its cameras
+        from .bridge import bridge
+
+        images_masks = images_masks or _images_and_masks(ws, frames)
+        bridged_poses = bridge(*images_masks, poses.K, poses.world_from_cam, poses.registered)
+        posed = poses.registered | bridged_poses[1]
+        report["merge_posed"] = int(posed.sum())
+        if posed.mean() >= cfg.min_registered:
+            log.warning("sfm: %s, but the model is sound and %d of %d frames are posed with the others turned "
+                        "from its cameras; merged", why, int(posed.sum()), len(frames))
+            report["merged"] = why
+            why = None
+        else:
+            bridged_poses = None
     if why is not None and cfg.rotation_fallback:
         log.warning("sfm: %s; posing the frames as a camera that turns without travelling", why)
         return rotation_world(ws, frames, cfg, report, why, images_masks)
-    if rate < cfg.min_registered:
+    if rate < cfg.min_registered and bridged_poses is None:
         raise EgomocapError(f"{sfm / 'report.json'}: only {report['registered']} of {len(frames)} frames "
                             f"registered ({rate:.0%} < sfm.min_registered {cfg.min_registered:.0%}); stopping "
                             "before the fit. Try --matcher exhaustive, more texture in view, or --colmap-model")
@@ -300,7 +316,10 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                             "frames but kept no 3D points, so there is no scene: the camera moved too little "
                             "for parallax. Walk while filming, or give --colmap-model and --scene-mesh")
     world_from_cam, bridged = poses.world_from_cam, np.zeros(len(frames), bool)
-    if not poses.registered.all() and poses.registered.any():
+    if bridged_poses is not None:
+        world_from_cam, bridged = bridged_poses
+        report["bridged"] = int(bridged.sum())
+    elif not poses.registered.all() and poses.registered.any():
         from .bridge import bridge
 
         images_masks = images_masks or _images_and_masks(ws, frames)
@@ -338,7 +357,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                             "give one with --scene-mesh FILE")
     warn_focal(poses.K, frames.image_size)
     source = np.where(poses.registered, "sfm" if colmap_model is None else "given",
-                      np.where(bridged, "rotation", "interpolated"))
+                      np.where(bridged, "merged", "interpolated"))
     cams = CameraTrack(world_from_cam=world_from_cam, K=poses.K, registered=poses.registered | bridged, pose_source=source,
                        frame_indices=frames.frame_indices, image_size=frames.image_size, dist=poses.dist)
     cams.save(ws.cameras_npz)
@@ -353,7 +372,8 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
         plot_scene(verts, faces[:n_ground], world_from_cam, points, sfm / "scene.png")  # the ground's height field
     except Exception as e:  # a picture is not worth failing the stage for
         log.warning("scene picture not written: %s", e)
-    return {"registered": report["registered"], "registration_rate": rate, "mode": "sfm",
+    return {"registered": report["registered"], "registration_rate": rate,
+            "mode": "sfm" if "merged" not in report else "merged",
             "reprojection_error_px": report["mean_reprojection_error_px"], "models": report["models"],
             "ground": ground is not None, "mesh_vertices": len(verts), **timings,
             **({"dense_faces": report["dense"].get("faces", 0)} if "dense" in report else {})}
@@ -455,9 +475,27 @@ def parallax_ratio(rec) -> float:
     return spread / depth if depth > 0 else 0.0
 
 
-def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size) -> str | None:
-    """Why the SfM model cannot give this clip's world, or None when it can."""
-    if report["registration_rate"] < cfg.min_registered:
+# a model with fewer registered frames than this is not merged with frames turned from it
+MERGE_MIN_REGISTERED = 8
+
+
+def mergeable(report: dict[str, Any], registered: np.ndarray, cfg: SfmConfig, size) -> bool:
+    """Whether a model that registered too few frames (under ``sfm.min_registered``) may still
+    give the clip's world, the other frames turned from its cameras (``scene/bridge.py``): at
+    least ``MERGE_MIN_REGISTERED`` frames, in one run (a model of two far-apart pieces is no
+    segment), and nothing else wrong with it (:func:`why_not_sfm`'s other checks)."""
+    reg = np.flatnonzero(registered)
+    if report["registration_rate"] >= cfg.min_registered or len(reg) < MERGE_MIN_REGISTERED:
+        return False
+    if reg[-1] - reg[0] + 1 > 2 * len(reg):  # scattered over the clip, not a segment
+        return False
+    return why_not_sfm(report, cfg, size, check_rate=False) is None
+
+
+def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size, check_rate: bool = True) -> str | None:
+    """Why the SfM model cannot give this clip's world, or None when it can (``check_rate``
+    False: whatever the share of frames it registered)."""
+    if check_rate and report["registration_rate"] < cfg.min_registered:
         return (f"COLMAP registered {report['registered']} of {report['frames']} frames (under sfm.min_registered "
                 f"{cfg.min_registered:.0%})")
     if report["points3D"] == 0:

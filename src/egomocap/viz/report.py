@@ -55,8 +55,8 @@ def collect(run: Path) -> dict[str, Any]:
         if src is not None:
             kinds, counts = np.unique(src.astype(str), return_counts=True)
             out.setdefault("sfm", {})["poses by source"] = ", ".join(f"{k} {c}" for k, c in zip(kinds, counts))
-            # one letter a frame: s sfm, r rotation, t static, i interpolated, g given
-            letter = {"sfm": "s", "rotation": "r", "static": "t", "interpolated": "i", "given": "g"}
+            # one letter a frame: s sfm, m merged (turned from an SfM frame), r rotation, t static, i interpolated, g given
+            letter = {"sfm": "s", "merged": "m", "rotation": "r", "static": "t", "interpolated": "i", "given": "g"}
             out["sfm"]["pose timeline"] = "".join(letter.get(str(x), "?") for x in src)
     fit = ws.fit_summary_of("fit")
     if fit:
