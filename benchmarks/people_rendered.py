@@ -1,15 +1,16 @@
 """Two people rendered together and fitted with ``--people all``: both W-MPJPE, and the scale
 error with two people against the partner alone (issue 17, deliverable 4).
 
-    python benchmarks/people_rendered.py --out DIR [--interactions greeting touring] [--seeds 0 1]
+    python benchmarks/people_rendered.py --out DIR [--interactions touring jogging] [--seeds 0 1]
                                          [--frames 40] [--companions 1]
 
 Each sequence is rendered with companions beside the partner (``synth.companions``: their own
 shapes, poses and clothes, the same cameras), then the whole pipeline runs on the frames as a
 user's video (``egomocap run DIR/rgb --people all``: detection of everyone, SfM, everyone fitted
 in one world); then the partner alone is fitted on the same cameras (``fit_alone/``), so the
-two fits differ only in the people. Prints per sequence: the people fitted, the partner's
-detection rate, the partner's W-MPJPE and the scale error both ways, the companions' W-MPJPE
+two fits differ only in the people. Prints per sequence: the people fitted, whether the person
+chosen as the partner is the partner (not a companion beside them), the partner's detection
+rate, the partner's W-MPJPE and the scale error both ways, the companions' W-MPJPE
 (each fitted person matched to the companion nearest it, ``eval.evaluate.people_metrics``),
 and the fit's time both ways. Renders are cached in DIR/render.
 """
@@ -43,8 +44,9 @@ def main() -> None:
     from egomocap.workspace import Workspace
 
     rows = []
-    print(f"{'sequence':18s} {'fitted':>10s} {'partner det':>11s} {'|S err| alone %':>15s} {'|S err| all %':>13s} "
-          f"{'W alone mm':>10s} {'W all mm':>9s} {'companions W mm':>15s} {'fit s alone':>11s} {'fit s all':>9s}")
+    print(f"{'sequence':18s} {'fitted':>6s} {'partner right':>13s} {'partner det':>11s} {'|S err| alone %':>15s} "
+          f"{'|S err| all %':>13s} {'W alone mm':>10s} {'W all mm':>9s} {'companions W mm':>15s} {'fit s alone':>11s} "
+          f"{'fit s all':>9s}")
     for inter in args.interactions:
         for seed in args.seeds:
             spec = SynthSpec(interaction=inter, distance=args.distance, frames=args.frames, seed=seed,
@@ -71,19 +73,23 @@ def main() -> None:
             if rep["sfm"].get("info", {}).get("mode", "sfm") != "sfm":
                 m_all["scale_error"] = m_alone["scale_error"] = float("nan")
             row = {"sequence": key, "fitted": 1 + len(det.get("people_fitted", {})),
+                   # whether the detect stage chose the partner, not a companion beside them
+                   "partner_right": bool(m_all["W-MPJPE"] < m_all["partner_as_companion_W-MPJPE"]),
                    "partner_detected": det.get("detection_rate"),
                    "S_alone": 100 * m_alone["scale_error"], "S_all": 100 * m_all["scale_error"],
                    "W_alone": m_alone["W-MPJPE"], "W_all": m_all["W-MPJPE"],
                    "W_companions": m_all.get("people_W-MPJPE", float("nan")),
                    "fit_s_alone": fit_alone_s, "fit_s_all": rep["fit"].get("wall_s", float("nan"))}
             rows.append(row)
-            print(f"{key[:18]:18s} {row['fitted']:10d} {row['partner_detected']:11.2f} {row['S_alone']:15.1f} "
+            print(f"{key[:18]:18s} {row['fitted']:6d} {'yes' if row['partner_right'] else 'no':>13s} "
+                  f"{row['partner_detected']:11.2f} {row['S_alone']:15.1f} "
                   f"{row['S_all']:13.1f} {row['W_alone']:10.0f} {row['W_all']:9.0f} {row['W_companions']:15.0f} "
                   f"{row['fit_s_alone']:11.0f} {row['fit_s_all']:9.0f}", flush=True)
     if rows:
         mean = lambda k: float(np.nanmean([r[k] for r in rows]))  # noqa: E731
-        print(f"\nmean over {len(rows)}: |S err| alone {mean('S_alone'):.2f}%, all {mean('S_all'):.2f}%; partner W-MPJPE alone {mean('W_alone'):.0f} mm, "
-              f"all {mean('W_all'):.0f} mm; companions {mean('W_companions'):.0f} mm")
+        print(f"\nmean over {len(rows)}: |S err| alone {mean('S_alone'):.2f}%, all {mean('S_all'):.2f}%; "
+              f"partner W-MPJPE alone {mean('W_alone'):.0f} mm, all {mean('W_all'):.0f} mm; companions "
+              f"{mean('W_companions'):.0f} mm; the partner chosen right in {sum(r['partner_right'] for r in rows)}")
         (args.out / "people_rendered.json").write_text(json.dumps(rows, indent=1))
 
 

@@ -222,6 +222,13 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
 
     m = scored(bodies, truth)
     m.update(people_metrics(ws.people_bodies(fit_dir), truth, scored))
+    if len(truth.get("companion_keypoints_world", ())):
+        from ..synth.companions import companion_truth
+
+        # the partner's fit against the nearest companion's truth: below "W-MPJPE", the detect
+        # stage chose a companion as the partner (two people side by side are alike to it)
+        m["partner_as_companion_W-MPJPE"] = min(scored(bodies, companion_truth(truth, k))["W-MPJPE"]
+                                                for k in range(len(truth["companion_keypoints_world"])))
     if write:
         write_json(ws.eval_json, m)
     return m
