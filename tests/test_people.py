@@ -42,6 +42,8 @@ def test_each_person_fitted_has_bodies_in_the_same_world_and_is_scored_against_t
     assert m["person_1_W-MPJPE"] < 400 and m["W-MPJPE"] < 400
     gap = np.linalg.norm(seq.gt["companion_keypoints_world"][0].mean(1) - seq.gt["keypoints_world"].mean(1), axis=-1)
     assert m["person_1_W-MPJPE"] < 1000 * gap.mean() / 2
+    assert m["partner_matched_partner"] == 1.0 and m["person_partner_W-MPJPE"] == m["W-MPJPE"]
+    assert m["everyone_W-MPJPE"] == pytest.approx((m["W-MPJPE"] + m["person_1_W-MPJPE"]) / 2)
 
 
 @pytest.mark.slow

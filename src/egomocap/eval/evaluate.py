@@ -161,24 +161,33 @@ def fit_points(bodies, js: str) -> tuple[np.ndarray, np.ndarray]:
     return kcam, bodies.cam_to_metric_world(kcam)
 
 
-def people_metrics(people: dict, truth: dict, scored) -> dict[str, float]:
-    """The people fitted besides the partner against the truth's companions (``synth.companions``):
-    each fitted person is matched to the companion it is nearest (W-MPJPE, greedily, each
-    companion once) and scored as the partner is (``scored(bodies, gt)``); per person
-    ``person_<id>_W-MPJPE`` and ``_PA-MPJPE``, and their mean ``people_W-MPJPE``."""
+def people_metrics(partner, people: dict, truth: dict, scored) -> dict[str, float]:
+    """Everyone fitted (the partner's ``bodies`` and ``people``, by track id) against everyone in
+    the truth (the partner and the companions of ``synth.companions``), matched one to one,
+    greedily by W-MPJPE, so that a companion chosen as the partner (two people side by side are
+    alike to the detect stage) is scored against the companion's truth. Each is scored as the
+    partner is (``scored(bodies, gt)``): per fitted person ``person_<id>_W-MPJPE`` and
+    ``_PA-MPJPE`` (id ``partner`` for the partner's), ``partner_matched_partner`` (1 where the
+    partner's fit matched the partner's truth), and ``everyone_W-MPJPE``, the mean over the
+    matched. Empty without companions in the truth or people besides the partner."""
     from ..synth.companions import companion_truth
 
     n = len(truth.get("companion_keypoints_world", ()))
     if not people or not n:
         return {}
-    scores = {(tid, k): scored(b, companion_truth(truth, k)) for tid, b in people.items() for k in range(n)}
-    out, used = {}, set()
-    for (tid, k), m in sorted(scores.items(), key=lambda kv: kv[1]["W-MPJPE"]):
-        if f"person_{tid}_W-MPJPE" in out or k in used:
+    fitted = {"partner": partner, **{str(t): b for t, b in people.items()}}
+    truths = {"partner": truth, **{f"companion_{k}": companion_truth(truth, k) for k in range(n)}}
+    scores = {(f, g): scored(b, gt) for f, b in fitted.items() for g, gt in truths.items()}
+    out, used_f, used_g = {}, set(), set()
+    for (f, g), m in sorted(scores.items(), key=lambda kv: kv[1]["W-MPJPE"]):
+        if f in used_f or g in used_g:
             continue
-        used.add(k)
-        out[f"person_{tid}_W-MPJPE"], out[f"person_{tid}_PA-MPJPE"] = m["W-MPJPE"], m["PA-MPJPE"]
-    out["people_W-MPJPE"] = float(np.mean([v for key, v in out.items() if key.endswith("_W-MPJPE")]))
+        used_f.add(f)
+        used_g.add(g)
+        out[f"person_{f}_W-MPJPE"], out[f"person_{f}_PA-MPJPE"] = m["W-MPJPE"], m["PA-MPJPE"]
+        if f == "partner":
+            out["partner_matched_partner"] = float(g == "partner")
+    out["everyone_W-MPJPE"] = float(np.mean([v for key, v in out.items() if key.endswith("_W-MPJPE")]))
     return out
 
 
@@ -221,14 +230,7 @@ def evaluate_run(run_dir, gt_path, fit_dir: str = "fit", write: bool = True) -> 
                          "scale": b.scale}, gt, kp.image_size)
 
     m = scored(bodies, truth)
-    m.update(people_metrics(ws.people_bodies(fit_dir), truth, scored))
-    if len(truth.get("companion_keypoints_world", ())):
-        from ..synth.companions import companion_truth
-
-        # the partner's fit against the nearest companion's truth: below "W-MPJPE", the detect
-        # stage chose a companion as the partner (two people side by side are alike to it)
-        m["partner_as_companion_W-MPJPE"] = min(scored(bodies, companion_truth(truth, k))["W-MPJPE"]
-                                                for k in range(len(truth["companion_keypoints_world"])))
+    m.update(people_metrics(bodies, ws.people_bodies(fit_dir), truth, scored))
     if write:
         write_json(ws.eval_json, m)
     return m
