@@ -116,7 +116,10 @@ def test_pose2sim_partner_is_one_consistent_track(tmp_path):
     same, info, others = read_openpose_folder(folder, frames, DetectConfig(people="all"))
     np.testing.assert_array_equal(same.xyc, kps.xyc)
     assert list(others) == [1] and info["people_fitted"] == [1]
-    np.testing.assert_array_equal(others[1].xyc, other.xyc)
+    # the same as --person 1's, but for the frames where the partner's box (an arm's point at the
+    # image's left edge) takes theirs in (keypoints.stage.one_person): dropped, never changed
+    differ = np.abs(others[1].xyc - other.xyc).max(axis=(1, 2)) > 0
+    assert differ.sum() <= 5 and not others[1].xyc[differ].any()
     _, _, listed = read_openpose_folder(folder, frames, DetectConfig(people="1"))
     assert list(listed) == [1]
     with pytest.raises(InputError, match="no track 4; the tracks are 0, 1"):
