@@ -85,13 +85,14 @@ def shown_frames(bodies: BodySequence) -> np.ndarray:
 
 
 def overlay_frame(ws, frames: Frames | None, t: int, verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray,
-                  renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray] = ()) -> np.ndarray:
+                  renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray | None] = ()) -> np.ndarray:
     """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it
-    (and ``others``' [V, 3], the people fitted besides the partner, in their colours)."""
+    (and ``others``' [V, 3], the people fitted besides the partner, each in their colour; None
+    for one not shown in this frame)."""
     img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
     if img is None:
         img = np.full((renderer.height, renderer.width, 3), 40, np.uint8)
-    meshes = [Mesh(v, faces, person_colour(k)) for k, v in enumerate([verts_cam, *others])]
+    meshes = [Mesh(v, faces, person_colour(k)) for k, v in enumerate([verts_cam, *others]) if v is not None]
     return composite(img, renderer.draw(meshes, K), opacity)
 
 
@@ -119,7 +120,7 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     vw = _writer(out / "overlay.mp4", fps, (W, H))
     for t in range(T):
         img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity,
-                            [v[t] for v, m in zip(others_cam, others_shown) if m[t]])
+                            [v[t] if m[t] else None for v, m in zip(others_cam, others_shown)])
         for k in [kps, *(people_kps.get(tid) for tid in people)]:
             if k is not None:
                 draw_keypoints(img, k.xyc[t], k.joint_set)
