@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from ..body.base import BodyParams
+from ..keypoints.truncation import partial_frames
 from ..projection import project
 from ..rigid import transform
 from ..types import Keypoints2D
@@ -44,8 +45,8 @@ def make_companions(spec, body, eye: np.ndarray, partner_xy: np.ndarray, heading
 
     T = spec.frames
     c_from_w = np.linalg.inv(w_from_c)
-    kps, verts, truth = [], [], {k: [] for k in ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature",
-                                      "shape")}
+    keys = ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature", "shape", "partial")
+    kps, verts, truth = [], [], {k: [] for k in keys}
     for k, off in enumerate(companion_offsets(spec.companions, eye, partner_xy)):
         rng = np.random.default_rng([spec.seed, 9, k])
         shape, stature = sample_adult_shape(body, rng)
@@ -61,12 +62,12 @@ def make_companions(spec, body, eye: np.ndarray, partner_xy: np.ndarray, heading
         uv = project(kp_c, K)
         xyc, in_view, _ = detections(uv, kp_c, spec, rng, np.random.default_rng([spec.seed, 9, k, 1]),
                                      hands_lost(spec, T))
+        true_xyc = np.concatenate([uv, in_view[..., None].astype(float)], -1)
+        partial = partial_frames(true_xyc, spec.joint_set, spec.image_size)  # cut by the frame, as the partner's
         kps.append(Keypoints2D(xyc=xyc, joint_set=spec.joint_set, frame_indices=np.arange(T),
-                               image_size=spec.image_size))
-        for key, v in (("keypoints_world", kp_w), ("keypoints_cam", kp_c),
-                       ("keypoints_2d", np.concatenate([uv, in_view[..., None].astype(float)], -1)),
-                       ("joints_world", out.joints.double().numpy()), ("stature", np.array(stature)),
-                       ("shape", shape.double().numpy())):
+                               image_size=spec.image_size, partial=partial))
+        for key, v in zip(keys, (kp_w, kp_c, true_xyc, out.joints.double().numpy(), np.array(stature),
+                                 shape.double().numpy(), partial)):
             truth[key].append(v)
     return kps, {f"companion_{k}": np.stack(v) for k, v in truth.items()}, verts
 
@@ -90,8 +91,9 @@ def companion_truth(gt: dict, k: int) -> dict:
     """The truth of companion ``k`` in the partner's ``gt`` layout (its keypoints, joints and
     stature in place of the partner's; the cameras and the scale as they are), for ``evaluate``."""
     out = {key: v for key, v in gt.items() if not key.startswith("companion_")}
-    for key in ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature", "shape"):
-        out[key] = gt[f"companion_{key}"][k]
+    for key in ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature", "shape", "partial"):
+        if f"companion_{key}" in gt:  # partial: not in gt.npz files written before it
+            out[key] = gt[f"companion_{key}"][k]
     for key in ("vertices_world", "hand_pose", "face_cam", "face_found", "body_pose"):
         out.pop(key, None)  # the partner's; a companion has none of its own here
     return out
