@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from ..body import joint_sets
-from .tracking import box_of
+from .tracking import box_of, intersection
 
 JOINT_SET = "mediapipe33+hands"
 N_BODY = 33
@@ -76,13 +76,9 @@ def merge_fragments(people: list[np.ndarray], contained: float = 0.5) -> list[np
     kept: list[int] = []
     for i in order:
         b = boxes[i]
-        if all(_overlap(b, boxes[k]) / area(b) <= contained for k in kept):
+        if all(intersection(b, boxes[k]) / area(b) <= contained for k in kept):
             kept.append(i)
     return [people[i] for i in sorted(kept)]
-
-
-def _overlap(a: np.ndarray, b: np.ndarray) -> float:
-    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
 
 
 class MediaPipeDetector:

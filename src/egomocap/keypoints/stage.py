@@ -27,8 +27,8 @@ from ..errors import EgomocapError, InputError
 from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
-from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, box_of, build_tracks, choose_partner, iou,
-                       look_distance)
+from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
+                       intersection, iou, look_distance)
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -146,7 +146,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)  # plain + scan
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
                       image_size=frames.image_size, face=face)
-    info["people_fitted"] = [tid for tid in others]
+    info["people_fitted"] = list(others)
     info["people_skipped"] = info_people
     info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     return kps, info, {tid: Keypoints2D(xyc=a, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
@@ -184,7 +184,8 @@ def people_besides(tracks: list[Track], partner: Track | None, people: str) -> l
 
 # a detection whose box lies this much inside another's (intersection over its own area) at the
 # same time is a part of that person (the glamr-basketball partner's upper body as a track of its
-# own: its box within the partner's in 32 frames, IoU 0.4-0.6)
+# own: its box within the partner's in 32 frames, IoU 0.4-0.6); the scan's own fragments of one
+# image are merged the same way, at half (mediapipe_detector.merge_fragments)
 CONTAINED = 0.8
 
 
@@ -196,9 +197,8 @@ def one_person(a: np.ndarray, b: np.ndarray) -> bool:
     ba, bb = box_of(a), box_of(b)
     if ba is None or bb is None:
         return False
-    w = max(0.0, min(ba[2], bb[2]) - max(ba[0], bb[0])) * max(0.0, min(ba[3], bb[3]) - max(ba[1], bb[1]))
-    smaller = min((ba[2] - ba[0]) * (ba[3] - ba[1]), (bb[2] - bb[0]) * (bb[3] - bb[1]))
-    return bool(smaller > 0 and w / smaller >= CONTAINED)
+    smaller = min(area(ba), area(bb))
+    return bool(smaller > 0 and intersection(ba, bb) / smaller >= CONTAINED)
 
 
 def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: int, floor: float

@@ -96,11 +96,18 @@ def near(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.linalg.norm(ca - cb) <= LINK_DISTANCE * 0.5 * (ha + hb))
 
 
+def intersection(a: np.ndarray, b: np.ndarray) -> float:
+    """The area two boxes [x0, y0, x1, y1] share."""
+    return max(0.0, min(a[2], b[2]) - max(a[0], b[0])) * max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+
+
+def area(a: np.ndarray) -> float:
+    return (a[2] - a[0]) * (a[3] - a[1])
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    inter = intersection(a, b)
+    union = area(a) + area(b) - inter
     return float(inter / union) if union > 0 else 0.0
 
 

@@ -316,14 +316,13 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
                             "frames but kept no 3D points, so there is no scene: the camera moved too little "
                             "for parallax. Walk while filming, or give --colmap-model and --scene-mesh")
     world_from_cam, bridged = poses.world_from_cam, np.zeros(len(frames), bool)
-    if bridged_poses is not None:
-        world_from_cam, bridged = bridged_poses
-        report["bridged"] = int(bridged.sum())
-    elif not poses.registered.all() and poses.registered.any():
+    if bridged_poses is None and not poses.registered.all() and poses.registered.any():
         from .bridge import bridge
 
         images_masks = images_masks or _images_and_masks(ws, frames)
-        world_from_cam, bridged = bridge(*images_masks, poses.K, poses.world_from_cam, poses.registered)
+        bridged_poses = bridge(*images_masks, poses.K, poses.world_from_cam, poses.registered)
+    if bridged_poses is not None:  # a merged model's, or the left-out frames of a sound one
+        world_from_cam, bridged = bridged_poses
         report["bridged"] = int(bridged.sum())
     world_from_cam = interpolate_poses(world_from_cam, poses.registered | bridged)
 
