@@ -504,3 +504,12 @@ def test_a_sound_model_of_one_segment_is_merged_and_a_scattered_or_unsound_one_i
     r = reg(np.arange(5, 20))
     assert not mergeable({**report, "parallax": 0.001}, r, cfg, size)  # no parallax: no structure to keep
     assert not mergeable({**report, "K": [[60.0, 0, 320], [0, 60.0, 180], [0, 0, 1]]}, r, cfg, size)  # a 158-deg lens
+
+
+def test_colmaps_geometric_verification_is_seeded():
+    """COLMAP's own RANSAC seed (-1) lets each matching thread draw in whatever order the pairs
+    reach it: two runs on the same features of the shared forward walk kept 1,239,865 and
+    1,240,165 inlier matches; seeded, both runs' two-view geometries were identical."""
+    from egomocap.scene.colmap_sfm import verification_options
+
+    assert verification_options().ransac.random_seed == 0

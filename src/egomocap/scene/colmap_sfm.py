@@ -57,6 +57,18 @@ class Attempt:
         return (self.matcher, self.overlap) == (other.matcher, other.overlap)
 
 
+def verification_options():
+    """COLMAP's two-view geometric verification, its RANSAC seeded: with COLMAP's own seed (-1)
+    each thread's generator draws in whatever order the pairs reach it, and two runs on the same
+    features kept different inliers (1,239,865 and 1,240,165 on the shared forward walk's 100
+    frames); seeded, the matched database is the same in every run (docs/decisions.md)."""
+    import pycolmap
+
+    v = pycolmap.TwoViewGeometryOptions()
+    v.ransac.random_seed = 0
+    return v
+
+
 RELAXED = {"init_min_tri_angle": 4.0, "init_min_num_inliers": 50, "abs_pose_min_num_inliers": 15,
            "abs_pose_min_inlier_ratio": 0.15}
 
@@ -157,7 +169,7 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     matching = pycolmap.FeatureMatchingOptions()
     matching.use_gpu = False
     matching.num_threads = colmap_threads(cfg.threads)
-    verification = pycolmap.TwoViewGeometryOptions()
+    verification = verification_options()
     if attempt.database is not None:
         log.info("sfm: features and matches from %s", attempt.database)
         shutil.copyfile(attempt.database, db)

@@ -223,7 +223,8 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     write_json(sfm / "report.json", {"frames": len(names), "attempts": records})
     if best is None:
         assert last_error is not None
-        raise EgomocapError(f"{last_error} (all {len(records)} attempts failed; see {sfm / 'report.json'})")
+        ran = sum("skipped" not in r for r in records)  # a skipped attempt did not fail
+        raise EgomocapError(f"{last_error} (all {ran} attempts failed; see {sfm / 'report.json'})")
     return best, best_record, timings, records
 
 
