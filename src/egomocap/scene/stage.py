@@ -223,8 +223,7 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
     write_json(sfm / "report.json", {"frames": len(names), "attempts": records})
     if best is None:
         assert last_error is not None
-        ran = sum("skipped" not in r for r in records)  # a skipped attempt did not fail
-        raise EgomocapError(f"{last_error} (all {ran} attempts failed; see {sfm / 'report.json'})")
+        raise EgomocapError(f"{last_error} (all {len(records)} attempts failed; see {sfm / 'report.json'})")
     return best, best_record, timings, records
 
 
