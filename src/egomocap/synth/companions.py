@@ -91,9 +91,10 @@ def companion_truth(gt: dict, k: int) -> dict:
     """The truth of companion ``k`` in the partner's ``gt`` layout (its keypoints, joints and
     stature in place of the partner's; the cameras and the scale as they are), for ``evaluate``."""
     out = {key: v for key, v in gt.items() if not key.startswith("companion_")}
-    for key in ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature", "shape", "partial"):
-        if f"companion_{key}" in gt:  # partial: not in gt.npz files written before it
-            out[key] = gt[f"companion_{key}"][k]
+    for key in ("keypoints_world", "keypoints_cam", "keypoints_2d", "joints_world", "stature", "shape"):
+        out[key] = gt[f"companion_{key}"][k]
+    if "companion_partial" in gt:  # gt.npz files written before it: the partner's partial frames stand in
+        out["partial"] = gt["companion_partial"][k]
     for key in ("vertices_world", "hand_pose", "face_cam", "face_found", "body_pose"):
         out.pop(key, None)  # the partner's; a companion has none of its own here
     return out
