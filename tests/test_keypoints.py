@@ -357,7 +357,7 @@ def test_the_partner_is_the_person_plain_mediapipe_followed_unless_it_wandered()
     plain[:8, :2] = small  # plain MediaPipe sat on the small person in 8 frames
     scan = [[np.r_[big, np.zeros((31, 3))], np.r_[small + [1, 0, 0], np.zeros((31, 3))]] if t % 3 == 0 else []
             for t in range(T)]
-    boxes, member = map(list, zip(*(frame_detections(plain[t], scan[t]) for t in range(T))))
+    boxes, member, _ = map(list, zip(*(frame_detections(plain[t], scan[t]) for t in range(T))))
     assert [len(b) for b in boxes[:4]] == [2, 1, 1, 2]  # the scan's box on plain's person is plain's
     tracks = build_tracks(boxes)
     owner = plain_owners(tracks, member)
@@ -453,8 +453,34 @@ def test_a_scan_detection_on_plains_joints_is_plains_person_whatever_its_box():
     other = plain[:33].copy()
     other[:, 0] += 25  # someone just beside them, their boxes overlapping
     assert same_person(plain[:33], scan) and not same_person(plain[:33], other)
-    boxes, member = frame_detections(plain, [scan, other])
-    assert member == 0 and len(boxes) == 2
+    boxes, member, points = frame_detections(plain, [scan, other])
+    assert member == 0 and len(boxes) == 2 and points[1] is other
+
+
+def test_a_persons_look_is_read_from_their_torso_between_shoulders_and_hips():
+    """Two boxes of one person, plain's and the scan's taller one (legs and a raised arm): by the
+    box's fractions they read different parts of the image; from the shoulders and hips, the
+    same torso. Without the four points seen, the box's fractions stand in."""
+    from egomocap.keypoints.tracking import appearance, look_distance, torso_polygon
+
+    img = np.zeros((400, 400, 3), np.uint8)
+    img[:] = (90, 140, 60)  # the scene
+    img[60:140, 160:240] = (30, 30, 200)  # the shirt (BGR red)
+    img[140:300, 170:230] = (160, 60, 20)  # the trousers, blue
+    kp = np.zeros((33, 3))
+    kp[[11, 12, 23, 24]] = [[235, 62, 0.9], [165, 62, 0.9], [225, 138, 0.9], [175, 138, 0.9]]
+    short, tall = np.array([150.0, 40, 250, 150]), np.array([150.0, 20, 250, 400])
+    shirt = appearance(img, short)
+    assert look_distance(appearance(img, tall), shirt) > 0.4  # the box's fractions: trousers, scene
+    assert look_distance(appearance(img, tall, kp), appearance(img, short, kp)) < 0.05
+    assert look_distance(appearance(img, tall, kp), shirt) < 0.3
+    side_on = kp.copy()
+    side_on[[11, 12, 23, 24], 0] = [201, 199, 201, 199]  # shoulders and hips one behind the other
+    assert torso_polygon(side_on) is not None and look_distance(appearance(img, tall, side_on), shirt) < 0.3
+    hidden = kp.copy()
+    hidden[23, 2] = 0.1  # a hip not seen: the box stands in
+    assert torso_polygon(hidden) is None
+    assert look_distance(appearance(img, tall, hidden), appearance(img, tall)) == 0.0
 
 
 def test_looks_like_compares_with_the_tracks_usual_look_not_an_occluders():

@@ -100,10 +100,10 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
             people: list[np.ndarray] = []
             if cfg.max_people > 1 and (i % cfg.scan_every == 0 or i == T - 1):
                 people = det.scan_people(rgb, cfg.max_people)
-            fb, member = frame_detections(plain[i], people)
+            fb, member, fk = frame_detections(plain[i], people)
             boxes.append(fb)
             plain_member.append(member)
-            looks.append([appearance(rgb[:, :, ::-1], b) for b in fb])  # the image in hand (BGR view)
+            looks.append([appearance(rgb[:, :, ::-1], b, k) for b, k in zip(fb, fk)])  # the image in hand (BGR view)
         t1 = time.perf_counter()
         tracks = build_tracks(boxes, looks)
         owner = plain_owners(tracks, plain_member)
@@ -271,16 +271,18 @@ def same_person(a: np.ndarray, b: np.ndarray, min_conf: float = 0.1) -> bool:
     return bool(np.median(np.linalg.norm(a[both, :2] - b[both, :2], axis=1)) <= DUPLICATE_JOINTS * h)
 
 
-def frame_detections(plain_t: np.ndarray, people_t: list[np.ndarray]) -> tuple[list[np.ndarray], int | None]:
+def frame_detections(plain_t: np.ndarray, people_t: list[np.ndarray]
+                     ) -> tuple[list[np.ndarray], int | None, list[np.ndarray]]:
     """One frame's boxes: plain's body box first (when it found someone), then the scan's other
-    boxes; and the index of plain's box in that list (0, or None)."""
+    boxes; the index of plain's box in that list (0, or None); and each box's body points."""
     pb = box_of(plain_t[:33])
-    fb = [] if pb is None else [pb]
+    fb, fk = ([], []) if pb is None else ([pb], [plain_t[:33]])
     for p in people_t:
         b = box_of(p)
         if b is not None and not (pb is not None and same_person(plain_t[:33], p)):
             fb.append(b)
-    return fb, None if pb is None else 0
+            fk.append(p)
+    return fb, None if pb is None else 0, fk
 
 
 def plain_owners(tracks: list[Track], plain_member: list[int | None]) -> list[Track | None]:

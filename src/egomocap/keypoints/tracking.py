@@ -36,8 +36,9 @@ LINK_DISTANCE = 0.75
 # 3.5 m: 210 px in one frame, plain MediaPipe stayed on them, the tracker split them in two and
 # the product fell to 21 of plain's 29 frames; a standing wearer turning +-60 deg: three tracks
 # of one person, 13 of plain's 22 frames). On the shared clips the partner's torso histogram
-# moved 0.05-0.33 (median) from frame to frame, other people in the same frame were 0.35-0.89
-# away (median 0.52-0.74): the "alone" condition keeps crowds out of this rule.
+# (from the shoulders and hips, ``torso_polygon``) moved 0.05-0.26 (median) from frame to frame,
+# other people in the same frame were 0.62-0.99 away (median; 0.15 at the least, glamr's partner's
+# own upper body as a track): the "alone" condition keeps crowds out of this rule.
 LINK_APPEARANCE = 0.45
 LOOKS_COMPARED = 3
 # A detection never joins a track, nor a track another, whose looks (the nearest of the last
@@ -111,20 +112,65 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float(inter / union) if union > 0 else 0.0
 
 
-def appearance(image: np.ndarray, box: np.ndarray) -> np.ndarray | None:
-    """A person's look: the hue-saturation histogram (16 x 8, sums to 1) of the torso part of
-    ``box`` (the middle half across, 15-60% down), or None where that is under 4 px."""
+def appearance(image: np.ndarray, box: np.ndarray, kp: np.ndarray | None = None) -> np.ndarray | None:
+    """A person's look: the hue-saturation histogram (16 x 8, sums to 1) of their torso, or None
+    where that is under 4 px across.
+
+    The torso is the band between the shoulders and the hips of ``kp`` (MediaPipe's 33 body
+    points, :func:`torso_polygon`) where those four are seen; else the middle half across, 15-60%
+    down, of ``box``. The box's fractions miss the torso wherever the box is not a standing
+    person's (arms raised, legs cut by the frame, or the scan's box of one person taller than
+    plain MediaPipe's)."""
     import cv2
 
-    x0, y0, x1, y1 = box
-    w, h = x1 - x0, y1 - y0
-    X0, X1 = int(max(0, x0 + 0.25 * w)), int(min(image.shape[1], x1 - 0.25 * w))
-    Y0, Y1 = int(max(0, y0 + 0.15 * h)), int(min(image.shape[0], y0 + 0.6 * h))
+    poly = None if kp is None else torso_polygon(kp)
+    if poly is None:
+        x0, y0, x1, y1 = box
+        w, h = x1 - x0, y1 - y0
+        poly = np.array([[x0 + 0.25 * w, y0 + 0.15 * h], [x1 - 0.25 * w, y0 + 0.15 * h],
+                         [x1 - 0.25 * w, y0 + 0.6 * h], [x0 + 0.25 * w, y0 + 0.6 * h]])
+    H, W = image.shape[:2]
+    X0, Y0 = np.floor(poly.min(0)).astype(int).clip(0, [W, H])
+    X1, Y1 = np.ceil(poly.max(0)).astype(int).clip(0, [W, H])
     if X1 - X0 < 4 or Y1 - Y0 < 4:
         return None
+    mask = np.zeros((Y1 - Y0, X1 - X0), np.uint8)
+    cv2.fillConvexPoly(mask, np.round(poly - [X0, Y0]).astype(np.int32), 255)
+    if cv2.countNonZero(mask) < 16:
+        return None
     hsv = cv2.cvtColor(np.ascontiguousarray(image[Y0:Y1, X0:X1]), cv2.COLOR_BGR2HSV)
-    hist = cv2.calcHist([hsv], [0, 1], None, [16, 8], [0, 180, 0, 256])
+    hist = cv2.calcHist([hsv], [0, 1], mask, [16, 8], [0, 180, 0, 256])
     return cv2.normalize(hist, None, 1, 0, cv2.NORM_L1)
+
+
+SHOULDERS, HIPS = (11, 12), (23, 24)  # MediaPipe's body points
+TORSO_SEEN = 0.5  # the four points' visibility for the torso to be read from them
+# the torso's width where shoulders and hips are seen side-on, as a fraction of its length (a body
+# seen from the side is about this deep): at 0.4 the band held little but the swinging arm of the
+# shared pan clip's walker, whose track split in two (21 of 30 frames); 0.5-0.6 kept every shared
+# clip at least at plain MediaPipe, 0.8 lost dance-circle's spectator (34 of 53; docs/decisions.md)
+TORSO_MIN_WIDTH = 0.6
+
+
+def torso_polygon(kp: np.ndarray) -> np.ndarray | None:
+    """The torso of one detection [>= 33, 3] as a quad [4, 2]: along the line from the shoulders'
+    midpoint to the hips' (10-90% of it, clear of the neck and the belt), as wide as the wider of
+    shoulders and hips, and at least ``TORSO_MIN_WIDTH`` of its length; None where a shoulder or
+    a hip is not seen."""
+    pts = kp[list(SHOULDERS + HIPS)]
+    if len(kp) < 33 or (pts[:, 2] < TORSO_SEEN).any():
+        return None
+    ls, rs, lh, rh = pts[:, :2]
+    top, bottom = (ls + rs) / 2, (lh + rh) / 2
+    axis = bottom - top
+    length = float(np.linalg.norm(axis))
+    if length < 4:
+        return None
+    d = axis / length
+    n = np.array([-d[1], d[0]])
+    half = 0.5 * max(np.linalg.norm(ls - rs), np.linalg.norm(lh - rh), TORSO_MIN_WIDTH * length)
+    a, b = top + 0.1 * axis, top + 0.9 * axis
+    return np.array([a - half * n, a + half * n, b + half * n, b - half * n])
 
 
 def look_distance(a: np.ndarray | None, b: np.ndarray | None) -> float:
