@@ -115,6 +115,11 @@ class Workspace:
         return {int(t): Keypoints2D.load(self.require(self.person_keypoints_npz(t), "detect")) for t in ids}
 
     @property
+    def detect_log(self) -> Path:
+        """What MediaPipe's native code printed during the detect stage (``native_log``)."""
+        return self.root / "detect.log"
+
+    @property
     def keypoints_png(self) -> Path:
         return self.root / "keypoints.png"
 

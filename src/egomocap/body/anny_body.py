@@ -72,7 +72,15 @@ def _load_anny(dtype: torch.dtype):
     try:
         import warp
 
-        warp.config.quiet = True  # anny's skinning backend greets on stdout otherwise
+        # anny's skinning backend greets on stdout and warns of a missing CUDA driver otherwise
+        if hasattr(warp.config, "log_level"):  # warp >= 1.10 (``quiet`` is gone)
+            warp.config.log_level = warp.LOG_ERROR
+        else:
+            warp.config.quiet = True
+        from ..native_log import native_stderr_to
+
+        with native_stderr_to(Path(os.devnull)):  # its native "no CUDA driver" line on a CPU machine
+            warp.init()
     except ImportError:
         pass
     import anny

@@ -495,7 +495,10 @@ def run_detect(ws, cfg: DetectConfig, source: str | None = None) -> dict[str, An
     frames = Frames.load(ws.require(ws.frames_npz, "frames"))
     others: dict[int, Keypoints2D] = {}
     if source is None or source == "mediapipe":
-        kps, info, others = detect_mediapipe(frames, ws.frames_dir, cfg)
+        from ..native_log import native_stderr_to
+
+        with native_stderr_to(ws.detect_log):  # MediaPipe's own lines, not the terminal's
+            kps, info, others = detect_mediapipe(frames, ws.frames_dir, cfg)
     elif source.startswith("openpose:"):
         kps, info, others = read_openpose_folder(Path(source.split(":", 1)[1]), frames, cfg,
                                          None if cfg.openpose_skeleton == "auto" else cfg.openpose_skeleton)
