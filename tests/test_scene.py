@@ -513,3 +513,25 @@ def test_colmaps_geometric_verification_is_seeded():
     from egomocap.scene.colmap_sfm import verification_options
 
     assert verification_options().ransac.random_seed == 0
+
+
+def test_colmaps_log_stays_off_the_terminal_through_a_bundle_adjustment(tmp_path, capfd):
+    """pycolmap.bundle_adjustment turns glog's alsologtostderr back on; the sfm stage's log
+    context keeps its lines (and every later one) in the file all the same."""
+    import pycolmap
+
+    from egomocap.config import SfmConfig
+    from egomocap.scene.colmap_log import colmap_log_to
+    from egomocap.scene.colmap_sfm import refine_lens
+
+    opts = pycolmap.SyntheticDatasetOptions()
+    opts.num_rigs, opts.num_frames_per_rig, opts.num_points3D = 1, 6, 200
+    rec = pycolmap.synthesize_dataset(opts)  # six views of 200 points, exact
+    log = tmp_path / "sfm" / "colmap.log"
+    with colmap_log_to(log):
+        refine_lens(rec, SfmConfig())
+        pycolmap.logging.info("a line after the adjustment")
+    out = capfd.readouterr()
+    assert "bundle_adjustment" not in out.err and "a line after" not in out.err
+    text = log.read_text()
+    assert "Global bundle adjustment" in text and "a line after the adjustment" in text

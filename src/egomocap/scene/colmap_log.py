@@ -9,7 +9,15 @@ from typing import Iterator
 
 @contextlib.contextmanager
 def colmap_log_to(path: Path) -> Iterator[None]:
+    """COLMAP's log lines into ``path`` inside the block, none on the terminal.
+
+    glog's switches alone do not do it: ``pycolmap.bundle_adjustment`` turns ``alsologtostderr``
+    back on (measured: its heading and timer lines, and every line after them, reached the
+    terminal from the lens adjustment at the end of mapping), so descriptor 2 goes into the same
+    file as well (``native_log``)."""
     import pycolmap
+
+    from ..native_log import native_stderr_to
 
     lg = pycolmap.logging
     saved = (lg.logtostderr, lg.alsologtostderr, lg.stderrthreshold, lg.minloglevel)
@@ -20,7 +28,8 @@ def colmap_log_to(path: Path) -> Iterator[None]:
     lg.minloglevel = int(lg.INFO)
     lg.set_log_destination(lg.INFO, str(path) + ".")
     try:
-        yield
+        with native_stderr_to(path):
+            yield
     finally:
         lg.logtostderr, lg.alsologtostderr, lg.stderrthreshold, lg.minloglevel = saved
         _collect(path)
