@@ -45,7 +45,8 @@ def plain_pycolmap(ws: Workspace, matcher: str) -> int | str:
         out = run_colmap_isolated(ws.frames_dir, [str(p) for p in frames.paths], work,
                                   SfmConfig(matcher=matcher, mask_person=False, retry=False,
                                             max_features=8192), log_path=work / "colmap.log",
-                                  attempt=Attempt(f"plain {matcher}", matcher=matcher, masks=False, plain=True))
+                                  attempt=Attempt(f"plain {matcher}", matcher=matcher, masks=False, plain=True,
+                                                  budget=False))
     except EgomocapError as e:
         return "crash" if "crashed" in str(e) else "no model"
     return out.reconstruction.num_reg_images()

@@ -46,6 +46,7 @@ class Attempt:
     database: str | None = None  # another attempt's matched database to start from: no features extracted again
     match_more: bool = False  # with ``database``: this attempt's own matching on top (COLMAP skips matched pairs)
     plain: bool = False  # COLMAP's own mapper settings: the lens refined while mapping
+    budget: bool = True  # the mapper stops after ``mapping_budget_s`` (False: COLMAP as it ships, no limit)
 
     def covers(self, other: "Attempt") -> bool:
         """Whether this attempt's matching pairs every two frames that ``other``'s pairs (so the
@@ -202,25 +203,26 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         shutil.rmtree(models_dir)
     models_dir.mkdir()
     if cfg.mapper == "incremental":
-        opts = incremental_options(cfg, attempt)
+        opts = incremental_options(cfg, attempt, frames=len(names))
         if keyframes is not None:
             key_dir = work / "keyframe_models"
             shutil.rmtree(key_dir, ignore_errors=True)
             key_dir.mkdir()
             opts.image_names = keyframes
+            opts.max_runtime_seconds = mapping_budget_s(cfg, attempt, len(keyframes))
             recs = pycolmap.incremental_mapping(db, image_dir, key_dir, options=opts)
             if recs:  # every other frame registered into the keyframes' largest model
                 k = max(recs, key=lambda i: recs[i].num_reg_images())
                 log.info("sfm: %d of %d keyframes registered; registering the other frames",
                          recs[k].num_reg_images(), len(keyframes))
                 recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
-                                                    options=incremental_options(cfg, attempt, into_keyframes=True),
+                                                    options=incremental_options(cfg, attempt, into_keyframes=True, frames=len(names)),
                                                     input_path=key_dir / str(k))
             elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
                 log.info("sfm: no model from the keyframes; mapping every frame")
                 timings["keyframes_failed"] = 1.0
                 recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
-                                                    options=incremental_options(cfg, attempt))
+                                                    options=incremental_options(cfg, attempt, frames=len(names)))
         else:
             recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
     elif cfg.mapper == "global":
@@ -251,7 +253,23 @@ INTO_KEYFRAMES_BA_RATIO = 3.0
 INTO_KEYFRAMES_BA_REFINEMENTS = 2
 
 
-def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False):
+# The mapper's time on one attempt: at most ``sfm.mapping_budget_s_per_frame`` seconds a frame,
+# and never less than this floor. Mapping that succeeded took 0.4-1.2 s a frame here (the shared forward walk: 36 s for 30
+# frames, 67 s for 74; the rendered walks 8-30 s for 30); on a rendered standing wearer (parallax
+# too small for SfM, posed by rotation in the end) the five attempts' mappings took 97-203 s each,
+# 9 of the stage's 16 minutes, for models without a 3D point (docs/decisions.md).
+MAPPING_MIN_S = 90.0
+
+
+def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:
+    """Seconds COLMAP's incremental mapper may run (``max_runtime_seconds``; -1: no limit). Where
+    it runs out, the models it has made so far are kept, as any attempt's."""
+    if not attempt.budget or cfg.mapping_budget_s_per_frame <= 0:
+        return -1
+    return int(np.ceil(max(MAPPING_MIN_S, cfg.mapping_budget_s_per_frame * frames)))
+
+
+def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, frames: int = 0):
     """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
     while mapping, except in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
     refined from the first two frames of the shared forward walk it reached k = 1.33, over
@@ -266,6 +284,7 @@ def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool =
         opts.ba_global_frames_ratio = opts.ba_global_points_ratio = INTO_KEYFRAMES_BA_RATIO
         opts.ba_global_max_refinements = INTO_KEYFRAMES_BA_REFINEMENTS
     opts.random_seed = 0
+    opts.max_runtime_seconds = mapping_budget_s(cfg, attempt, frames)
     opts.num_threads = colmap_threads(cfg.threads)
     opts.mapper.random_seed = 0  # COLMAP's own default is -1: a random seed every run
     opts.triangulation.random_seed = 0
