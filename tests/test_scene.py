@@ -285,6 +285,7 @@ def test_a_clip_whose_camera_only_turns_is_posed_by_rotations_with_the_partner_o
     assert info["mode"] == "rotation" and info["posed"] == T and info["ground_from"] == "partner"
     report = json.loads((ws.sfm_dir / "report.json").read_text())
     assert report["h_over_f"] >= 0.9 and "attempts" not in report  # COLMAP never ran
+    assert (ws.sfm_dir / "rotation.log").exists()  # OpenCV's adjuster's native lines, off the terminal
     cams = CameraTrack.load(ws.cameras_npz)
     assert (cams.pose_source == "rotation").all()
     heights = cams.world_from_cam[:, 2, 3]

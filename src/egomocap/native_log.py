@@ -32,29 +32,30 @@ def _writes_to_fd2(stream) -> bool:
 def native_stderr_to(path: Path) -> Iterator[None]:
     """Descriptor 2 into ``path`` (appended) inside the block; Python's stderr unchanged."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    target = open(path, "ab")  # first: a file that cannot be opened changes nothing
     for s in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             s.flush()
     saved = os.dup(2)
     python_stderr = sys.stderr
-    swap = _writes_to_fd2(python_stderr)
     terminal = None
     handlers: list[logging.StreamHandler] = []
-    if swap:  # sys.stderr writes to descriptor 2 itself: give it the terminal's copy
-        terminal = os.fdopen(os.dup(saved), "w", buffering=1, encoding=getattr(python_stderr, "encoding", None)
-                             or "utf-8", errors="backslashreplace")
-        sys.stderr = terminal
-        for logger in [logging.getLogger()] + [lg for lg in logging.Logger.manager.loggerDict.values()
-                                               if isinstance(lg, logging.Logger)]:
-            for h in logger.handlers:
+    try:
+        if _writes_to_fd2(python_stderr):  # sys.stderr writes to descriptor 2 itself: give it the terminal's copy
+            terminal = os.fdopen(os.dup(saved), "w", buffering=1, errors="backslashreplace",
+                                 encoding=getattr(python_stderr, "encoding", None) or "utf-8")
+            sys.stderr = terminal
+            loggers = [logging.getLogger()] + [lg for lg in logging.Logger.manager.loggerDict.values()
+                                               if isinstance(lg, logging.Logger)]
+            for h in (h for lg in loggers for h in lg.handlers):
                 if isinstance(h, logging.StreamHandler) and h.stream is python_stderr:
                     h.setStream(terminal)
                     handlers.append(h)
-    with open(path, "ab") as f:
-        os.dup2(f.fileno(), 2)
-    try:
+        os.dup2(target.fileno(), 2)
+        target.close()
         yield
     finally:
+        target.close()
         if terminal is not None:
             terminal.flush()
             sys.stderr = python_stderr

@@ -216,7 +216,8 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                 log.info("sfm: %d of %d keyframes registered; registering the other frames",
                          recs[k].num_reg_images(), len(keyframes))
                 recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
-                                                    options=incremental_options(cfg, attempt, into_keyframes=True, frames=len(names)),
+                                                    options=incremental_options(cfg, attempt, into_keyframes=True,
+                                                                                frames=len(names)),
                                                     input_path=key_dir / str(k))
             elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
                 log.info("sfm: no model from the keyframes; mapping every frame")
@@ -254,10 +255,11 @@ INTO_KEYFRAMES_BA_REFINEMENTS = 2
 
 
 # The mapper's time on one attempt: at most ``sfm.mapping_budget_s_per_frame`` seconds a frame,
-# and never less than this floor. Mapping that succeeded took 0.4-1.2 s a frame here (the shared forward walk: 36 s for 30
-# frames, 67 s for 74; the rendered walks 8-30 s for 30); on a rendered standing wearer (parallax
-# too small for SfM, posed by rotation in the end) the five attempts' mappings took 97-203 s each,
-# 9 of the stage's 16 minutes, for models without a 3D point (docs/decisions.md).
+# and never less than this floor. Mapping that succeeded took 0.4-1.2 s a frame here (the shared
+# forward walk: 36 s for 30 frames, 67 s for 74; the rendered walks 8-30 s for 30); on a rendered
+# standing wearer (parallax too small for SfM, posed by rotation in the end) the mappings of five
+# attempts took 97-203 s each, 9 of the stage's 16 minutes, for models without a 3D point
+# (docs/decisions.md, *The mapper's time budget*).
 MAPPING_MIN_S = 90.0
 
 

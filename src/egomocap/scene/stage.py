@@ -20,6 +20,7 @@ import numpy as np
 from ..atomic import atomic_path, write_json
 from ..config import SfmConfig
 from ..errors import EgomocapError, InputError
+from ..native_log import native_stderr_to
 from ..types import CameraTrack, Frames, Keypoints2D, SceneMesh
 from .cameras import interpolate_poses, poses_from_model
 from .ground import fit_ground, gravity_alignment, transform_plane
@@ -606,7 +607,8 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     images, masks = images_masks if images_masks is not None else _images_and_masks(ws, frames)
     K_given = _given_K(cfg)
     t0 = time.perf_counter()
-    rt = rotation_track(images, masks, K_given)
+    with native_stderr_to(sfm / "rotation.log"):  # LAPACK's lines from OpenCV's adjuster where it fails
+        rt = rotation_track(images, masks, K_given)
     K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
     warn_focal(K, frames.image_size)
     world_from_cam, bridged = bridge(images, masks, K, rt.world_from_cam, rt.posed)
@@ -670,7 +672,8 @@ def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str
     if K is None:
         from .rotation import rotation_track
 
-        rt = rotation_track(images, masks, None)  # the focal length from the frames' homographies
+        with native_stderr_to(ws.sfm_dir / "rotation.log"):  # the focal length from the frames' homographies
+            rt = rotation_track(images, masks, None)
         K, focal_source = np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]]), rt.focal_source
         log.warning("sfm: a trajectory without --intrinsics: the focal length %.0f px comes from %s; give the "
                     "camera's calibration for an exact one", rt.focal, rt.focal_source)
