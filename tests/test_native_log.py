@@ -5,6 +5,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 SRC = Path(__file__).resolve().parents[1] / "src"
 
 
@@ -31,6 +33,7 @@ def test_native_lines_go_to_the_file_and_python_lines_stay(tmp_path):
     assert log.read_text().splitlines() == ["native line", "child native"]
 
 
+@pytest.mark.slow
 def test_mediapipes_own_lines_leave_the_terminal(tmp_path):
     """MediaPipe's graphs print TensorFlow Lite and absl lines that no setting quiets."""
     log = tmp_path / "detect.log"

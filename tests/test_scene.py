@@ -516,6 +516,7 @@ def test_colmaps_geometric_verification_is_seeded():
     assert verification_options().ransac.random_seed == 0
 
 
+@pytest.mark.slow
 def test_colmaps_log_stays_off_the_terminal_through_a_bundle_adjustment(tmp_path, capfd):
     """pycolmap.bundle_adjustment turns glog's alsologtostderr back on; the sfm stage's log
     context keeps its lines (and every later one) in the file all the same."""
