@@ -52,7 +52,6 @@ def native_stderr_to(path: Path) -> Iterator[None]:
                     h.setStream(terminal)
                     handlers.append(h)
         os.dup2(target.fileno(), 2)
-        target.close()
         yield
     finally:
         target.close()

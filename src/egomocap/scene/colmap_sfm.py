@@ -203,13 +203,12 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
         shutil.rmtree(models_dir)
     models_dir.mkdir()
     if cfg.mapper == "incremental":
-        opts = incremental_options(cfg, attempt, frames=len(names))
+        opts = incremental_options(cfg, attempt, frames=len(names if keyframes is None else keyframes))
         if keyframes is not None:
             key_dir = work / "keyframe_models"
             shutil.rmtree(key_dir, ignore_errors=True)
             key_dir.mkdir()
             opts.image_names = keyframes
-            opts.max_runtime_seconds = mapping_budget_s(cfg, attempt, len(keyframes))
             recs = pycolmap.incremental_mapping(db, image_dir, key_dir, options=opts)
             if recs:  # every other frame registered into the keyframes' largest model
                 k = max(recs, key=lambda i: recs[i].num_reg_images())
@@ -271,7 +270,7 @@ def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:
     return int(np.ceil(max(MAPPING_MIN_S, cfg.mapping_budget_s_per_frame * frames)))
 
 
-def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, frames: int = 0):
+def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, *, frames: int):
     """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
     while mapping, except in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
     refined from the first two frames of the shared forward walk it reached k = 1.33, over
