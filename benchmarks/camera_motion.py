@@ -24,7 +24,9 @@ import numpy as np
 # (row, partner's interaction, wearer motion, partner distance m)
 MOTIONS = [("walking", "touring", "interaction", 2.5), ("standing", "greeting", "standing", 2.0),
            ("turning", "greeting", "turning", 2.0), ("sitting", "throw_catch", "sitting", 2.5),
-           ("walk_stop_look", "touring", "walk_stop_look", 2.5)]
+           ("walk_stop_look", "touring", "walk_stop_look", 2.5),
+           # round a standing partner, loop after loop: the long-clip row (--frames 600 and more)
+           ("orbiting", "greeting", "orbiting", 2.5)]
 
 
 def main() -> None:

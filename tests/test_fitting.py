@@ -346,6 +346,46 @@ def test_fingers_are_fitted_only_with_hand_keypoints_and_a_lost_hand_keeps_its_n
     assert "hand_pose" in f.run().params
 
 
+def test_the_fingers_stage_moves_the_fingers_alone_after_the_methods_stages(body):
+    seq = _hand_sequence(body)
+    cfg = FitConfig(finger_iterations=5)
+    for s in cfg.stages:
+        s.iterations = 5
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+    assert [s.name for s in f.stages()] == ["data", "contact", "temporal", "fingers"]
+    assert [s.name for s in Fitter(body, seq.keypoints, seq.cameras, seq.scene,
+                                   dataclasses.replace(cfg, finger_iterations=0)).stages()] == ["data", "contact", "temporal"]
+    for st in f.stages()[:-1]:
+        f.before_stage(st)
+        f.run_stage(st)
+    before = {k: t.detach().clone() for k, t in f.v.items()}
+    f.before_stage(f.stages()[-1])
+    f.run_stage(f.stages()[-1])
+    for k, t in before.items():
+        if k == "hand_pose":
+            assert (f.v[k] - t).abs().max() > 1e-4  # the fingers moved
+        else:
+            torch.testing.assert_close(f.v[k].detach(), t, rtol=0, atol=0)  # the body, its place and S held
+    assert f.history["fingers"] and "hands" in f.history["fingers"][-1]
+
+
+def test_the_fingers_prior_weighs_each_anatomical_axis(body):
+    """One weight per axis equal to the single weight is the same prior; twist and sideways bend
+    cost more than flexion under (0.1, 10, 10)."""
+    from egomocap.body.anny_hands import anatomical_to_rotvec, hand_prior
+
+    limits, mean = body.hand_limits, body.hand_mean
+    local = torch.zeros(1, len(limits), 3)
+    local[0, 4, 0] = 0.05  # within every range: only the pull towards the relaxed hand
+    pose = mean[None] + anatomical_to_rotvec(limits, local)
+    torch.testing.assert_close(hand_prior(pose, limits, mean, (0.1, 0.1, 0.1)), hand_prior(pose, limits, mean, 0.1))
+    flexed = hand_prior(pose, limits, mean, (0.1, 10.0, 10.0))
+    local = local.roll(1, dims=-1)  # the same angle about the twist axis
+    twisted = hand_prior(mean[None] + anatomical_to_rotvec(limits, local), limits, mean, (0.1, 10.0, 10.0))
+    torch.testing.assert_close(flexed, torch.tensor([0.1 * 0.05 ** 2]), rtol=1e-4, atol=0)
+    assert twisted > 50 * flexed
+
+
 @pytest.mark.slow
 def test_fitted_fingers_follow_the_hand_keypoints(body):
     """Clean keypoints: the fitted fingers are nearer the truth than straight fingers and than

@@ -205,7 +205,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           render: bool = typer.Option(False, help="Also render RGB frames into OUT/rgb/ (textured scene, lit body)."),
           motions: Optional[Path] = MotionsOpt,
           wearer: str = typer.Option("interaction", help="The wearer's head motion: interaction (the interaction's "
-                                     "own), standing, turning, sitting or walk_stop_look."),
+                                     "own), standing, turning, sitting, walk_stop_look or orbiting (round the "
+                                     "partner, any length)."),
           distractors: int = typer.Option(0, help="Other people in the renders: walkers crossing in front of and "
                                           "behind the partner, bystanders (people.npz: each one's silhouette)."),
           companions: int = typer.Option(0, help="Other people beside the partner, seen by the same cameras, with "

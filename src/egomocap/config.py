@@ -203,6 +203,13 @@ class FitConfig:
     points from their median)."""
     w_finger_smoothness: float = 10.0
     """Weight of the fingers' frame-to-frame smoothness (``fitting.terms.Smoothness``)."""
+    finger_iterations: int = 50
+    """Iterations of the fingers' own stage (``fitting.energy.finger_stage``), after the method's:
+    the fingers alone move, the body held; 0: no such stage."""
+    finger_stage_w_hand_shape: float = 3.0
+    """The hands' 2D shape term's weight in the fingers' stage."""
+    finger_stage_w_smoothness: float = 3.0
+    """The fingers' smoothness weight in the fingers' stage."""
     face: bool = True
     """Fit the face landmarks (when the keypoints have them and the body has face points): they
     turn the head, and move SMPL-X's jaw and expression; False leaves the head to the body's
@@ -243,7 +250,8 @@ POSITIVE = ("fit.face_iterations", "video.fps", "video.max_size", "video.max_fra
             "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
-                "fit.w_finger_smoothness", "fit.w_face", "fit.w_face_smoothness")
+                "fit.w_finger_smoothness", "fit.finger_iterations", "fit.finger_stage_w_hand_shape",
+                "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness")
 
 
 def people_ids(people: str, where: str = "detect.people") -> str | list[int]:

@@ -43,10 +43,19 @@ def relaxed_local(bones: list[str] = HAND_BONES) -> torch.Tensor:
     return out
 
 
-def hand_prior(hand_pose: torch.Tensor, limits: list[JointLimit], mean: torch.Tensor, weight: float) -> torch.Tensor:
+def hand_prior(hand_pose: torch.Tensor, limits: list[JointLimit], mean: torch.Tensor,
+               weight: float | tuple[float, float, float]) -> torch.Tensor:
     """[B] the fingers' prior: squared excess outside each joint's range (``pose_limits``) plus
-    ``weight`` times the squared distance from the relaxed hand ``mean`` [H, 3] (axis-angle)."""
-    return limit_energy(hand_pose, limits, rest_weight=0.0) + weight * (hand_pose - mean.to(hand_pose)).square().sum((1, 2))
+    ``weight`` times the squared distance from the relaxed hand ``mean`` [H, 3] (axis-angle);
+    ``weight`` one number, or one per anatomical axis (flexion, twist, side) of each joint."""
+    d = hand_pose - mean.to(hand_pose)
+    if isinstance(weight, (int, float)):
+        pull = weight * d.square().sum((1, 2))
+    else:  # the joint frames' rows are orthonormal: equal weights give the same as one number
+        frames = torch.stack([lim.frame for lim in limits]).to(d)
+        local = torch.einsum("hij,bhj->bhi", frames, d)
+        pull = (torch.tensor(weight).to(d) * local.square()).sum((1, 2))
+    return limit_energy(hand_pose, limits, rest_weight=0.0) + pull
 
 
 def palm_direction(heads: dict[str, torch.Tensor], side: str) -> torch.Tensor:

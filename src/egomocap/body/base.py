@@ -138,13 +138,14 @@ class BodyModel(torch.nn.Module):
     # finger's curl changes (``python benchmarks/hand_suite.py``; docs/decisions.md, *Fingers*).
     HAND_L2 = 0.1
 
-    def hand_prior(self, hand_pose: torch.Tensor) -> torch.Tensor:
+    def hand_prior(self, hand_pose: torch.Tensor, weight: float | tuple[float, float, float] | None = None
+                   ) -> torch.Tensor:
         """[B] the finger joints' prior energy: their ranges (``self.hand_limits``) and the pull
         towards the relaxed hand (``self.hand_mean``, axis-angle [H, 3]), which a body with
-        fingers sets."""
+        fingers sets; ``weight`` that pull's (one, or per anatomical axis), else ``HAND_L2``."""
         from .anny_hands import hand_prior
 
-        return hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2)
+        return hand_prior(hand_pose, self.hand_limits, self.hand_mean, self.HAND_L2 if weight is None else weight)
 
     def face_prior(self, face: torch.Tensor) -> torch.Tensor:
         """[B] the face parameters' prior energy (0 at a neutral face); a body with face

@@ -52,6 +52,25 @@ def face_stage(cfg: FitConfig) -> FitStage:
     return FitStage(FACE_STAGE, iterations=cfg.face_iterations, lr=0.03, w_temporal=temporal[-1] if temporal else 0.0)
 
 
+# The fingers' stage, after the method's when the fingers are fitted: the fingers alone move, the
+# body held, under the hands' 2D shape at a weight the body stages cannot carry. Freer fingers in
+# every stage (hands 0.1, smoothness 1) fitted the hands better but turned the arms and the body
+# (greeting at 1 m: body PA-MPJPE 72 -> 87 mm); the body stages keep the fingers near their prior
+# (hands 0.03, smoothness 10) and this stage fits them (docs/decisions.md, *Fingers*).
+FINGER_STAGE = "fingers"
+FINGER_STAGE_TERMS = ("reprojection", "pose", "hands", "finger_smoothness")
+# The fingers' pull towards the relaxed hand in that stage, per anatomical axis (flexion, twist,
+# sideways; ``body.hand_prior``): a finger joint flexes, the knuckles spread a little, nothing
+# twists. With one weight (0.1) for all three the stage twisted the fingers to follow the points'
+# noise (greeting at 1 m: hand PA-MPJPE 3.8 -> 6.3 mm; 4.2 with these). In every stage it turned
+# the wrists instead, and the body's W-MPJPE rose by 4 mm (docs/decisions.md, *Fingers*).
+FINGER_STAGE_HAND_L2 = (0.1, 30.0, 10.0)
+
+
+def finger_stage(cfg: FitConfig) -> FitStage:
+    return FitStage(FINGER_STAGE, iterations=cfg.finger_iterations, lr=0.06)
+
+
 def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature: bool) -> dict[str, float]:
     """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
@@ -68,6 +87,9 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
         w.pop("face"), w.pop("face_smoothness")
     else:  # and that stage has only the terms the neck's and head's rotations change
         w = {k: v for k, v in w.items() if k in FACE_STAGE_TERMS}
+    if stage.name == FINGER_STAGE:  # the terms the fingers change, the hands' at that stage's weights
+        w = {k: v for k, v in w.items() if k in FINGER_STAGE_TERMS}
+        w.update(hands=cfg.finger_stage_w_hand_shape, finger_smoothness=cfg.finger_stage_w_smoothness)
     return w
 
 

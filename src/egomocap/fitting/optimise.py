@@ -181,6 +181,7 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
+        self.finger_stage_prior = PosePrior(body, gmm, hand_weight=energies.FINGER_STAGE_HAND_L2)
         check_height(cfg.partner_height, "fit.partner_height")
         self.stature = Stature(body, cfg.partner_height) if cfg.partner_height is not None else None
         check_height(cfg.wearer_height, "fit.wearer_height")
@@ -231,7 +232,8 @@ class Fitter:
         """This stage's energy (:mod:`.energy`) at the current variables (``camera_prior``: with the
         camera corrections' prior, which people fitted together count once)."""
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
-        terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": self.pose_prior,
+        pose = self.finger_stage_prior if stage.name == energies.FINGER_STAGE else self.pose_prior
+        terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": pose,
                  "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
                  "finger_smoothness": self.finger_smoothness, "face": self.face_shape,
                  "face_smoothness": self.face_smoothness}
@@ -243,8 +245,10 @@ class Fitter:
 
     # -- the schedule -----------------------------------------------------------------------
     def stages(self) -> list[FitStage]:
-        """The method's stages, then the face's (:func:`energies.face_stage`) when it is fitted."""
-        return energies.stages(self.cfg) + ([energies.face_stage(self.cfg)] if self.face else [])
+        """The method's stages, then the fingers' (:func:`energies.finger_stage`) and the face's
+        (:func:`energies.face_stage`) when they are fitted."""
+        fingers = [energies.finger_stage(self.cfg)] if self.fingers and self.cfg.finger_iterations > 0 else []
+        return energies.stages(self.cfg) + fingers + ([energies.face_stage(self.cfg)] if self.face else [])
 
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
@@ -266,7 +270,8 @@ class Fitter:
     def place_undetected(self, stage: FitStage) -> None:
         """Undetected frames (and hands) placed between their neighbours, by methods that fill."""
         if self.fills():
-            self.fill_undetected()
+            if stage.name != energies.FINGER_STAGE:  # the bodies are held there, as the temporal stage left them
+                self.fill_undetected()
             if self.fingers and stage.name != "data":
                 self.fill_hands()
 
@@ -399,6 +404,8 @@ class Fitter:
     def trainable(self, stage: FitStage) -> list[str]:
         if stage.name == energies.FACE_STAGE:  # the neck's and head's rotations (run_stage) and the face's own
             return ["body_pose"] + (["face"] if self.v.face.shape[1] else [])
+        if stage.name == energies.FINGER_STAGE:
+            return ["hand_pose"]
         names = ["global_orient", "transl", "body_pose", "shape"] + (["hand_pose"] if self.fingers else [])
         if stage.optimise_scale and self.solves_scale() and not self.scale_held:
             names.append("log_scale")

@@ -252,10 +252,11 @@ class PosePrior:
 
     name = "pose"
 
-    def __init__(self, body, gmm=None, gmm_weight: float = 0.01):
+    def __init__(self, body, gmm=None, gmm_weight: float = 0.01, hand_weight=None):
         self.body = body
         self.gmm = gmm
         self.gmm_weight = gmm_weight
+        self.hand_weight = hand_weight  # the fingers' pull towards the relaxed hand (None: the body's own)
         if gmm is not None:
             self.offset = float(gmm.nll(gmm.means).min())
 
@@ -264,7 +265,7 @@ class PosePrior:
         if self.gmm is not None:
             e = e + self.gmm_weight * (self.gmm.torch_nll(s.body_pose) - self.offset)
         if s.hand_pose is not None:
-            e = e + self.body.hand_prior(s.hand_pose)
+            e = e + self.body.hand_prior(s.hand_pose, self.hand_weight)
         if s.face is not None and s.face.shape[-1]:
             e = e + self.body.face_prior(s.face)
         return e.sum(), e

@@ -172,14 +172,16 @@ def depth_map(ref_img: np.ndarray, src_imgs: list[np.ndarray], K: np.ndarray, re
     return depth.astype(np.float32), score
 
 
-def undistorted(images: list[np.ndarray], K: np.ndarray, dist: np.ndarray) -> list[np.ndarray]:
-    """The images without the lens's radial distortion (COLMAP's k1, k2 are OpenCV's), same K."""
+def undistorted(images, K: np.ndarray, dist: np.ndarray):
+    """The images without the lens's radial distortion (COLMAP's k1, k2 are OpenCV's), same K;
+    each undistorted when used (``frame_images.mapped``)."""
     from ..projection import opencv_distortion
+    from .frame_images import mapped
 
     d = opencv_distortion(dist)
     if not np.any(d):
         return images
-    return [cv2.undistort(im, K, d) for im in images]
+    return mapped(images, lambda im: cv2.undistort(im, K, d))
 
 
 def choose_keyframes(posed: np.ndarray, n: int) -> np.ndarray:

@@ -520,14 +520,15 @@ def warn_focal(K: np.ndarray, size) -> None:
                     "give --intrinsics if you know the camera", K[0, 0], fov, lo, hi)
 
 
-def _images_and_masks(ws, frames: Frames) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The kept frames (BGR) and their feature masks (0 on every tracked person)."""
-    import cv2
-
+def _images_and_masks(ws, frames: Frames):
+    """The kept frames (BGR) and their feature masks (0 on every tracked person), each read or
+    drawn when a step uses it (``frame_images``: a long clip's frames do not fit in memory)."""
     from .colmap_sfm import box_mask
+    from .frame_images import LazyImages, read_frames
 
-    images = [cv2.imread(str(ws.frames_dir / p)) for p in frames.paths]
-    return images, [box_mask(fb, frames.image_size) for fb in masks_for(ws, frames)]
+    boxes = masks_for(ws, frames)
+    return (read_frames([ws.frames_dir / p for p in frames.paths]),
+            LazyImages(lambda t: box_mask(boxes[t], frames.image_size), len(boxes)))
 
 
 def _given_K(cfg: SfmConfig) -> np.ndarray | None:
@@ -593,7 +594,7 @@ def _save_flat_world(ws, frames: Frames, K: np.ndarray, world_from_cam: np.ndarr
 
 
 def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], why: str,
-                   images_masks: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> dict[str, Any]:
+                   images_masks: tuple | None = None) -> dict[str, Any]:
     """The world of a camera that turns without travelling (``scene.rotation``), its gravity and
     ground from the partner (``scene.partner_ground``), metric as far as the partner is an
     average adult. ``images_masks``: the frames and feature masks, when already read."""

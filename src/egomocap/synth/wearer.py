@@ -10,7 +10,9 @@ these wearer motions:
   of pitch, each turn a minimum-jerk saccade whose peak speed is at most 300 deg/s;
 - ``sitting``: seated eye height (0.72 of standing), small turns of +-20 deg;
 - ``walk_stop_look``: walks along +Y, stops a third of the way in and looks around (turns of
-  +-50 deg), walks on for the last third.
+  +-50 deg), walks on for the last third;
+- ``orbiting``: walks round the partner at a slow walk, the gaze on them, loop after loop: a
+  clip of any length that stays inside the rendered room (long clips, issue 16).
 
 Every one of them turns the head about the neck: the eyes sit ``rotation.PIVOT_IN_CAMERA`` in
 front of and above the pivot, so a turn also moves the camera (``Motion.pivot``). ``interaction``
@@ -26,10 +28,11 @@ import numpy as np
 from ..scene.rotation import PIVOT_IN_CAMERA
 from .motion import Motion
 
-WEARER_MOTIONS = ("interaction", "standing", "turning", "sitting", "walk_stop_look")
+WEARER_MOTIONS = ("interaction", "standing", "turning", "sitting", "walk_stop_look", "orbiting")
 SITTING_EYE_RATIO = 0.72  # seated over standing eye height (about 1.2 m for a 1.65 m eye)
 SACCADE_PEAK_DEG_S = 300.0
 WALK_SPEED = 1.2  # m/s
+ORBIT_SPEED = 0.6  # m/s: a slow walk round someone
 
 
 def min_jerk(t: np.ndarray, t0: float, duration: float) -> np.ndarray:
@@ -88,5 +91,12 @@ def apply_wearer(m: Motion, wearer: str, fps: float, eye_height: float, rng: np.
         moving = (t < t_stop) | (t > t_go)
         pivot[:, 2] += 0.02 * np.sin(2 * phase) * moving
         yaw, pitch = head_turns(t, rng, 50.0, 10.0, start=t_stop, stop=t_go)
+    elif wearer == "orbiting":
+        centre = m.root_xy.mean(0) if m.transl is None else m.transl[:, :2].mean(0)
+        start = m.eye[0, :2] - centre
+        r = max(float(np.linalg.norm(start)), 1.0)
+        a = np.arctan2(start[1], start[0]) + ORBIT_SPEED / r * t
+        pivot[:, :2] = centre + r * np.stack([np.cos(a), np.sin(a)], 1)
+        pivot[:, 2] += 0.02 * np.sin(2 * np.pi * 1.8 * t)  # head bob at the step rate
     pitch = pitch + np.radians(rng.uniform(-3, 3))
     return replace(m, eye=pivot, look_yaw_offset=yaw, look_pitch=pitch, pivot=True)
