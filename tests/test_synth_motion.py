@@ -48,6 +48,22 @@ def test_walk_stop_look_stands_in_the_middle_third(body):
     assert np.degrees(np.ptp(yaw[22:38])) > 15
 
 
+def test_an_orbiting_wearer_walks_round_the_partner_loop_after_loop_looking_at_them(body):
+    spec = SynthSpec(interaction="greeting", distance=2.5, frames=400, fps=10.0, seed=6, wearer="orbiting")
+    gt = make_sequence(spec, body).gt
+    w2c, root = gt["world_from_cam"], gt["joints_world"][:, 0]
+    c = w2c[:, :3, 3]
+    r = np.linalg.norm(c[:, :2] - root[:, :2].mean(0), axis=1)
+    assert np.ptp(r) < 0.5 and 2.0 < np.median(r) < 3.0  # a circle round the partner, at the distance
+    around = np.unwrap(np.arctan2(*(c[:, :2] - root[:, :2].mean(0)).T[::-1]))
+    assert abs(np.degrees(around[-1] - around[0])) > 360  # more than one loop in 40 s
+    step = np.linalg.norm(np.diff(c[:, :2], axis=0), axis=1)
+    assert 0.04 < np.median(step) < 0.08  # a slow walk, 0.6 m/s at 10 fps
+    to_partner = root - c
+    cos = (w2c[:, :3, 2] * to_partner).sum(1) / np.linalg.norm(to_partner, axis=1)
+    assert np.median(cos) > 0.95  # the gaze on the partner
+
+
 def test_sitting_wearer_is_lower(body):
     stand = make_sequence(SynthSpec(frames=10, seed=5, wearer="standing"), body).gt
     sit = make_sequence(SynthSpec(frames=10, seed=5, wearer="sitting"), body).gt
