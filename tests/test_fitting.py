@@ -353,8 +353,8 @@ def test_the_fingers_stage_moves_the_fingers_alone_after_the_methods_stages(body
         s.iterations = 5
     f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
     assert [s.name for s in f.stages()] == ["data", "contact", "temporal", "fingers"]
-    assert [s.name for s in Fitter(body, seq.keypoints, seq.cameras, seq.scene,
-                                   dataclasses.replace(cfg, finger_iterations=0)).stages()] == ["data", "contact", "temporal"]
+    without = Fitter(body, seq.keypoints, seq.cameras, seq.scene, dataclasses.replace(cfg, finger_iterations=0))
+    assert [s.name for s in without.stages()] == ["data", "contact", "temporal"]
     for st in f.stages()[:-1]:
         f.before_stage(st)
         f.run_stage(st)

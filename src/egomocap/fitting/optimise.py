@@ -181,7 +181,9 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
-        self.finger_stage_prior = PosePrior(body, gmm, hand_weight=energies.FINGER_STAGE_HAND_L2)
+        # the fingers' stage's prior: its own pull towards the relaxed hand (built only where it runs)
+        self.finger_stage_prior = PosePrior(body, gmm, hand_weight=energies.FINGER_STAGE_HAND_L2) \
+            if self.fingers else self.pose_prior
         check_height(cfg.partner_height, "fit.partner_height")
         self.stature = Stature(body, cfg.partner_height) if cfg.partner_height is not None else None
         check_height(cfg.wearer_height, "fit.wearer_height")

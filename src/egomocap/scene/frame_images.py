@@ -56,7 +56,8 @@ def read_frames(paths: list[Path]) -> LazyImages:
     def read(i: int) -> np.ndarray:
         img = cv2.imread(str(paths[i]))
         if img is None:
-            raise InputError(f"{paths[i]}: cannot read this frame (missing or not an image); run the frames stage again (--force frames)")
+            raise InputError(f"{paths[i]}: cannot read this frame (missing or not an image); "
+                             "run the frames stage again (--force frames)")
         return img
 
     return LazyImages(read, len(paths))
