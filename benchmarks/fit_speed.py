@@ -11,8 +11,15 @@ the face (issue 20's target: hands and face at most 1.5x the body alone).
 
 The per-frame loop is timed on ``--loop-frames`` frames and extrapolated to ``--frames``
 (running it on all 300 would take the better part of an hour here). Prints one table.
+
+The hands-and-face ratio is read from per-iteration costs measured interleaved: each stage's
+iterations of the body alone and of the fingers and face, a few at a time in turn, the median of
+each times the stage's iterations. This machine's speed drifts by up to 2x over minutes, and
+three whole fits one after another gave the same code's ratio anywhere from 1.1x to 2.1x; the
+whole fits' walls are printed beside it, not used for the ratio.
 """
 import argparse
+import statistics
 import time
 
 import torch
@@ -49,8 +56,9 @@ def main():
         Fitter(body, face.keypoints, face.cameras, face.scene, FitConfig(fingers=fingers, face=with_face)).run()
         rows.append((f"full, greeting, mediapipe33+hands and face, {'fingers' if fingers else 'body only'}"
                      f"{' and face' if with_face else ''}, {args.frames} frames", time.perf_counter() - t0))
-    ratios += [f"greeting: fingers / body only: {rows[1][1] / rows[0][1]:.2f}x",
-               f"greeting: fingers and face / body only: {rows[2][1] / rows[0][1]:.2f}x (target: at most 1.5x)"]
+    ratios += [f"greeting, whole fits one after another: fingers / body only {rows[1][1] / rows[0][1]:.2f}x, "
+               f"fingers and face / body only {rows[2][1] / rows[0][1]:.2f}x (the machine's drift is in these)"]
+    ratios += interleaved_ratio(body, face)
     if args.only_hands_face:
         _print(rows, ratios)
         return
@@ -76,6 +84,45 @@ def main():
     ratios += [f"per-frame em loop / batched em: {loop / em:.1f}x",
                f"fingers fitted / straight: {rows[-1][1] / rows[-2][1]:.2f}x"]
     _print(rows, ratios)
+
+
+def interleaved_ratio(body, seq, rounds: int = 6, per_round: int = 4) -> list[str]:
+    """The fingers-and-face fit's time over the body alone's from per-iteration costs measured in
+    turn (see the module's docstring): one line per stage, then the ratio."""
+    from egomocap.fitting.optimise import before_stage_together
+
+    fits = {"body only": Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(fingers=False, face=False)),
+            "fingers and face": Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(fingers=True, face=True))}
+    stages = {n: f.stages() for n, f in fits.items()}
+    total = dict.fromkeys(fits, 0.0)
+    lines = []
+    for i in range(max(len(s) for s in stages.values())):
+        todo = [(n, stages[n][i]) for n in fits if i < len(stages[n])]
+        opts = {}
+        for n, st in todo:  # the stage's start as the fit reaches it (shape shared, S chosen), small steps
+            f = fits[n]
+            before_stage_together([f], st)
+            names = f.trainable(st)
+            for k, t in f.v.items():
+                f.v[k] = t.detach().requires_grad_(k in names)
+            opts[n] = torch.optim.Adam([f.v[k] for k in names], lr=1e-4)
+        cost = {n: [] for n, _ in todo}
+        for _ in range(rounds):
+            for n, st in todo:
+                f, t0 = fits[n], time.perf_counter()
+                for it in range(per_round):
+                    f.prepare_iteration(st, it + 1)
+                    opts[n].zero_grad()
+                    f.energy(st)[0].backward()
+                    opts[n].step()
+                cost[n].append((time.perf_counter() - t0) / per_round)
+        for n, st in todo:
+            total[n] += statistics.median(cost[n]) * st.iterations
+        lines.append(f"stage {todo[-1][1].name}: " + ", ".join(
+            f"{n} {1000 * statistics.median(cost[n]):.1f} ms x {st.iterations}" for n, st in todo))
+    ratio = total["fingers and face"] / total["body only"]
+    return lines + [f"greeting, per-iteration costs measured in turn: body only {total['body only']:.1f} s, fingers "
+                    f"and face {total['fingers and face']:.1f} s: {ratio:.2f}x (target: at most 1.5x)"]
 
 
 def _print(rows, ratios):

@@ -235,3 +235,17 @@ def test_flexion_curls_the_fingers_into_the_palm(body64):
             k = names.index(f"{side}_hand_f{f}_tip")
             assert (fist[k] - wrist).norm() < 0.8 * (straight[k] - wrist).norm()
     assert float(body64.hand_prior(p.hand_pose)[0]) > float(body64.hand_prior(body64.hand_mean[None].double())[0])
+
+
+def test_contact_false_skips_the_contact_vertices_and_leaves_the_keypoints(body64):
+    p = _random_params(body64, 3, seed=4)
+    p.hand_pose = 0.2 * torch.randn(3, body64.num_hand_joints, 3, generator=torch.Generator().manual_seed(5),
+                                    dtype=torch.float64)
+    for full_mesh in (False, True):
+        with_contact = body64(p, "mediapipe33+hands", full_mesh=full_mesh, face=True)
+        without = body64(p, "mediapipe33+hands", full_mesh=full_mesh, face=True, contact=False)
+        assert without.contact is None and with_contact.contact.shape == (3, len(body64.contact_ids), 3)
+        # the finger tips among the keypoints are skinned either way, at the same place
+        torch.testing.assert_close(without.keypoints, with_contact.keypoints, atol=1e-12, rtol=0)
+        torch.testing.assert_close(without.joints, with_contact.joints, atol=1e-12, rtol=0)
+        torch.testing.assert_close(without.face, with_contact.face, atol=1e-12, rtol=0)

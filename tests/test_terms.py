@@ -141,3 +141,42 @@ def test_hand_shape_ignores_the_hands_place_and_size_and_sees_its_shape():
     e.backward()
     per_frame = per_frame.detach()
     assert float(per_frame[1]) == 0.0 and float(per_frame[0]) > 0 and torch.isfinite(Xg.grad).all()
+
+
+def test_hand_shape_of_both_hands_at_once_equals_one_hand_at_a_time_and_follows_dropping():
+    """The term works out every (frame, hand) pair in one pass; the obvious loop over the hands
+    (each on its own, frames with fewer than 5 points left out) gives the same energy per frame."""
+    from egomocap.fitting.terms import HandShape, geman_mcclure, normalised, rotated_onto
+    from egomocap.projection import project
+
+    K = torch.tensor([[500.0, 0, 320], [0, 480.0, 240], [0, 0, 1]], dtype=torch.float64)
+    T, n = 6, 21
+    X = torch.as_tensor(np.c_[rng.uniform(-0.3, 0.3, (T * 2 * n, 2)), rng.uniform(1.9, 2.1, T * 2 * n)]
+                        .reshape(T, 2 * n, 3))
+    obs = torch.cat([project(X, K) + torch.as_tensor(rng.normal(0, 3, (T, 2 * n, 2))),
+                     torch.as_tensor(rng.uniform(0.3, 1.0, (T, 2 * n, 1)))], -1)
+    obs[2, :n - 3, 2] = 0.0  # the first hand lost in frame 2
+    obs[4, n + 2:n + 9, 2] = 0.0  # the second partly seen in frame 4
+    hands = [list(range(n)), list(range(n, 2 * n))]
+
+    def one_at_a_time(conf, Xc):
+        uv = project(Xc, K)
+        per_frame = torch.zeros(T, dtype=torch.float64)
+        for idx in hands:
+            frames = torch.nonzero((conf[:, idx] > 0).sum(1) >= 5)[:, 0]
+            w = conf[frames][:, idx]
+            x = normalised(obs[frames][:, idx, :2], w)
+            u = rotated_onto(normalised(uv[frames][:, idx], w), x, w)
+            per_frame = per_frame.index_add(0, frames, (w * geman_mcclure((u - x).square().sum(-1), 0.3)).sum(-1))
+        return per_frame
+
+    term = HandShape(obs, K, hands, sigma=0.3)
+    Xs = X + 0.002 * torch.as_tensor(rng.normal(size=X.shape))
+    torch.testing.assert_close(term(_state(T, keypoints_cam=Xs))[1], one_at_a_time(obs[..., 2], Xs), atol=1e-12, rtol=0)
+    assert float(term(_state(T, keypoints_cam=Xs))[1][2]) > 0  # frame 2 still has the second hand
+    dropped = obs[..., 2].clone()
+    dropped[:, n:] = 0.0  # the second hand dropped everywhere
+    other = term.dropping(dropped)
+    assert term.dropping(dropped) is other  # the same detections: the same term, not worked out again
+    torch.testing.assert_close(other(_state(T, keypoints_cam=Xs))[1], one_at_a_time(dropped, Xs), atol=1e-12, rtol=0)
+    assert float(other(_state(T, keypoints_cam=Xs))[1][2]) == 0.0

@@ -199,8 +199,9 @@ class AnnyBody(BodyModel):
         self.register_buffer("contact_ids", torch.as_tensor(contact_ids, dtype=torch.long))
         self.register_buffer("contact_groups", torch.as_tensor(groups, dtype=torch.long))
         tip_ids = torch.tensor(list(self._tips.values()), dtype=torch.long)
+        self.register_buffer("tip_ids", tip_ids)
         self.register_buffer("skin_ids", torch.cat([self.contact_ids, tip_ids]))
-        self._recipes: dict[str, torch.Tensor] = {}
+        self._heads_needed: dict[str, torch.Tensor] = {}  # joint set -> the bones whose heads it reads
         self._crown = self._rest_vertices[:, 2].argmax().reshape(1)  # the top of the head, for stature
         self.limits = _anny_limits(self._rest_bone_heads, labels)
         self.hand_limits = hand_limits({n: self._rest_bone_heads[i] for i, n in enumerate(labels)},
@@ -296,7 +297,7 @@ class AnnyBody(BodyModel):
         return z[:, 0] - z[:, 1:].min(1).values
 
     def forward(self, params: BodyParams, joint_set: str = "coco17", full_mesh: bool = False,
-                face: bool = False) -> BodyOutput:
+                face: bool = False, contact: bool = True) -> BodyOutput:
         self.check_params(params)
         face_pts = None
         coeffs = self._coeffs(params.shape)
@@ -319,13 +320,14 @@ class AnnyBody(BodyModel):
             cb = self.coco_basis
             Q, S = kin.reduce_points(st, cb.rest_points(coeffs), cb.s, cb.bones.expand(cb.s.shape[0], -1))
             coco = kin.apply(WR, Wt, Q, S)
-            skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids, kin)
-            heads = kin.heads(st, WR, Wt, torch.arange(len(self._labels)))
+            # the contact vertices are 240 of the 251 skinned here: skinned only when asked for
+            skin = self._skin_subset(coeffs, st, WR, Wt, self.skin_ids if contact else self.tip_ids, kin)
+            heads = self._scatter_heads(kin.heads(st, WR, Wt, self._head_bones(joint_set)), joint_set)
             verts = None
             if face:
                 fv = self._skin_subset(coeffs, st, WR, Wt, self.face_ids, kin)
                 face_pts = torch.einsum("ku,bud->bkd", self.face_weights, fv)
-        nc = len(self.contact_ids)
+        nc = len(self.contact_ids) if contact or full_mesh else 0
         base = {n: coco[:, i] for i, n in enumerate(self._coco_labels)}
         for i, name in enumerate(self._tips):
             base[name] = skin[:, nc + i]
@@ -334,8 +336,21 @@ class AnnyBody(BodyModel):
         t = params.transl[:, None]
         place = lambda x: torch.einsum("bij,bnj->bni", R, x) + t  # noqa: E731
         return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
-                          contact=place(skin[:, :nc]), vertices=None if verts is None else place(verts),
+                          contact=place(skin[:, :nc]) if contact else None, vertices=None if verts is None else place(verts),
                           face=None if face_pts is None else place(face_pts))
+
+    def _head_bones(self, joint_set: str) -> torch.Tensor:
+        """The bones whose heads a forward pass reports: the skeleton's and the joint set's own."""
+        if joint_set not in self._heads_needed:
+            named = [self._labels.index(n[5:]) for _, recipe in joint_sets.get(joint_set) for n in recipe
+                     if n.startswith("bone:")]
+            self._heads_needed[joint_set] = torch.unique(torch.cat([self.skeleton_idx, torch.tensor(named, dtype=torch.long)]))
+        return self._heads_needed[joint_set]
+
+    def _scatter_heads(self, heads: torch.Tensor, joint_set: str) -> torch.Tensor:
+        """[B, 104, 3] with those bones' heads in place (zeros elsewhere: never read)."""
+        full = heads.new_zeros(heads.shape[0], len(self._labels), 3)
+        return full.index_copy(1, self._head_bones(joint_set), heads)
 
     def _skin_subset(self, coeffs, st, WR, Wt, ids, kin=None) -> torch.Tensor:
         """Linear blend skinning of the vertices ``ids`` only: [B, n, 3] (``kin``: the

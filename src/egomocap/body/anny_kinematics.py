@@ -65,6 +65,12 @@ class ReducedKinematics(torch.nn.Module):
         for c in self.posed[1:]:
             depth[c] = depth[self.posed[self.posed_parent_slot[slot[c]]]] + 1
         self.posed_levels = [[slot[c] for c in self.posed if depth[c] == d] for d in range(1, max(depth.values()) + 1)]
+        # posed_frames appends level after level: where each slot lands, each level's parents there
+        landed = [0] + [c for level in self.posed_levels for c in level]
+        at = {c: i for i, c in enumerate(landed)}
+        self._level_local = [torch.tensor(level) - 1 for level in self.posed_levels]
+        self._level_parent_at = [torch.tensor([at[self.posed_parent_slot[c]] for c in level]) for level in self.posed_levels]
+        self._slot_at = torch.tensor([at[c] for c in range(len(self.posed))])
         U = model.reference_bone_orientations.double()
         self.register_buffer("U", U.float().to(model.template_bone_heads.dtype))
         self.register_buffer("parent_idx", torch.tensor([0] + parents[1:]))
@@ -126,24 +132,25 @@ class ReducedKinematics(torch.nn.Module):
         U = self.U.to(rot.dtype)[self.posed_idx[1:]]
         local_R = self.M @ rot @ U  # [B, P-1, 3, 3]
         local_t = st.m.expand(B, -1, -1)
-        WR = [torch.eye(3, dtype=rot.dtype).expand(B, 3, 3)] + [None] * (len(self.posed) - 1)
-        Wt = [rot.new_zeros(B, 3)] + [None] * (len(self.posed) - 1)
-        # root: W_0 = [U_0^T D_0 U_0 | 0] = I with D_0 = I (the root stays put; global_orient is applied outside)
-        for level in self.posed_levels:
-            par = [self.posed_parent_slot[c] for c in level]
-            PR = torch.stack([WR[p] for p in par], 1)
-            Pt = torch.stack([Wt[p] for p in par], 1)
-            li = torch.tensor(level) - 1
-            R_new = PR @ local_R[:, li]
-            t_new = torch.einsum("bnij,bnj->bni", PR, local_t[:, li]) + Pt
-            for i, c in enumerate(level):
-                WR[c], Wt[c] = R_new[:, i], t_new[:, i]
-        return torch.stack(WR, 1), torch.stack(Wt, 1)
+        # root: W_0 = [U_0^T D_0 U_0 | 0] = I with D_0 = I (the root stays put; global_orient is applied outside);
+        # then each level of the posed skeleton at once, on its parents in the levels before it
+        WR = torch.eye(3, dtype=rot.dtype).expand(B, 1, 3, 3)
+        Wt = rot.new_zeros(B, 1, 3)
+        for li, par in zip(self._level_local, self._level_parent_at):
+            PR, Pt = WR[:, par], Wt[:, par]
+            WR = torch.cat([WR, PR @ local_R[:, li]], 1)
+            Wt = torch.cat([Wt, torch.einsum("bnij,bnj->bni", PR, local_t[:, li]) + Pt], 1)
+        return WR[:, self._slot_at], Wt[:, self._slot_at]
 
     def heads(self, st: ShapeTerms, WR: torch.Tensor, Wt: torch.Tensor, bones: torch.Tensor) -> torch.Tensor:
-        """Posed heads of ``bones`` [n]: [B, n, 3]."""
+        """Posed heads of ``bones`` [n]: [B, n, 3]. A posed bone is its own anchor and its head
+        that frame's origin (``G_b.t = 0``): only the others turn an offset."""
         a = self.anchor_slot[bones]
-        return torch.einsum("bnij,bnj->bni", WR[:, a], st.G_t[:, bones]) + Wt[:, a]
+        out = Wt[:, a]
+        off = torch.nonzero(self.posed_idx[a] != bones)[:, 0]
+        if len(off):
+            out = out.index_add(1, off, torch.einsum("bnij,bnj->bni", WR[:, a[off]], st.G_t[:, bones[off]]))
+        return out
 
     def reduce_points(self, st: ShapeTerms, q: torch.Tensor, s: torch.Tensor, bones: torch.Tensor
                       ) -> tuple[torch.Tensor, torch.Tensor]:

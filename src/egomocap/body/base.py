@@ -16,7 +16,8 @@ Parameters (:class:`BodyParams`):
         expression coefficients; anny has none), or None: a neutral face.
 
 Face points (``BodyOutput.face``, asked for with ``face=True``): the 51 landmarks of
-:mod:`egomocap.body.face_landmarks` on the body's surface.
+:mod:`egomocap.body.face_landmarks` on the body's surface. Contact vertices (``BodyOutput.contact``)
+unless ``contact=False``: the fit's stages without the contact term do not pay for them.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ class BodyParams:
 class BodyOutput:
     keypoints: torch.Tensor  # [B, K, 3] detector keypoints of the requested joint set
     joints: torch.Tensor  # [B, J, 3] skeleton joints (``joint_names``)
-    contact: torch.Tensor | None = None  # [B, C, 3] contact vertices
+    contact: torch.Tensor | None = None  # [B, C, 3] contact vertices (unless ``contact=False`` was asked)
     vertices: torch.Tensor | None = None  # [B, V, 3] full mesh, only when asked for
     face: torch.Tensor | None = None  # [B, 51, 3] face points (``face_landmarks.FITTED``), only when asked for
 
@@ -118,7 +119,8 @@ class BodyModel(torch.nn.Module):
             raise InputError(f"{self.name} body: shape has shape {list(p.shape.shape)}, expected "
                              f"[{B} or 1, {self.shape_dim}]")
 
-    def forward(self, params: BodyParams, joint_set: str, full_mesh: bool = False, face: bool = False) -> BodyOutput:
+    def forward(self, params: BodyParams, joint_set: str, full_mesh: bool = False, face: bool = False,
+                contact: bool = True) -> BodyOutput:
         raise NotImplementedError
 
     @property

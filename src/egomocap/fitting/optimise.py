@@ -217,17 +217,18 @@ class Fitter:
         R = self.R_wc0 @ roma.rotvec_to_rotmat(self.v["cam_rot"])
         return R, self.t_wc0 + self.v["cam_t"]
 
-    def state(self, face: bool = False) -> FitState:
-        """The bodies at the current variables (``face``: with their face points)."""
+    def state(self, face: bool = False, contact: bool = True) -> FitState:
+        """The bodies at the current variables (``face``: with their face points; ``contact``: with
+        their contact vertices, else ``contact_world`` is None)."""
         v = self.v
         params = self.params()
-        out = self.body(params, self.joint_set, face=face)
+        out = self.body(params, self.joint_set, face=face, contact=contact)
         S = v["log_scale"].exp()
         R, t = self.cameras()
         to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
-                        contact_world=to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
+                        contact_world=None if out.contact is None else to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
                         scale=S, hand_pose=params.hand_pose, face_cam=out.face, face=params.face)
 
     def energy(self, stage: FitStage, camera_prior: bool = True) -> tuple[torch.Tensor, dict[str, float]]:
@@ -242,7 +243,8 @@ class Fitter:
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)
         camera = (self.v.cam_rot, self.v.cam_t) if stage.optimise_cameras and camera_prior else None
         # the hands' and the face's terms are there only when the fingers and the face are fitted
-        return energies.energy(self.state(face="face" in weights and self.face_shape is not None),
+        return energies.energy(self.state(face="face" in weights and self.face_shape is not None,
+                                          contact="contact" in weights and self.contact is not None),
                                {k: (w, terms[k]) for k, w in weights.items() if terms[k] is not None}, camera)
 
     # -- the schedule -----------------------------------------------------------------------
@@ -426,7 +428,7 @@ class Fitter:
         docs/decisions.md, *Dropping gross detections*).
         """
         with torch.no_grad():
-            e = self.reproj.residuals(self.state()).norm(dim=-1)
+            e = self.reproj.residuals(self.state(contact=False)).norm(dim=-1)
             c = self.obs[..., 2]  # every pass judges all detections anew: one dropped early may return
             obs = c > 0
             med = torch.where(obs, e, torch.nan).nanmedian(dim=1, keepdim=True).values.nan_to_num(0.0)

@@ -29,7 +29,7 @@ class FitState:
 
     keypoints_cam: torch.Tensor  # [T, K, 3] metric, camera frame
     keypoints_world: torch.Tensor  # [T, K, 3] metric world
-    contact_world: torch.Tensor  # [T, C, 3] metric world
+    contact_world: torch.Tensor | None  # [T, C, 3] metric world; None in a stage without the contact term
     shape: torch.Tensor  # [T or 1, S]
     body_pose: torch.Tensor  # [T, P, 3]
     scale: torch.Tensor  # scalar S
@@ -104,30 +104,42 @@ class HandShape:
     """
 
     name = "hands"
+    MIN_POINTS = 5  # a hand with fewer detected points has no shape
 
     def __init__(self, observed: torch.Tensor, K: torch.Tensor, hands: list[list[int]], sigma: float):
-        self.K, self.hands, self.sigma = K, hands, sigma
+        self.K, self.sigma = K, sigma
         self.xy = observed[..., :2]
-        self.conf = observed[..., 2]
+        self.idx = torch.as_tensor(hands, dtype=torch.long)  # [H, n]: every hand has the same points
+        self._last: tuple[torch.Tensor, HandShape] | None = None
+        self._prepare(observed[..., 2])
+
+    def _prepare(self, conf: torch.Tensor) -> None:
+        """The (frame, hand) pairs with a shape, their weights and their detected shapes: fixed
+        until the detections in use change, so worked out once for them, not every iteration."""
+        self.conf = conf
+        w = conf[:, self.idx]  # [T, H, n]
+        t, h = torch.nonzero((w > 0).sum(-1) >= self.MIN_POINTS, as_tuple=True)
+        self.rows, self.points, self.w = t, self.idx[h], w[t, h]  # [R], [R, n], [R, n]
+        self.target = normalised(self.xy[t[:, None], self.points], self.w)
 
     def dropping(self, conf: torch.Tensor) -> "HandShape":
-        """The same term on the detections in use (the reprojection term's, after dropping)."""
+        """The same term on the detections in use (the reprojection term's, after dropping); the
+        same object again for the same ``conf``."""
+        if self._last is not None and self._last[0] is conf:
+            return self._last[1]
         other = copy.copy(self)
-        other.conf = conf
+        other._last = None
+        other._prepare(conf)
+        self._last = (conf, other)
         return other
 
     def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
         uv = project(s.keypoints_cam, self.K)
         per_frame = uv.new_zeros(uv.shape[0])
-        for idx in self.hands:
-            frames = torch.nonzero((self.conf[:, idx] > 0).sum(1) >= 5)[:, 0]  # fewer points: no shape
-            if not len(frames):
-                continue
-            w = self.conf[frames][:, idx]  # [F, n]
-            x = normalised(self.xy[frames][:, idx], w)
-            u = rotated_onto(normalised(uv[frames][:, idx], w), x, w)
-            r2 = (u - x).square().sum(-1)
-            per_frame = per_frame.index_add(0, frames, (w * geman_mcclure(r2, self.sigma)).sum(-1))
+        if len(self.rows):
+            u = rotated_onto(normalised(uv[self.rows[:, None], self.points], self.w), self.target, self.w)
+            r2 = (u - self.target).square().sum(-1)
+            per_frame = per_frame.index_add(0, self.rows, (self.w * geman_mcclure(r2, self.sigma)).sum(-1))
         return per_frame.sum(), per_frame
 
 
