@@ -576,3 +576,33 @@ def test_a_part_of_a_person_inside_their_box_is_that_person():
     beside = upper + [200, 0, 0]
     assert one_person(upper, body) and one_person(body, upper)
     assert not one_person(beside, body)
+
+
+def test_a_body_facing_away_has_no_face_and_one_facing_the_camera_keeps_it():
+    from egomocap.keypoints.mediapipe_detector import faces_away
+
+    world = np.zeros((33, 3))
+    world[7, 2] = world[8, 2] = 0.0  # the ears; z away from the camera
+    for nose_z, away in ((-0.11, False), (-0.02, False), (0.0, False), (0.05, True), (0.15, True)):
+        world[0, 2] = nose_z
+        assert faces_away(world) is away, nose_z
+
+
+@pytest.mark.slow
+def test_holistic_gives_no_face_on_the_back_of_a_head_and_keeps_the_faces_turned_to_the_camera():
+    """The shared follow-shot's walker is seen from behind all along: Holistic's face mesh lands on
+    the back of his head in some frames (2 of the first 60 kept ones), and the detector drops it;
+    the egocentric partner faces the wearer and keeps her face."""
+    from egomocap.keypoints.mediapipe_detector import MediaPipeDetector
+
+    def faces(name, n, step):
+        frames = _video_frames(shared(f"video/{name}"), n * step)[::step]
+        with MediaPipeDetector("video") as det:
+            out = [det.holistic(cv2.cvtColor(cv2.resize(f, (960, 960 * f.shape[0] // f.shape[1])), cv2.COLOR_BGR2RGB))
+                   for f in frames]
+        return sum((k[:33, 2] > 0).any() for k, _ in out), sum((f[:, 2] > 0).any() for _, f in out), len(out)
+
+    bodies, found, n = faces("pexels-walking-dynamic-5738706.mp4", 60, 3)
+    assert bodies == n and found == 0
+    bodies, found, n = faces("egobody-S21_S30_02.mp4", 34, 3)
+    assert found >= 20, (found, n)

@@ -44,6 +44,23 @@ def landmarks_to_pixels(landmarks, width: int, height: int, visibility: bool = T
     return out
 
 
+# A face whose body looks away is on the back of a head: BlazePose's metric 3D points put the
+# nose this far (metres) behind the ears' midpoint, seen from the camera, or more. Measured on
+# the shared clips (nose minus ears' depth, Holistic in video mode): the egocentric partner
+# facing the wearer -0.10 to -0.13 in every frame with a face; the walker of the pexels
+# follow-shot, seen from behind, +0.15 in all 60, and Holistic's face mesh on the back of his
+# head in 2 of them. A face turned by yaw q gives about -0.11 cos q: 0.03 is q of about 105 deg,
+# past the profile (where a face's features are still seen) and short of the back.
+FACE_AWAY_M = 0.03
+
+
+def faces_away(world: np.ndarray) -> bool:
+    """Whether the body of BlazePose's metric 3D points ``world`` [33, 3+] (x, y, z: z away from
+    the camera) faces away from the camera: its nose ``FACE_AWAY_M`` or more behind its ears."""
+    w = np.asarray(world, np.float64)
+    return bool(w[0, 2] - (w[7, 2] + w[8, 2]) / 2 >= FACE_AWAY_M)
+
+
 def grow(box: np.ndarray, frac: float, width: int, height: int) -> tuple[int, int, int, int]:
     w, h = box[2] - box[0], box[3] - box[1]
     x0 = int(max(0, np.floor(box[0] - frac * w)))
@@ -209,7 +226,9 @@ class MediaPipeDetector:
                 hand = landmarks_to_pixels(lms, w, h, visibility=False)
                 hand[:, 2] = body[names.index(f"{side}_wrist"), 2]
                 kps[N_BODY + k * N_HAND:N_BODY + (k + 1) * N_HAND] = hand
-        if r.face_landmarks is not None:
+        world = r.pose_world_landmarks
+        away = world is not None and faces_away([(lm.x, lm.y, lm.z) for lm in world.landmark])
+        if r.face_landmarks is not None and not away:  # a face mesh on the back of a head is no face
             face[:] = landmarks_to_pixels(r.face_landmarks, w, h, visibility=False)
             face[:, 2] = body[0, 2]  # the nose's visibility
         return kps, face
