@@ -336,7 +336,8 @@ class AnnyBody(BodyModel):
         t = params.transl[:, None]
         place = lambda x: torch.einsum("bij,bnj->bni", R, x) + t  # noqa: E731
         return BodyOutput(keypoints=place(kp), joints=place(heads[:, self.skeleton_idx]),
-                          contact=place(skin[:, :nc]) if contact else None, vertices=None if verts is None else place(verts),
+                          contact=place(skin[:, :nc]) if contact else None,
+                          vertices=None if verts is None else place(verts),
                           face=None if face_pts is None else place(face_pts))
 
     def _head_bones(self, joint_set: str) -> torch.Tensor:
@@ -344,7 +345,8 @@ class AnnyBody(BodyModel):
         if joint_set not in self._heads_needed:
             named = [self._labels.index(n[5:]) for _, recipe in joint_sets.get(joint_set) for n in recipe
                      if n.startswith("bone:")]
-            self._heads_needed[joint_set] = torch.unique(torch.cat([self.skeleton_idx, torch.tensor(named, dtype=torch.long)]))
+            named = torch.tensor(named, dtype=torch.long)
+            self._heads_needed[joint_set] = torch.unique(torch.cat([self.skeleton_idx, named]))
         return self._heads_needed[joint_set]
 
     def _scatter_heads(self, heads: torch.Tensor, joint_set: str) -> torch.Tensor:

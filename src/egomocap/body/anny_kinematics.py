@@ -69,7 +69,8 @@ class ReducedKinematics(torch.nn.Module):
         landed = [0] + [c for level in self.posed_levels for c in level]
         at = {c: i for i, c in enumerate(landed)}
         self._level_local = [torch.tensor(level) - 1 for level in self.posed_levels]
-        self._level_parent_at = [torch.tensor([at[self.posed_parent_slot[c]] for c in level]) for level in self.posed_levels]
+        self._level_parent_at = [torch.tensor([at[self.posed_parent_slot[c]] for c in level])
+                                 for level in self.posed_levels]
         self._slot_at = torch.tensor([at[c] for c in range(len(self.posed))])
         U = model.reference_bone_orientations.double()
         self.register_buffer("U", U.float().to(model.template_bone_heads.dtype))

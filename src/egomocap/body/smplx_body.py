@@ -156,7 +156,8 @@ class SmplxBody(BodyModel):
         rows = [sum(w * self._point(joints, n) for n, w in recipe.items()) for _, recipe in joint_sets.get(joint_set)]
         # smplx appends the 51 static face landmarks to its joints, last (no dynamic contour)
         return BodyOutput(keypoints=torch.stack(rows, 1), joints=joints[:, :55],
-                          contact=verts[:, self.contact_ids] if contact else None, vertices=verts if full_mesh else None,
+                          contact=verts[:, self.contact_ids] if contact else None,
+                          vertices=verts if full_mesh else None,
                           face=joints[:, -51:] if face else None)
 
     # The face's prior: the expression coefficients are unit-variance PCA components (an L2, as

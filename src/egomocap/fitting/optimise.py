@@ -228,7 +228,8 @@ class Fitter:
         to_world = lambda x: metric_world(x, R, t, S)  # noqa: E731
         self._joints_cam = out.joints
         return FitState(keypoints_cam=out.keypoints, keypoints_world=to_world(out.keypoints),
-                        contact_world=None if out.contact is None else to_world(out.contact), shape=v["shape"], body_pose=v["body_pose"],
+                        contact_world=None if out.contact is None else to_world(out.contact),
+                        shape=v["shape"], body_pose=v["body_pose"],
                         scale=S, hand_pose=params.hand_pose, face_cam=out.face, face=params.face)
 
     def energy(self, stage: FitStage, camera_prior: bool = True) -> tuple[torch.Tensor, dict[str, float]]:
