@@ -107,6 +107,8 @@ def interleaved_ratio(body, seq, rounds: int = 6, per_round: int = 4) -> list[st
                 f.v[k] = t.detach().requires_grad_(k in names)
             opts[n] = torch.optim.Adam([f.v[k] for k in names], lr=1e-4)
         cost = {n: [] for n, _ in todo}
+        # the iteration of run_stage_together without its outlier passes and snapshots: in rounds
+        # of four iterations those would run every round, not three and thirty times a stage
         for _ in range(rounds):
             for n, st in todo:
                 f, t0 = fits[n], time.perf_counter()
