@@ -539,7 +539,7 @@ def test_colmaps_log_stays_off_the_terminal_through_a_bundle_adjustment(tmp_path
     assert "Global bundle adjustment" in text and "a line after the adjustment" in text
 
 
-def test_the_mapper_has_a_time_budget_per_attempt_but_plain_colmap_as_it_ships_has_none():
+def test_the_mapper_has_a_time_budget_twice_as_long_for_every_pair_and_none_as_colmap_ships():
     from egomocap.config import SfmConfig
     from egomocap.scene.colmap_sfm import MAPPING_MIN_S, Attempt, incremental_options
 
@@ -548,5 +548,9 @@ def test_the_mapper_has_a_time_budget_per_attempt_but_plain_colmap_as_it_ships_h
     assert incremental_options(cfg, Attempt("as configured"), frames=10).max_runtime_seconds == MAPPING_MIN_S
     assert incremental_options(cfg, Attempt("plain", plain=True), frames=100).max_runtime_seconds == 300
     assert incremental_options(cfg, Attempt("raw tool", plain=True, budget=False), frames=100).max_runtime_seconds == -1
+    exhaustive = Attempt("exhaustive, relaxed init", matcher="exhaustive", relaxed=True)
+    assert incremental_options(cfg, exhaustive, frames=30).max_runtime_seconds == 2 * MAPPING_MIN_S
+    assert incremental_options(cfg, exhaustive, frames=40).max_runtime_seconds == 2 * 3 * 40
     cfg.mapping_budget_s_per_frame = 0
     assert incremental_options(cfg, Attempt("as configured"), frames=100).max_runtime_seconds == -1
+    assert incremental_options(cfg, exhaustive, frames=100).max_runtime_seconds == -1

@@ -99,8 +99,9 @@ class SfmConfig:
     dense_keyframes: int = 30
     """Keyframes for the CPU dense step (its time grows linearly with them)."""
     mapping_budget_s_per_frame: float = 3.0
-    """Seconds COLMAP's mapper may spend on one attempt, per frame (at least 90 s); where it runs
-    out, the models made so far are kept. 0: no limit (COLMAP's own)."""
+    """Seconds COLMAP's mapper may spend on one attempt, per frame (at least 90 s; twice that where
+    the attempt matches every pair); where it runs out, the models made so far are kept. 0: no
+    limit (COLMAP's own)."""
     retry: bool = True
     """When the first attempt leaves frames unregistered, try again: wider matching with a relaxed
     initialisation, then plain COLMAP's own settings (no masks), and keep the attempt that

@@ -273,7 +273,10 @@ class Fitter:
         before_stage_together([self], stage)
 
     def place_undetected(self, stage: FitStage) -> None:
-        """Undetected frames (and hands) placed between their neighbours, by methods that fill."""
+        """Undetected frames (and hands) placed between their neighbours, by methods that fill;
+        before the face stage too, though the temporal and fingers' stages had moved them: held
+        as those stages left them instead, the face suite's lost frames came out no nearer the
+        truth and their heads 1 degree farther (docs/decisions.md, *The face stage's fill*)."""
         if self.fills():
             if stage.name != energies.FINGER_STAGE:  # the bodies are held there, as the temporal stage left them
                 self.fill_undetected()

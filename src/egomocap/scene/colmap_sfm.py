@@ -260,6 +260,12 @@ INTO_KEYFRAMES_BA_REFINEMENTS = 2
 # attempts took 97-203 s each, 9 of the stage's 16 minutes, for models without a 3D point
 # (docs/decisions.md, *The mapper's time budget*).
 MAPPING_MIN_S = 90.0
+# Exhaustive matching's attempts get this many times the budget: every pair matched, each point
+# is seen in more frames and each global adjustment is heavier. The shared forward walk's first
+# 30 frames, exhaustive with a relaxed initialisation, mapped 30 of 30 in 91.5 and 108.6 s
+# (3.0-3.6 s a frame; sequential attempts 0.4-1.2 s) and 14 of 30 where 90 s cut it
+# (docs/decisions.md, *The exhaustive attempt's budget*).
+EXHAUSTIVE_BUDGET_FACTOR = 2.0
 
 
 def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:
@@ -267,7 +273,8 @@ def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:
     it runs out, the models it has made so far are kept, as any attempt's."""
     if not attempt.budget or cfg.mapping_budget_s_per_frame <= 0:
         return -1
-    return int(np.ceil(max(MAPPING_MIN_S, cfg.mapping_budget_s_per_frame * frames)))
+    factor = EXHAUSTIVE_BUDGET_FACTOR if attempt.matcher == "exhaustive" else 1.0
+    return int(np.ceil(factor * max(MAPPING_MIN_S, cfg.mapping_budget_s_per_frame * frames)))
 
 
 def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, *, frames: int):
