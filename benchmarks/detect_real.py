@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from egomocap.config import RunConfig  # noqa: E402
 from egomocap.keypoints.tracking import box_of, iou  # noqa: E402
+from egomocap.native_log import native_stderr_to  # noqa: E402
 from egomocap.stages import Inputs, run_stages  # noqa: E402
 from egomocap.types import Frames, Keypoints2D  # noqa: E402
 from egomocap.workspace import Workspace  # noqa: E402
@@ -54,8 +55,9 @@ def measure(clip: Path, work: Path, max_frames: int | None) -> dict:
     run_stages(ws, cfg, Inputs(video=clip), until="frames")
     frames = Frames.load(ws.frames_npz)
     images = [cv2.cvtColor(cv2.imread(str(ws.frames_dir / p)), cv2.COLOR_BGR2RGB) for p in frames.paths]
-    video = plain_pose(images, static=False)
-    image = plain_pose(images, static=True)
+    with native_stderr_to(ws.root / "plain_mediapipe.log"):  # MediaPipe's own lines, as the detect stage's
+        video = plain_pose(images, static=False)
+        image = plain_pose(images, static=True)
     t = time.perf_counter()
     run_stages(ws, cfg, Inputs(video=clip), until="detect", force=("detect",))
     wall = time.perf_counter() - t

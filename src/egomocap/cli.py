@@ -255,6 +255,9 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
           motions: Optional[Path] = MotionsOpt,
           jobs: int = typer.Option(1, min=1, help="Pipeline level: sequences run at once, each in its own "
                                    "process with an equal share of the cores."),
+          starts: int = typer.Option(1, min=1, help="Keypoint level: fits per sequence, each from a start moved "
+                                     "by a micrometre; the table is their mean, with their spread beneath "
+                                     "(the fit is chaotic in its start)."),
           dense: Optional[str] = typer.Option(None, help="Pipeline level: the scene mesh, as sfm.dense (cpu, colmap "
                                               "or none: the ground's height field), to measure one against "
                                               "another; default the config's (cpu)."),
@@ -263,6 +266,8 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
     _setup_logging(verbose)
     if motions is not None and not Path(motions).is_dir():
         raise InputError(f"{motions}: not a folder of BVH clips")
+    if level == "pipeline" and starts != 1:
+        raise InputError(f"--starts {starts}: only with --level keypoints (the pipeline level fits each rendered run once)")
     if level == "pipeline":
         from .config import validate
         from .synth.pipeline_bench import markdown, run_pipeline_bench
@@ -274,11 +279,11 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
         result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, cfg=cfg)
         typer.echo(markdown(result))
     elif level == "keypoints":
-        from .synth.bench import run_bench, table_markdown
+        from .synth.bench import run_bench, spread_markdown, table_markdown
 
         fit_cfg = RunConfig.load(config).fit if config is not None else None
-        result = run_bench(out, quick=quick, log=typer.echo, fit_cfg=fit_cfg, motions=motions)
-        typer.echo(table_markdown(result["rows"]))
+        result = run_bench(out, quick=quick, log=typer.echo, fit_cfg=fit_cfg, motions=motions, starts=starts)
+        typer.echo(table_markdown(result["rows"]) + (spread_markdown(result["spread"], starts) if starts > 1 else ""))
     else:
         raise InputError(f"--level {level}: expected pipeline or keypoints")
     typer.echo(f"wrote {out / 'bench.json'} and {out / 'bench.md'} ({result['wall_s']:.0f} s)")

@@ -73,6 +73,39 @@ def suite(quick: bool = False, motions: str | None = None) -> list[SynthSpec]:
     return out
 
 
+# ``--starts N``: each sequence fitted N times, start k > 0 with the first frame-wise placement
+# moved by this much (a micrometre: nothing a measurement could tell apart). The fit is chaotic in
+# its start (a micrometre moved one sequence's MPJPE over 88-105 mm: the outlier rejection drops a
+# different handful of detections; docs/decisions.md, session 21), so a difference between two
+# settings means something only beyond the spread over starts that this prints.
+START_JITTER_M = 1e-6
+SPREAD_COLUMNS = ["MPJPE", "PA-MPJPE", "W-MPJPE", "scale_error"]
+
+
+def jitter_start(fitter, k: int, size: float = START_JITTER_M) -> None:
+    """Start ``k`` of a fit: its translations moved by ``size`` (normal, seeded by ``k``); start 0
+    as it is."""
+    import torch
+
+    if k:
+        g = torch.Generator().manual_seed(k)
+        t = fitter.v["transl"]
+        fitter.v["transl"] = t + size * torch.randn(t.shape, generator=g, dtype=t.dtype)
+
+
+def spread_rows(per_method: dict[str, list[dict]], starts: int, columns=SPREAD_COLUMNS) -> list[dict]:
+    """Per method: the standard deviation, over the starts, of each column's suite mean (rows of
+    ``per_method`` carry their ``start``); NaN with one start."""
+    out = []
+    for method, rows in per_method.items():
+        row = {"method": method}
+        for c in columns:
+            means = [mean_row([r for r in rows if r["start"] == k], [c])[c] for k in range(starts)]
+            row[c] = float(np.std(means, ddof=1)) if starts > 1 else float("nan")
+        out.append(row)
+    return out
+
+
 def quick_config(cfg: FitConfig) -> FitConfig:
     for s in cfg.stages:
         s.iterations = max(20, s.iterations // 3)
@@ -80,8 +113,9 @@ def quick_config(cfg: FitConfig) -> FitConfig:
 
 
 def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig | None = None,
-              motions: Path | None = None) -> dict:
-    """``fit_cfg``: the fit settings to measure (its method is replaced row by row); default settings if None."""
+              motions: Path | None = None, starts: int = 1) -> dict:
+    """``fit_cfg``: the fit settings to measure (its method is replaced row by row); default settings if None.
+    ``starts``: fits per sequence (:func:`jitter_start`); the table is their mean, ``spread`` their spread."""
     import copy
 
     import torch
@@ -101,32 +135,39 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
         cfg.method = "em"
         if quick:
             quick_config(cfg)
-        base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
-        base.run_stage(base.stages()[0])
-        for method, _ in rows_used:
-            if method in TOLD:  # full, told a true height: a fit of its own from the data stage on
-                key, gt_key = TOLD[method]
-                tcfg = copy.deepcopy(cfg)
-                tcfg.method = "full"
-                setattr(tcfg, key, float(seq.gt[gt_key]))
-                r = Fitter(body, seq.keypoints, seq.cameras, seq.scene, tcfg).run()
-            else:
-                r = base.branch(method, seq.cameras).run()
-            m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                          "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
-            m["sequence"] = f"{spec.interaction}@{spec.distance}m"
-            m["scale"] = r.scale
-            per_method[method].append(m)
-        log(f"{spec.interaction:12s} d={spec.distance:.1f} m  S_true={spec.scene_scale:.3f}  "
-            + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
-                        for meth, _ in rows_used))
+        for k in range(starts):
+            base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+            jitter_start(base, k)
+            base.run_stage(base.stages()[0])
+            for method, _ in rows_used:
+                if method in TOLD:  # full, told a true height: a fit of its own from the data stage on
+                    key, gt_key = TOLD[method]
+                    tcfg = copy.deepcopy(cfg)
+                    tcfg.method = "full"
+                    setattr(tcfg, key, float(seq.gt[gt_key]))
+                    told = Fitter(body, seq.keypoints, seq.cameras, seq.scene, tcfg)
+                    jitter_start(told, k)
+                    r = told.run()
+                else:
+                    r = base.branch(method, seq.cameras).run()
+                m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
+                              "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
+                m["sequence"] = f"{spec.interaction}@{spec.distance}m"
+                m["scale"] = r.scale
+                m["start"] = k
+                per_method[method].append(m)
+            log(f"{spec.interaction:12s} d={spec.distance:.1f} m  S_true={spec.scene_scale:.3f}"
+                + (f"  start {k}" if starts > 1 else "") + "  "
+                + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
+                            for meth, _ in rows_used))
     rows = [{"method": method, "label": label, **mean_row(per_method[method])} for method, label in rows_used]
-    result = {"suite": [asdict(s) for s in specs], "rows": rows, "per_sequence": per_method,
-              "wall_s": time.perf_counter() - t0, "quick": quick,
+    spread = [{"label": label, **r} for (_, label), r in zip(rows_used, spread_rows(per_method, starts))]
+    result = {"suite": [asdict(s) for s in specs], "rows": rows, "starts": starts, "spread": spread,
+              "per_sequence": per_method, "wall_s": time.perf_counter() - t0, "quick": quick,
               "fit": asdict(fit_cfg if fit_cfg is not None else FitConfig())}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "bench.json", result)
-    md = table_markdown(rows)
+    md = table_markdown(rows) + (spread_markdown(spread, starts) if starts > 1 else "")
     write_text(out_dir / "bench.md", md)
     return result
 
@@ -137,4 +178,15 @@ def table_markdown(rows: list[dict]) -> str:
     for r in rows:
         p = PAPER.get(r["method"], ("–", "–", "–"))
         lines.append(f"| {r['label']} | " + " | ".join(cell(r, c) for c in COLUMNS) + f" | {p[0]} / {p[1]} / {p[2]} |")
+    return "\n".join(lines) + "\n"
+
+
+def spread_markdown(spread: list[dict], starts: int) -> str:
+    """The spread over starts (:func:`spread_rows`) as a table under the means."""
+    lines = ["", f"Spread over {starts} starts (standard deviation of the suite mean; the table above is the mean):", "",
+             "| method | " + " | ".join(HEAD[c] for c in SPREAD_COLUMNS) + " |", "|" + "---|" * (len(SPREAD_COLUMNS) + 1)]
+    for r in spread:
+        lines.append(f"| {r['label']} | " + " | ".join("–" if not np.isfinite(r[c]) else
+                                                       f"{r[c]:.{3 if c == 'scale_error' else 1}f}"
+                                                       for c in SPREAD_COLUMNS) + " |")
     return "\n".join(lines) + "\n"
