@@ -22,6 +22,10 @@ def test_start_zero_is_the_fit_as_it_is_and_each_later_start_moves_by_a_micromet
     torch.testing.assert_close(f1.v["transl"], f1b.v["transl"], rtol=0, atol=0)  # seeded by the start
     assert not torch.equal(f1.v["transl"], f2.v["transl"])
     assert f1.v["transl"].dtype == torch.float64
+    leaf = _Fit()
+    leaf.v["transl"].requires_grad_(True)
+    jitter_start(leaf, 3)
+    assert leaf.v["transl"].is_leaf and leaf.v["transl"].requires_grad  # Adam can still take it
 
 
 def test_the_spread_is_the_standard_deviation_of_the_suite_mean_over_the_starts():

@@ -73,9 +73,9 @@ def suite(quick: bool = False, motions: str | None = None) -> list[SynthSpec]:
     return out
 
 
-# ``--starts N``: each sequence fitted N times, start k > 0 with the first frame-wise placement
+# ``--starts N``: each sequence fitted N times, start k > 0 with every frame's starting translation
 # moved by this much (a micrometre: nothing a measurement could tell apart). The fit is chaotic in
-# its start (a micrometre moved one sequence's MPJPE over 88-105 mm: the outlier rejection drops a
+# its start (a micrometre moved one sequence's MPJPE, with hands, over 88-105 mm: the outlier rejection drops a
 # different handful of detections; docs/decisions.md, session 21), so a difference between two
 # settings means something only beyond the spread over starts that this prints.
 START_JITTER_M = 1e-6
@@ -90,7 +90,8 @@ def jitter_start(fitter, k: int, size: float = START_JITTER_M) -> None:
     if k:
         g = torch.Generator().manual_seed(k)
         t = fitter.v["transl"]
-        fitter.v["transl"] = t + size * torch.randn(t.shape, generator=g, dtype=t.dtype)
+        moved = t.detach() + size * torch.randn(t.shape, generator=g, dtype=t.dtype)
+        fitter.v["transl"] = moved.requires_grad_(t.requires_grad)  # a leaf, as the fit made it
 
 
 def spread_rows(per_method: dict[str, list[dict]], starts: int, columns=SPREAD_COLUMNS) -> list[dict]:
