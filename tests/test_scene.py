@@ -455,6 +455,50 @@ def test_the_keyframes_attempt_is_skipped_when_the_first_one_mapped_keyframes(tm
                           "skipped": "an earlier attempt mapped these keyframes first"}
 
 
+def test_a_mapping_cut_by_its_time_budget_is_recorded_and_said(tmp_path, monkeypatch, caplog):
+    """The mapper stopped by ``max_runtime_seconds`` keeps its partial model silently; the product
+    records the cut in the attempt's record (and its outcome line) and warns with the setting that
+    gives it more time. A mapping that ends by itself, or one without a budget, is no cut."""
+    import time
+    from types import SimpleNamespace
+
+    import pycolmap
+
+    from egomocap.scene import colmap_sfm, stage
+
+    def mapper(seconds):
+        def run(db, image_dir, out, options=None, **kw):
+            time.sleep(seconds)
+            return {}
+        return run
+
+    for seconds, budget, cut in ((1.0, 1, True), (0.05, 1, False), (1.0, -1, False)):
+        monkeypatch.setattr(pycolmap, "incremental_mapping", mapper(seconds))
+        timings = {}
+        colmap_sfm.incremental_mapping(tmp_path, tmp_path, tmp_path, SimpleNamespace(max_runtime_seconds=budget), timings)
+        assert ("mapping_budget_cut_s" in timings) == cut, (seconds, budget)
+
+    model = SimpleNamespace(cameras={1: SimpleNamespace(mean_focal_length=lambda: 900.0, width=960, height=540)},
+                            num_reg_images=lambda: 14, num_points3D=lambda: 500)
+
+    def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
+        cut = {"mapping_budget_cut_s": 180.0} if attempt.matcher == "exhaustive" else {}
+        return colmap_sfm.SfmOutput(model, 1, [14], {"mapping_s": 1.0, **cut})
+
+    monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", colmap)
+    ws = Workspace(tmp_path / "run")
+    ws.sfm_dir.mkdir(parents=True)
+    with caplog.at_level("WARNING"):
+        _, _, _, records = stage.reconstruct(ws, None, [f"{i:04d}.png" for i in range(30)], SfmConfig(mask_person=False))
+    cut = [r for r in records if "mapping_budget_cut_s" in r]
+    assert [r["name"] for r in cut] == ["exhaustive, relaxed init", "plain COLMAP (exhaustive, no masks)"]
+    outcomes = stage.attempt_outcomes(records)
+    assert "exhaustive, relaxed init: 14 (mapping cut at 180 s)" in outcomes
+    assert "as configured: 14" in outcomes
+    said = [m for m in caplog.messages if "stopped at its time budget (180 s) with 14 of 30" in m]
+    assert len(said) == 2 and "sfm.mapping_budget_s_per_frame" in said[0]
+
+
 @pytest.mark.slow
 def test_the_lens_adjustment_keeps_a_good_model_and_undoes_a_runaway(synthetic_sfm, monkeypatch):
     """The mapper holds the lens distortion; one adjustment frees it at the end. On the rendered

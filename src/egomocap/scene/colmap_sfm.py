@@ -209,22 +209,21 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
             shutil.rmtree(key_dir, ignore_errors=True)
             key_dir.mkdir()
             opts.image_names = keyframes
-            recs = pycolmap.incremental_mapping(db, image_dir, key_dir, options=opts)
+            recs = incremental_mapping(db, image_dir, key_dir, opts, timings)
             if recs:  # every other frame registered into the keyframes' largest model
                 k = max(recs, key=lambda i: recs[i].num_reg_images())
                 log.info("sfm: %d of %d keyframes registered; registering the other frames",
                          recs[k].num_reg_images(), len(keyframes))
-                recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
-                                                    options=incremental_options(cfg, attempt, into_keyframes=True,
-                                                                                frames=len(names)),
-                                                    input_path=key_dir / str(k))
+                recs = incremental_mapping(db, image_dir, models_dir,
+                                           incremental_options(cfg, attempt, into_keyframes=True, frames=len(names)),
+                                           timings, input_path=key_dir / str(k))
             elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
                 log.info("sfm: no model from the keyframes; mapping every frame")
                 timings["keyframes_failed"] = 1.0
-                recs = pycolmap.incremental_mapping(db, image_dir, models_dir,
-                                                    options=incremental_options(cfg, attempt, frames=len(names)))
+                recs = incremental_mapping(db, image_dir, models_dir, incremental_options(cfg, attempt, frames=len(names)),
+                                           timings)
         else:
-            recs = pycolmap.incremental_mapping(db, image_dir, models_dir, options=opts)
+            recs = incremental_mapping(db, image_dir, models_dir, opts, timings)
     elif cfg.mapper == "global":
         recs = pycolmap.global_mapping(db, image_dir, models_dir)
     else:
@@ -266,6 +265,25 @@ MAPPING_MIN_S = 90.0
 # (3.0-3.6 s a frame; sequential attempts 0.4-1.2 s) and 14 of 30 where 90 s cut it
 # (docs/decisions.md, *The exhaustive attempt's budget*).
 EXHAUSTIVE_BUDGET_FACTOR = 2.0
+
+
+def incremental_mapping(db: Path, image_dir: Path, out: Path, opts, timings: dict, **kw) -> dict:
+    """COLMAP's incremental mapper into ``out``; where it ran to its time budget
+    (``opts.max_runtime_seconds``), ``timings["mapping_budget_cut_s"]`` says which budget, so the
+    attempt's record shows that its time, not its frames, ended it."""
+    import pycolmap
+
+    t = time.perf_counter()
+    recs = pycolmap.incremental_mapping(db, image_dir, out, options=opts, **kw)
+    budget = opts.max_runtime_seconds
+    if budget > 0 and time.perf_counter() - t >= budget - BUDGET_SLACK_S:
+        timings["mapping_budget_cut_s"] = float(budget)
+    return recs
+
+
+# COLMAP checks its clock between steps: cut mappings returned 0.2-1.6 s after the limit, so one
+# that ends within this of it is taken for cut
+BUDGET_SLACK_S = 0.5
 
 
 def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:

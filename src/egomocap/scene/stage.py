@@ -161,8 +161,11 @@ def start_from(a, k: int, tried: list, sfm: Path):
 
 
 def attempt_outcomes(records: list[dict]) -> list[str]:
-    """``name: registered`` (or ``failed``, ``skipped``) for each attempt record of ``sfm/report.json``."""
-    return [f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}" for a in records]
+    """``name: registered`` (or ``failed``, ``skipped``; ``(mapping cut at N s)`` where the time
+    budget ended it) for each attempt record of ``sfm/report.json``."""
+    return [f"{a['name']}: {a.get('registered', 'skipped' if 'skipped' in a else 'failed')}"
+            + (f" (mapping cut at {a['mapping_budget_cut_s']:.0f} s)" if "mapping_budget_cut_s" in a else "")
+            for a in records]
 
 
 def _rank(a: dict) -> tuple:
@@ -216,6 +219,10 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
              "models": out.num_models, "model_sizes": out.model_sizes,
              **{key: round(v, 2) for key, v in out.timings.items()}}
         records.append(r)
+        if "mapping_budget_cut_s" in r and r["registered"] < len(names):
+            log.warning("sfm: attempt %d (%s): COLMAP's mapping stopped at its time budget (%.0f s) with %d of %d "
+                        "frames registered; sfm.mapping_budget_s_per_frame gives it more (0: no limit)",
+                        k, a.name, r["mapping_budget_cut_s"], r["registered"], len(names))
         if best is None or _rank(r) > _rank(best_record):
             best, best_record, timings = rec, r, out.timings
         if r["registered"] == len(names) and r["points3D"] > 0 and plausible:
