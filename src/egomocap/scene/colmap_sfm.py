@@ -265,6 +265,9 @@ MAPPING_MIN_S = 90.0
 # (3.0-3.6 s a frame; sequential attempts 0.4-1.2 s) and 14 of 30 where 90 s cut it
 # (docs/decisions.md, *The exhaustive attempt's budget*).
 EXHAUSTIVE_BUDGET_FACTOR = 2.0
+# COLMAP checks its clock between steps: cut mappings returned 0.2-1.6 s after the limit, so one
+# that ends within this of it is taken for cut
+BUDGET_SLACK_S = 0.5
 
 
 def incremental_mapping(db: Path, image_dir: Path, out: Path, opts, timings: dict, **kw) -> dict:
@@ -279,11 +282,6 @@ def incremental_mapping(db: Path, image_dir: Path, out: Path, opts, timings: dic
     if budget > 0 and time.perf_counter() - t >= budget - BUDGET_SLACK_S:
         timings["mapping_budget_cut_s"] = float(budget)
     return recs
-
-
-# COLMAP checks its clock between steps: cut mappings returned 0.2-1.6 s after the limit, so one
-# that ends within this of it is taken for cut
-BUDGET_SLACK_S = 0.5
 
 
 def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:

@@ -99,10 +99,10 @@ def spread_rows(per_method: dict[str, list[dict]], starts: int, columns=SPREAD_C
     ``per_method`` carry their ``start``); NaN with one start."""
     out = []
     for method, rows in per_method.items():
+        means = [mean_row([r for r in rows if r["start"] == k], columns) for k in range(starts)]  # one per start
         row = {"method": method}
         for c in columns:
-            means = [mean_row([r for r in rows if r["start"] == k], [c])[c] for k in range(starts)]
-            row[c] = float(np.std(means, ddof=1)) if starts > 1 else float("nan")
+            row[c] = float(np.std([m[c] for m in means], ddof=1)) if starts > 1 else float("nan")
         out.append(row)
     return out
 
@@ -162,7 +162,8 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
                 + "  ".join(f"{meth}: W-MPJPE {per_method[meth][-1]['W-MPJPE']:.0f} mm S {per_method[meth][-1]['scale']:.3f}"
                             for meth, _ in rows_used))
     rows = [{"method": method, "label": label, **mean_row(per_method[method])} for method, label in rows_used]
-    spread = [{"label": label, **r} for (_, label), r in zip(rows_used, spread_rows(per_method, starts))]
+    labels = dict(rows_used)
+    spread = [{"label": labels[r["method"]], **r} for r in spread_rows(per_method, starts)]
     result = {"suite": [asdict(s) for s in specs], "rows": rows, "starts": starts, "spread": spread,
               "per_sequence": per_method, "wall_s": time.perf_counter() - t0, "quick": quick,
               "fit": asdict(fit_cfg if fit_cfg is not None else FitConfig())}
