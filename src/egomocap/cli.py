@@ -195,7 +195,9 @@ MotionsOpt = typer.Option(None, "--motions", help="A folder of BVH clips that mo
 
 @app.command()
 def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequence."),
-          interaction: str = typer.Option("greeting", help="greeting, touring, jogging or throw_catch."),
+          interaction: str = typer.Option("greeting", help="greeting, touring, jogging or throw_catch; with furniture "
+                                          "(gt.npz: furniture_boxes, contact_label): sitting (on a bench), leaning "
+                                          "(on a wall) or steps (walking up them)."),
           distance: float = typer.Option(2.0, help="Interpersonal distance, metres."),
           frames: int = typer.Option(60, help="Number of frames."),
           scene_scale: float = typer.Option(0.5, help="Unknown SfM scale applied to the scene and cameras."),

@@ -38,6 +38,8 @@ def farthest_points(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
 # Regions split by side: a walking partner has one sole on the ground and the other in the air,
 # and the contact term pulls only the nearest group in each frame (see fitting.terms.Contact).
 SIDED = ("soles", "palms")
+# The region of each automatic contact group id (the regions' order below, sided ones split in two).
+REGIONS = ("soles", "soles", "buttocks_thighs", "back", "palms", "palms")
 
 
 def _thin_and_group(v: np.ndarray, regions: dict[str, np.ndarray], per_region: int,

@@ -193,6 +193,7 @@ class Fitter:
         groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
         self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
             if scene is not None and len(scene.faces) else None
+        self.support = None  # the scene's upward surfaces for the body cue (scale_prior.Support), built when asked
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)
         self.hand_shape = HandShape(self.obs, self.K, list(hands.values()), cfg.sigma_hand_shape) \
             if self.fingers else None
@@ -385,11 +386,13 @@ class Fitter:
         detections; None without a ground plane."""
         if self.scene is None or self.scene.ground is None:
             return None
+        if self.support is None and len(self.scene.faces):
+            self.support = scale_prior.Support(self.scene)
         with torch.no_grad():
             s = self.state()
             _, t = self.cameras()
             return scale_prior.body_cue(s.contact_world, t, s.scale, self.scene.ground,
-                                        (self.reproj.conf > 0).sum(1) >= MIN_FOUND)
+                                        (self.reproj.conf > 0).sum(1) >= MIN_FOUND, self.support)
 
     def branch(self, method: str, cameras: CameraTrack) -> "Fitter":
         """A copy that continues from the current state with another method's later stages.

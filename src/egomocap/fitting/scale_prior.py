@@ -79,28 +79,65 @@ def initial_scale(cameras: CameraTrack, scene: SceneMesh | None, eye_height_m: f
     return float(max(abs(h), 1e-6) / eye_height_m)
 
 
+class Support:
+    """The scene's surfaces a body can stand or sit on (faces within ``MAX_TILT_DEG`` of facing up
+    along the ground's normal: the ground, treads, seats, table tops), to cast rays at (Open3D)."""
+
+    MAX_TILT_DEG = 45.0
+
+    def __init__(self, scene: SceneMesh):
+        import open3d as o3d
+
+        v, f = scene.vertices, scene.faces
+        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-12)
+        up = np.abs(fn @ np.asarray(scene.ground[:3])) > np.cos(np.radians(self.MAX_TILT_DEG))
+        self.faces = int(up.sum())
+        self.rays = o3d.t.geometry.RaycastingScene()
+        if self.faces:
+            self.rays.add_triangles(o3d.core.Tensor(v.astype(np.float32)), o3d.core.Tensor(f[up].astype(np.uint32)))
+
+    def first_hit(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """[N] the ray parameter of each ray's first hit on a surface (inf where none)."""
+        import open3d as o3d
+
+        if not self.faces:
+            return np.full(len(origins), np.inf)
+        rays = np.concatenate([origins, directions], 1).astype(np.float32)
+        return self.rays.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
+
+
 def body_cue(contact_world: torch.Tensor, cam_t: torch.Tensor, S: torch.Tensor, ground: np.ndarray,
-             found: torch.Tensor) -> float | None:
+             found: torch.Tensor, support: Support | None = None) -> float | None:
     """S_c, the body cue to S: the median over ``found`` frames of the S at which the lowest
-    contact vertex of the current (camera-frame) body touches the ground plane; None when no
-    frame has its contact vertices below its camera.
+    contact vertex of the current (camera-frame) body touches the scene; None when no frame has
+    its contact vertices below its camera.
 
     A world point is ``c_t + S * R_t v`` (camera centre c_t in SfM units, v metric), so the
     lowest contact vertex touches the plane n.x + d = 0 at ``S_t = -(n.c_t + d) / (n.R_t v)``.
+    With ``support`` (the scene's upward surfaces), S_t is where the ray ``c_t + S R_t v`` first
+    meets one of them instead: a partner on steps or a seat stands above the ground plane, and
+    the plane's S_t put them that far too low and too far (on the rendered steps S 62-69% off,
+    docs/decisions.md, *Sitting, leaning, steps*); frames whose ray meets none keep the plane's.
     In a walking or standing partner's frame the lowest vertex is the stance foot's, on the
-    ground; the median over frames rides over a jogger's flight phases. (Why this start, and
-    what else was measured: docs/decisions.md, *The body cue*.)
+    ground; the median over frames rides over a jogger's flight phases. (Why this start, and what else was
+    measured: docs/decisions.md, *The body cue*.)
     """
     n = torch.as_tensor(ground[:3], dtype=contact_world.dtype)
     d = float(ground[3])
     with torch.no_grad():
         rel = contact_world - (cam_t / S)[:, None]  # R_t v, metres, world axes
-        low = (rel @ n).min(1).values  # [T] most negative height offset
+        low, which = (rel @ n).min(1)  # [T] most negative height offset, and its vertex
         cam_h = cam_t @ n + d  # [T] camera heights, SfM units
         ok = (low < -0.2) & (cam_h > 0) & found
         if not ok.any():
             return None
-        return float((-cam_h[ok] / low[ok]).median())
+        S_t = -cam_h / low
+        if support is not None:
+            ray = rel[torch.arange(len(rel)), which]
+            hit = torch.as_tensor(support.first_hit(cam_t.double().numpy(), ray.double().numpy()), dtype=S_t.dtype)
+            S_t = torch.where(torch.isfinite(hit), hit, S_t)
+        return float(S_t[ok].median())
 
 
 def choose(S_eye: float, S_body: float | None, camera_h: float | None, cfg,

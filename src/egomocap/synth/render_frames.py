@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .furniture import Box
 from .textured_scene import Plane, box_planes, noise_texture, render
 
 SKIN = (0.86, 0.68, 0.56, 1.0)
@@ -20,7 +21,8 @@ CLOTHES = (0.2, 0.3, 0.55, 1.0)
 
 
 def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
-    """Ground around the action, four walls 7 m out, and crates kept clear of everyone's paths."""
+    """Ground around the action, four walls 7 m out, the partner's furniture (``gt``'s
+    ``furniture_boxes``, if any), and crates kept clear of everyone's paths and the furniture."""
     rng = np.random.default_rng(seed)
     paths = np.concatenate([gt["world_from_cam"][:, :2, 3], gt["joints_world"][:, 0, :2]])
     c = paths.mean(0)
@@ -34,11 +36,16 @@ def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
     for k, (o, u) in enumerate((((-7, -7), (14, 0)), ((-7, 7), (14, 0)), ((-7, -7), (0, 14)), ((7, -7), (0, 14)))):
         planes.append(Plane(np.array([c[0] + o[0], c[1] + o[1], 0.0]), np.array([u[0], u[1], 0.0]),
                             np.array([0, 0, 3.0]), noise_texture(1024, seed + 10 + k)))
+    boxes = [Box.from_array(a) for a in gt.get("furniture_boxes", np.zeros((0, 6)))]
+    for k, b in enumerate(boxes):  # the furniture the partner uses (furniture.py), each its own texture
+        planes += box_planes((b.cx, b.cy), (b.sx, b.sy, b.sz), noise_texture(512, seed + 20 + k))
+    clear = np.concatenate([paths] + [np.array([[b.cx + x * b.sx / 2, b.cy + y * b.sy / 2] for x in (-1, 0, 1)
+                                                for y in (-1, 0, 1)]) for b in boxes])
     crate = noise_texture(256, seed + 2)
     placed = 0
     while placed < 12:
         p = c + rng.uniform(-6, 6, 2)
-        if np.linalg.norm(paths - p, axis=1).min() > 1.5:
+        if np.linalg.norm(clear - p, axis=1).min() > 1.5:
             planes += box_planes(p, rng.uniform(0.4, 1.0, 3), crate)
             placed += 1
     return planes

@@ -27,7 +27,8 @@ from ..projection import project
 from ..rigid import transform
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from ..scene.rotation import PIVOT_IN_CAMERA
-from .motion import make_motion
+from .furniture import FURNITURE_INTERACTIONS, furniture_mesh, furniture_motion
+from .motion import INTERACTIONS, make_motion
 from .population import EYE_HEIGHT_RATIO, sample_adult_shape, sample_eye_height
 from .wearer import apply_wearer
 
@@ -282,13 +283,38 @@ def detections(uv: np.ndarray, kp_c: np.ndarray, spec: SynthSpec, rng: np.random
     return np.concatenate([xy, conf[..., None]], -1), in_view, lost
 
 
+def scene_without_furniture(scene: SceneMesh) -> SceneMesh:
+    """The ground alone of a sequence's scene: what the height field (``sfm.dense: none``) knows."""
+    if scene.face_kind is None:
+        return scene
+    faces = scene.faces[scene.face_kind == SceneMesh.GROUND]
+    used = np.unique(faces)
+    remap = np.full(len(scene.vertices), -1)
+    remap[used] = np.arange(len(used))
+    return SceneMesh(vertices=scene.vertices[used], faces=remap[faces], ground=scene.ground)
+
+
 def make_sequence(spec: SynthSpec, body) -> Sequence:
     rng = np.random.default_rng(spec.seed)
     T = spec.frames
     eye_height = spec.wearer_eye_height()
-    m = make_motion(spec.interaction, spec.distance, T, spec.fps, body.pose_joint_names, rng, eye_height)
+    furnished = spec.interaction in FURNITURE_INTERACTIONS
+    if spec.interaction not in INTERACTIONS and not furnished:
+        raise ValueError(f"unknown interaction '{spec.interaction}'; known: "
+                         f"{', '.join(INTERACTIONS + FURNITURE_INTERACTIONS)}")
+    if furnished and spec.motions is not None:
+        raise ValueError(f"{spec.interaction}: the furniture interactions are procedural; no motion capture "
+                         f"(--motions) moves them")
+    # (a furniture interaction draws the greeting's wearer first, so that the sequence's other draws
+    # come from the same place in the stream as every interaction's)
+    m = make_motion("greeting" if furnished else spec.interaction, spec.distance, T, spec.fps,
+                    body.pose_joint_names, rng, eye_height)
     dt = body.dtype
     shape, stature = sample_adult_shape(body, rng)
+    boxes, contact_label = [], np.full(T, -1)
+    if furnished:  # the partner sits, leans or climbs (furniture.py; its own stream)
+        m, boxes, contact_label = furniture_motion(spec.interaction, body, shape, spec.distance, T, spec.fps,
+                                                   eye_height, np.random.default_rng([spec.seed, 9]))
     if spec.motions is not None:  # real motion capture for the partner (its own stream)
         m = with_mocap(m, body, shape, spec, np.random.default_rng([spec.seed, 4]))
     # its own stream, so that the partner's motion and noise do not hang on the wearer's
@@ -353,7 +379,13 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
                        image_size=spec.image_size)
     gv, gf = ground_mesh()
     gv = gv + [pelvis[:, 0].mean(), pelvis[:, 1].mean(), 0]
-    scene = SceneMesh(vertices=sfm_from_world(gv), faces=gf, ground=np.array([0, 0, 1.0, -s * o[2]]))
+    kind = np.full(len(gf), SceneMesh.GROUND)
+    if boxes:  # the furniture as the dense scene would give it (scene_without_furniture: the height field's)
+        fv, ff = furniture_mesh(boxes)
+        gv, gf = np.concatenate([gv, fv]), np.concatenate([gf, ff + len(gv)])
+        kind = np.concatenate([kind, np.full(len(ff), SceneMesh.DENSE)])
+    scene = SceneMesh(vertices=sfm_from_world(gv), faces=gf, ground=np.array([0, 0, 1.0, -s * o[2]]),
+                      face_kind=kind if boxes else None)
 
     gt = {"keypoints_world": kp_w, "keypoints_cam": kp_c, "keypoints_2d": true_xyc, "joints_world": joints_w,
           "joints_cam": transform(c_from_w, joints_w),
@@ -362,7 +394,8 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "global_orient_world": orient, "transl_world": root, "body_pose": m.body_pose,
           "shape": shape.double().numpy(), "stature": np.array(stature),
           "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
-          "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source)}
+          "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source),
+          "furniture_boxes": np.array([b.as_array() for b in boxes]).reshape(-1, 6), "contact_label": contact_label}
     if m.hand_pose is not None:
         gt["hand_pose"] = m.hand_pose
     if face_cam is not None:
