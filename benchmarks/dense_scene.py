@@ -1,13 +1,14 @@
 """The CPU dense scene (``sfm.dense: cpu``) against the true surfaces of rendered sequences.
 
-    python benchmarks/dense_scene.py [--out DIR] [--frames N] [--keyframes N]
+    python benchmarks/dense_scene.py [--out DIR] [--frames N] [--keyframes N] [--only ROW ...]
 
 Each sequence is rendered (cached in ``DIR/render``) and run through detection and the camera
 stage with the dense step on; its mesh is then scored against the rendered scene's true planes
-(ground, four walls, crates), restricted to the surfaces that at least three keyframes see
-(ignoring the people, who hide a little of it): Chamfer distance, median accuracy and
-completeness (cm), F-score at 5 and 10 cm (``eval/scene_metrics.py``), and the time per
-keyframe. Two rows per sequence: the dense step on the *true* cameras (the stereo alone), and on
+(ground, four walls, crates, the furniture of the sitting and steps rows), restricted to the
+surfaces that at least three keyframes see (ignoring the people, who hide a little of it):
+Chamfer distance, median accuracy and completeness (cm), F-score at 5 and 10 cm
+(``eval/scene_metrics.py``), the recall at 5 cm of the furniture's own surfaces, and the time
+per keyframe. Two rows per sequence: the dense step on the *true* cameras (the stereo alone), and on
 *SfM's* cameras as the product runs (the world aligned to the truth by the similarity of the
 camera centres). Issue 19's target: F-score@5 cm >= 0.7. Each SfM run's scene is also drawn
 (``DIR/<run>_scene.png``: the ground's height field green, the dense mesh grey, the cameras red).
@@ -26,7 +27,9 @@ import numpy as np
 # (row, interaction, distance m, wearer motion)
 SEQUENCES = [("touring 2.5 m", "touring", 2.5, "interaction"), ("jogging 2.5 m", "jogging", 2.5, "interaction"),
              ("touring 1.5 m", "touring", 1.5, "interaction"), ("walk-stop-look", "touring", 2.5, "walk_stop_look"),
-             ("greeting, standing wearer", "greeting", 2.0, "interaction")]
+             ("greeting, standing wearer", "greeting", 2.0, "interaction"),
+             ("sitting on a bench", "sitting", 2.0, "interaction"), ("steps", "steps", 3.5, "interaction")]
+FURNITURE_FIRST_PLANE = 5  # scene_for's planes: the ground, four walls, then each piece of furniture's five
 SAMPLES_PER_M2 = 400
 VISIBILITY_SCALE = 4  # true depth maps for visibility at 1/4 of the frames' size
 
@@ -103,10 +106,13 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--keyframes", type=int, default=30)
+    ap.add_argument("--only", nargs="+", default=None, help="sequence rows to run (names as in the table)")
     args = ap.parse_args()
     root = args.out or Path(tempfile.mkdtemp(prefix="dense_scene_"))
     rows = []
     for k, (name, interaction, distance, wearer) in enumerate(SEQUENCES):
+        if args.only and name not in args.only:
+            continue
         spec = SynthSpec(interaction=interaction, distance=distance, frames=args.frames, seed=700 + k, wearer=wearer)
         syn = rendered(spec, root / "render")
         gt = dict(np.load(syn / "gt.npz"))
@@ -121,17 +127,29 @@ def main() -> None:
             rows.append({"sequence": name, "cameras": "sfm", "note": str(e).splitlines()[0][:90]})
             continue
         frames = Frames.load(ws.frames_npz)
-        truth = truth_points(scene_for(gt, spec.seed), gt["world_from_cam"], gt["K"], frames.image_size)
+        planes = scene_for(gt, spec.seed)
+        truth = truth_points(planes, gt["world_from_cam"], gt["K"], frames.image_size)
+        n_furniture = 5 * len(gt.get("furniture_boxes", ()))
+        furniture = truth_points(planes[FURNITURE_FIRST_PLANE:FURNITURE_FIRST_PLANE + n_furniture],
+                                 gt["world_from_cam"], gt["K"], frames.image_size) if n_furniture else np.zeros((0, 3))
+
+        def furniture_recall(mesh_points: np.ndarray) -> dict:
+            """recall@5 cm of the furniture's own surfaces seen by three keyframes (the seat, the treads)."""
+            if not len(furniture) or not len(mesh_points):
+                return {}
+            return {"furniture_R@5cm": surface_scores(mesh_points, furniture)["R@5cm"],
+                    "furniture_points": len(furniture)}
         # the stereo alone: true cameras, true K, the run's frames and people masks
         images, masks = _images_and_masks(ws, frames)
         t0 = time.perf_counter()
         v, f, rep = dense.dense_mesh(images, masks, gt["K"], gt["world_from_cam"], np.ones(len(images), bool),
                                      truth[np.random.default_rng(1).choice(len(truth), min(len(truth), 20000))],
                                      args.keyframes)
+        pts = sample_mesh(v, f, 200_000) if len(f) else np.zeros((0, 3))
         rows.append({"sequence": name, "cameras": "true", "truth_points": len(truth),
                      "s_per_keyframe": rep["depth_s_per_keyframe"], "fusion_s": rep["fusion_s"],
-                     "total_s": time.perf_counter() - t0, "faces": len(f),
-                     **surface_scores(sample_mesh(v, f, 200_000) if len(f) else np.zeros((0, 3)), truth)})
+                     "total_s": time.perf_counter() - t0, "faces": len(f), **surface_scores(pts, truth),
+                     **furniture_recall(pts)})
         print(rows[-1], flush=True)
         # as the product runs: SfM's cameras and mesh, aligned to the truth through the cameras
         cams = ws.cameras()
@@ -152,7 +170,8 @@ def main() -> None:
         df = scene.faces[scene.face_kind == SceneMesh.DENSE]
         d = report["dense"]
         row.update({"s_per_keyframe": d["depth_s_per_keyframe"], "fusion_s": d["fusion_s"], "total_s": d["seconds"],
-                    "faces": len(df), **surface_scores(sample_mesh(dv, df, 200_000), truth)})
+                    "faces": len(df), **surface_scores(sample_mesh(dv, df, 200_000), truth),
+                    **furniture_recall(sample_mesh(dv, df, 200_000))})
         rows.append(row)
         print(row, flush=True)
     print(table(rows))
@@ -162,7 +181,8 @@ def main() -> None:
 
 def table(rows: list[dict]) -> str:
     cols = [("sequence", "sequence"), ("cameras", "cameras"), ("F@5cm", "F@5 cm"), ("F@10cm", "F@10 cm"),
-            ("P@5cm", "precision@5"), ("R@5cm", "recall@5"), ("chamfer_cm", "Chamfer cm"),
+            ("P@5cm", "precision@5"), ("R@5cm", "recall@5"), ("furniture_R@5cm", "furniture recall@5"),
+            ("chamfer_cm", "Chamfer cm"),
             ("accuracy_cm", "acc. median cm"), ("completeness_cm", "comp. median cm"),
             ("s_per_keyframe", "s / keyframe"), ("fusion_s", "fusion s"), ("faces", "faces"), ("note", "note")]
     out = ["| " + " | ".join(h for _, h in cols) + " |", "|" + "---|" * len(cols)]

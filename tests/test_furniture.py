@@ -98,17 +98,21 @@ def test_the_sequence_scene_holds_the_furniture_and_the_height_field_view_does_n
     assert np.allclose(ground.vertices[ground.faces], seq.scene.vertices[seq.scene.faces[kinds == SceneMesh.GROUND]])
 
 
-def test_the_rendered_scene_has_the_furniture_and_keeps_crates_off_it(sequences):
+def test_the_rendered_scene_has_the_furniture_and_keeps_crates_off_it(body, sequences):
     from egomocap.synth.render_frames import scene_for
 
     gt = sequences["sitting", 1].gt
     plain = {k: v for k, v in gt.items() if k != "furniture_boxes"}
-    with_f, without = scene_for(gt), scene_for(plain)
-    assert len(with_f) == len(without) + 5  # the seat's four sides and top
-    seat = Box.from_array(gt["furniture_boxes"][0])
-    crates = with_f[1 + 4 + 5:]
-    corners = np.array([p.origin[:2] for p in crates])
-    assert np.linalg.norm(corners - [seat.cx, seat.cy], axis=1).min() > 0.8
+    assert len(scene_for(gt)) == len(scene_for(plain)) + 5  # the seat's four sides and top
+    # crates keep 1.5 m from the furniture too, not only from everyone's paths: beside a 4 m wall,
+    # away from the partner, they came within 0.65-1.07 m of it for these seeds without that rule
+    for seed in (1, 5, 7):
+        gt = make_sequence(SynthSpec(interaction="leaning", distance=2.0, frames=20, seed=seed), body).gt
+        wall = Box.from_array(gt["furniture_boxes"][0])
+        tops = scene_for(gt, seed)[1 + 4 + 5:][4::5]  # after the ground, four walls and the wall's box
+        centres = np.array([p.origin[:2] + (p.u[:2] + p.v[:2]) / 2 for p in tops])
+        q = np.abs(centres - [wall.cx, wall.cy]) - [wall.sx / 2, wall.sy / 2]
+        assert np.linalg.norm(np.maximum(q, 0), axis=1).min() > 1.2
 
 
 def test_the_body_cue_finds_a_partner_standing_on_a_step_where_the_plane_puts_them_too_low():
