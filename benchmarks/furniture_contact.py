@@ -9,8 +9,9 @@ it sees the furniture (the true boxes as mesh, ``Sequence.scene``), and with the
 what the height field knows (``sequence.scene_without_furniture``). Per sequence and per
 interaction: W-MPJPE and MPJPE (mm), |S error| (%), penetration (the deepest contact vertex
 inside the ground or furniture, mean over frames, mm; target <= 20) and the fraction of the
-frames in contact (seated, leaning, on the steps) whose labelled region is on its surface
-(``eval/contact_metrics.py``). Writes ``DIR/furniture_contact.json`` and ``.md``.
+frames in contact (seated, leaning, on the steps) whose labelled region is on its surface, both
+of the body as placed in its own scene (``eval/contact_metrics.py: scene_frame``). Writes
+``DIR/furniture_contact.json`` and ``.md``.
 """
 import argparse
 import json
@@ -22,14 +23,12 @@ import torch
 
 from egomocap.body.anny_body import AnnyBody
 from egomocap.config import FitConfig
-from egomocap.eval import metrics
-from egomocap.eval.contact_metrics import contact_held, penetration
+from egomocap.eval.contact_metrics import contact_held, penetration, scene_frame
 from egomocap.eval.evaluate import evaluate
 from egomocap.fitting.optimise import Fitter
 from egomocap.synth.bench import quick_config
 from egomocap.synth.furniture import Box
 from egomocap.synth.sequence import SynthSpec, make_sequence, scene_without_furniture
-from egomocap.types import metric_cameras
 
 KINDS = [("sitting", 2.0), ("leaning", 2.0), ("steps", 3.5)]
 SCENES = ("ground only", "with furniture")
@@ -41,9 +40,7 @@ def score(fitter: Fitter, r, seq) -> dict:
     m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
                   "world_from_cam": r.world_from_cam, "scale": r.scale}, gt, seq.spec.image_size)
     with torch.no_grad():
-        cw = fitter.state().contact_world.double().numpy()
-    R, t = metrics.align_through_cameras(metric_cameras(r.world_from_cam, r.scale), gt["world_from_cam"])
-    cw = cw @ R.T + t
+        cw = scene_frame(fitter.state().contact_world.double().numpy(), r.scale, r.world_from_cam, gt["world_from_cam"])
     boxes = [Box.from_array(a) for a in gt["furniture_boxes"]]
     groups = fitter.body.contact_groups.numpy()
     return {"W-MPJPE": m["W-MPJPE"], "MPJPE": m["MPJPE"], "S err %": 100 * m["scale_error"],

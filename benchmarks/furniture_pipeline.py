@@ -9,8 +9,9 @@ run`` runs it, once with each scene: MediaPipe, the camera stage, the full fit. 
 detected and posed, the scale error and W-MPJPE (``egomocap eval``), the penetration of the
 fitted contact vertices into the true solids (mm, mean over frames of the deepest; target <= 20)
 and the fraction of the frames in contact (seated, leaning, on the steps) whose region is on its
-surface (``eval/contact_metrics.py``); how the cameras were posed (``sfm``, or a rotation-only
-world, where no scale error is given), the scene's faces from the dense step and the stage times.
+surface, of the body as placed in its own SfM world (``eval/contact_metrics.py: scene_frame``);
+how the cameras were posed (``sfm``, or a rotation-only world, where neither the scale error nor
+the contact scores are given), the scene's faces from the dense step and the stage times.
 Writes ``DIR/furniture_pipeline.json`` and ``.md``.
 """
 import argparse
@@ -65,8 +66,11 @@ def run_one(spec: SynthSpec, out: Path, dense: str) -> dict:
     return {**row, "detected": float(rep["detect"].get("info", {}).get("detection_rate", np.nan)),
             "posed": float((cams.pose_source != "interpolated").mean()), "cameras by": mode, "W-MPJPE": m["W-MPJPE"],
             # a rotation world's cameras hardly move: no similarity to the truth's says the true S
-            "S err %": 100 * m["scale_error"] if mode == "sfm" else float("nan"), "penetr. mm": penetration(cw, boxes),
-            "contact held": contact_held(cw, groups, truth["contact_label"], boxes), "dense faces": dense_faces,
+            # (and no similarity of camera paths takes the body into the truth's world: no contact scores)
+            "S err %": 100 * m["scale_error"] if mode == "sfm" else float("nan"),
+            "penetr. mm": penetration(cw, boxes) if mode == "sfm" else float("nan"),
+            "contact held": contact_held(cw, groups, truth["contact_label"], boxes) if mode == "sfm" else float("nan"),
+            "dense faces": dense_faces,
             "sfm_s": float(rep["sfm"].get("wall_s", np.nan)), "fit_s": float(rep["fit"].get("wall_s", np.nan)),
             "wall_s": time.perf_counter() - t0}
 

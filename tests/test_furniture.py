@@ -145,3 +145,18 @@ def test_an_unknown_interaction_names_the_known_ones_and_furniture_refuses_motio
         make_sequence(SynthSpec(interaction="dancing"), body)
     with pytest.raises(ValueError, match="sitting: the furniture interactions are procedural"):
         make_sequence(SynthSpec(interaction="sitting", motions="/some/bvh"), body)
+
+
+def test_contact_is_scored_where_the_fit_put_the_body_in_its_scene_whatever_its_scale(sequences):
+    from egomocap.eval.contact_metrics import scene_frame
+
+    seq = sequences["steps", 1]
+    gt = seq.gt
+    s, R, o = float(gt["scene_scale"]), gt["sfm_from_world_R"], gt["sfm_from_world_t"]
+    pts = gt["joints_world"][:, :3]  # [T, 3, 3] any points of the truth's world
+    sfm = s * (pts @ R.T + o)  # where the sequence's SfM frame has them
+    cams = gt["world_from_cam"].copy()
+    cams[:, :3, :3] = R @ cams[:, :3, :3]
+    cams[:, :3, 3] = s * (cams[:, :3, 3] @ R.T + o)
+    for S_fit in (s, 1.3 * s):  # the fit's metric world is its SfM world over its own S, right or not
+        assert np.allclose(scene_frame(sfm / S_fit, S_fit, cams, gt["world_from_cam"]), pts, atol=1e-6)

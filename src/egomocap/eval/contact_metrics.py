@@ -3,8 +3,11 @@ on the seat, lean on the wall, stand on the tread, and how deep does it go into 
 
 The truth's scene is a ground half-space and boxes (``synth/furniture.py``); distances are
 signed distances to their union (negative inside), in the truth's metric world, of the body's
-contact vertices (``body/contact.py``) after the fit's world is aligned to the truth by its
-cameras, as every world metric is.
+contact vertices (``body/contact.py``) as the fit placed them in its *SfM* world, taken to the
+truth's by the similarity of the two camera paths (:func:`scene_frame`). So the scores say how
+the body touches the scene it was fitted in, apart from the scale error: aligned at the fit's
+own S instead (as W-MPJPE is), a 6.8% error in S alone moved a body with its feet on its own
+floor 11 cm through the true one (docs/decisions.md, *Sitting, leaning, steps*).
 """
 
 from __future__ import annotations
@@ -42,22 +45,28 @@ def contact_held(contact_world: np.ndarray, groups: np.ndarray, label: np.ndarra
     return float(np.mean(held))
 
 
+def scene_frame(metric_world: np.ndarray, scale: float, world_from_cam: np.ndarray,
+                truth_world_from_cam: np.ndarray) -> np.ndarray:
+    """Points of a fit's metric world (SfM units / ``scale``) in the truth's world, through the
+    fit's SfM world: the similarity that takes its cameras (``world_from_cam``, SfM units) onto
+    the true ones."""
+    from . import metrics
+
+    s, R, t = metrics.similarity_through_cameras(world_from_cam, truth_world_from_cam)
+    return s * (metric_world * scale) @ R.T + t
+
+
 def fitted_contact_in_truth(bodies, truth: dict) -> np.ndarray:
     """[T, C, 3] the contact vertices of a run's fitted bodies (``Workspace.bodies``) in the
-    truth's world: posed again from the parameters, put in the fit's metric world, aligned to
-    the truth by the cameras (as every world metric is, ``eval/evaluate.py``)."""
+    truth's world (:func:`scene_frame`), posed again from the parameters."""
     import torch
 
     from ..body.base import BodyParams
     from ..config import FitConfig
-    from ..eval import metrics
     from ..fitting.stage import make_body
-    from ..types import metric_cameras
 
     body = make_body(FitConfig(body=bodies.model))
     with torch.no_grad():
         ccam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), "body25"
                     ).contact.double().numpy()
-    world = bodies.cam_to_metric_world(ccam)
-    R, t = metrics.align_through_cameras(metric_cameras(bodies.world_from_cam, bodies.scale), truth["world_from_cam"])
-    return world @ R.T + t
+    return scene_frame(bodies.cam_to_metric_world(ccam), bodies.scale, bodies.world_from_cam, truth["world_from_cam"])
