@@ -25,7 +25,7 @@ import torch
 
 from ..body.contact import REGIONS
 from .motion import Motion, _gait, relaxed_pose
-from .wearer import head_turns
+from .wearer import head_turns, min_jerk
 
 FURNITURE_INTERACTIONS = ("sitting", "leaning", "steps")
 STEP_RISE, STEP_TREAD, STEP_COUNT, STEP_WIDTH = 0.16, 0.32, 4, 1.4  # m: a common outdoor flight
@@ -112,11 +112,6 @@ def _region(body, name: str) -> np.ndarray:
     return np.isin(g, [i for i, r in enumerate(REGIONS) if r == name])
 
 
-def _blend(t: np.ndarray, t0: float, duration: float) -> np.ndarray:
-    s = np.clip((t - t0) / duration, 0.0, 1.0)
-    return s ** 3 * (10 - 15 * s + 6 * s ** 2)
-
-
 def _planted(contact: np.ndarray, soles: np.ndarray, feet_xy: np.ndarray) -> np.ndarray:
     """[T, 2] root xy that keeps the soles' centre at ``feet_xy``."""
     return feet_xy - contact[:, soles, :2].mean(1)
@@ -148,7 +143,7 @@ def sitting(body, shape, distance, T, fps, eye_height, rng):
         seated[idx[f"upperarm01.{side}"], 0] = -1.0  # the hands forward over the thighs (-x flexes
         seated[idx[f"lowerarm01.{side}"], 0] = 0.5  # the shoulder), not hanging into the seat
     t0 = min(0.6, 0.2 * t[-1])
-    s = _blend(t, t0, 1.2)
+    s = min_jerk(t, t0, 1.2)
     pose = pose * (1 - s)[:, None, None] + seated[None] * s[:, None, None]
     pose[:, idx["lowerarm01.R"], 0] += 0.4 * s * (1 + np.sin(2 * np.pi * 0.8 * t))  # a talking hand
     R = _yaw_matrices(np.zeros(T))  # anny faces -Y: towards the wearer, who is at -Y
@@ -179,7 +174,7 @@ def leaning(body, shape, distance, T, fps, eye_height, rng):
     pose, idx = relaxed_pose(body.pose_joint_names, T)
     pose[:, idx["lowerarm01.R"], 0] += 0.3 * (1 + np.sin(2 * np.pi * 0.6 * t))
     t0 = min(0.5, 0.15 * t[-1])
-    s = _blend(t, t0, 1.0)
+    s = min_jerk(t, t0, 1.0)
     tilt = -np.radians(LEAN_DEG) * s  # about +X: negative tips the head to +Y, backwards
     pose[:, idx["spine03"], 0] += 0.2 * s  # the upper trunk curled forward, the head off the wall
     R = np.stack([roma.rotvec_to_rotmat(torch.tensor([a, 0.0, 0.0], dtype=torch.float64)).numpy() for a in tilt])
