@@ -1,7 +1,7 @@
 """Sitting on a bench, leaning on a wall, walking up steps: the fit with the furniture in its
 scene against the ground alone (issue 19, acceptance 2, at the keypoint level).
 
-    python benchmarks/furniture_contact.py [--seeds 2] [--frames 40] [--quick] [--out DIR]
+    python benchmarks/furniture_contact.py [--seeds 2] [--frames 40] [--starts 1] [--quick] [--out DIR]
 
 Keypoint-level sequences of the furniture interactions (``synth/furniture.py``), other seeds and
 scene scales. Each is fitted by the full method twice: with the scene the dense step gives when
@@ -10,7 +10,10 @@ what the height field knows (``sequence.scene_without_furniture``). Per sequence
 interaction: W-MPJPE and MPJPE (mm), |S error| (%), penetration (the deepest contact vertex
 inside the ground or furniture, mean over frames, mm; target <= 20) and the fraction of the
 frames in contact (seated, leaning, on the steps) whose labelled region is on its surface, both
-of the body as placed in its own scene (``eval/contact_metrics.py: scene_frame``). Writes
+of the body as placed in its own scene (``eval/contact_metrics.py: scene_frame``). With
+``--starts N`` each fit runs from N starts a micrometre apart (``synth.bench.jitter_start``): the
+means are over them, and beneath them the standard deviation over the starts of each
+interaction's mean, the size a difference must exceed to mean anything. Writes
 ``DIR/furniture_contact.json`` and ``.md``.
 """
 import argparse
@@ -26,7 +29,7 @@ from egomocap.config import FitConfig
 from egomocap.eval.contact_metrics import contact_held, penetration, scene_frame
 from egomocap.eval.evaluate import evaluate
 from egomocap.fitting.optimise import Fitter
-from egomocap.synth.bench import quick_config
+from egomocap.synth.bench import jitter_start, quick_config
 from egomocap.synth.furniture import Box
 from egomocap.synth.sequence import SynthSpec, make_sequence, scene_without_furniture
 
@@ -60,6 +63,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=2, help="sequences per interaction")
     ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--starts", type=int, default=1, help="fits per sequence and scene, from starts 1e-6 m apart")
     ap.add_argument("--quick", action="store_true", help="a third of the iterations")
     ap.add_argument("--out", type=Path, default=Path("furniture_contact_out"))
     args = ap.parse_args()
@@ -73,28 +77,39 @@ def main() -> None:
             spec = SynthSpec(interaction=inter, distance=d, frames=args.frames, scene_scale=scale, seed=900 + k)
             seq = make_sequence(spec, body)
             for name, scene in zip(SCENES, (scene_without_furniture(seq.scene), seq.scene)):
-                cfg = FitConfig()
-                if args.quick:
-                    quick_config(cfg)
-                t0 = time.perf_counter()
-                f = Fitter(body, seq.keypoints, seq.cameras, scene, cfg)
-                r = f.run()
-                row = {"sequence": f"{inter} seed {900 + k}", "interaction": inter, "scene": name,
-                       **score(f, r, seq), "fit_s": time.perf_counter() - t0}
-                per_seq.append(row)
-                print(f"{row['sequence']:18s} {name:15s} " + "  ".join(f"{c} {row[c]:.3g}" for c in COLS)
-                      + f"  fit {row['fit_s']:.0f} s", flush=True)
-    means = []
+                for start in range(args.starts):
+                    cfg = FitConfig()
+                    if args.quick:
+                        quick_config(cfg)
+                    t0 = time.perf_counter()
+                    f = Fitter(body, seq.keypoints, seq.cameras, scene, cfg)
+                    jitter_start(f, start)
+                    r = f.run()
+                    label = f"{inter} seed {900 + k}" + (f" start {start}" if args.starts > 1 else "")
+                    row = {"sequence": label, "interaction": inter, "scene": name, "start": start,
+                           **score(f, r, seq), "fit_s": time.perf_counter() - t0}
+                    per_seq.append(row)
+                    print(f"{row['sequence']:18s} {name:15s} start {start} "
+                          + "  ".join(f"{c} {row[c]:.3g}" for c in COLS) + f"  fit {row['fit_s']:.0f} s", flush=True)
+    means, spread = [], []
     for inter, _ in KINDS:
         for name in SCENES:
             rs = [r for r in per_seq if r["interaction"] == inter and r["scene"] == name]
             means.append({"interaction": inter, "scene": name,
                           **{c: float(np.nanmean([r[c] for r in rs])) for c in COLS}})
-    md = (f"Means over {args.seeds} seeds, {args.frames} frames at 10 fps, the full method:\n\n"
-          + table(means, "interaction") + "\nPer sequence:\n\n" + table(per_seq, "sequence"))
+            per_start = [[r for r in rs if r["start"] == k] for k in range(args.starts)]
+            spread.append({"interaction": inter, "scene": name,
+                           **{c: float(np.std([np.nanmean([r[c] for r in p]) for p in per_start], ddof=1))
+                              if args.starts > 1 else float("nan") for c in COLS}})
+    md = (f"Means over {args.seeds} seeds and {args.starts} start(s), {args.frames} frames at 10 fps, the full method:"
+          "\n\n" + table(means, "interaction"))
+    if args.starts > 1:
+        md += f"\nStandard deviation over the {args.starts} starts of each mean:\n\n" + table(spread, "interaction")
+    md += "\nPer sequence:\n\n" + table(per_seq, "sequence")
     print("\n" + md)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "furniture_contact.json").write_text(json.dumps({"per_sequence": per_seq, "means": means}, indent=1))
+    (args.out / "furniture_contact.json").write_text(json.dumps({"per_sequence": per_seq, "means": means,
+                                                                 "spread": spread}, indent=1))
     (args.out / "furniture_contact.md").write_text(md)
 
 
