@@ -25,6 +25,7 @@ from egomocap.config import RunConfig
 from egomocap.errors import EgomocapError
 from egomocap.eval.contact_metrics import contact_held, fitted_contact_in_truth, penetration
 from egomocap.eval.evaluate import evaluate_run
+from egomocap.fitting.stage import make_body
 from egomocap.stages import Inputs, run_stages
 from egomocap.synth.furniture import Box
 from egomocap.synth.pipeline_bench import rendered, spec_key
@@ -37,7 +38,7 @@ KINDS = [("sitting", 2.0), ("leaning", 2.0), ("steps", 3.5)]
 SCENES = ("none", "cpu")
 
 
-def run_one(spec: SynthSpec, out: Path, dense: str) -> dict:
+def run_one(spec: SynthSpec, out: Path, dense: str, body) -> dict:
     syn = rendered(spec, out / "render")
     cfg = RunConfig()
     cfg.video.fps = None
@@ -54,12 +55,9 @@ def run_one(spec: SynthSpec, out: Path, dense: str) -> dict:
         truth = {k: z[k] for k in z.files}
     m = evaluate_run(ws.root, syn / "gt.npz", write=False)
     bodies = ws.bodies()
-    cw = fitted_contact_in_truth(bodies, truth)
+    cw = fitted_contact_in_truth(bodies, truth, body)
     boxes = [Box.from_array(a) for a in truth["furniture_boxes"]]
-    from egomocap.body.anny_body import AnnyBody
-    import torch
-
-    groups = AnnyBody(torch.float32).contact_groups.numpy()
+    groups = body.contact_groups.numpy()
     cams, scene = ws.cameras(), SceneMesh.load(ws.scene_npz)
     dense_faces = int((scene.face_kind == SceneMesh.DENSE).sum()) if scene.face_kind is not None else 0
     mode = str(rep["sfm"].get("info", {}).get("mode", "sfm"))
@@ -98,13 +96,14 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", default=None, help="interactions to run (default: all three)")
     args = ap.parse_args()
     use_threads(2)
+    body = make_body(RunConfig().fit)  # the model every run fits (the default's), posed again to score
     rows = []
     for k, (inter, d) in enumerate(KINDS):
         if args.only and inter not in args.only:
             continue
         spec = SynthSpec(interaction=inter, distance=d, frames=args.frames, seed=950 + k)
         for dense in SCENES:
-            rows.append(run_one(spec, args.out, dense))
+            rows.append(run_one(spec, args.out, dense, body))
             print(table(rows[-1:]).splitlines()[-1], flush=True)
     md = table(rows)
     print("\n" + md)

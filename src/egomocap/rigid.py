@@ -29,6 +29,11 @@ def similarity(x: np.ndarray, y: np.ndarray, scale: bool = True) -> tuple[float,
     return (float(out[2]) if scale else 1.0), R.numpy(), t.numpy()
 
 
+def yaw_matrices(yaw: np.ndarray) -> np.ndarray:
+    """[T, 3, 3] rotations about +Z by each angle of ``yaw`` (radians)."""
+    return np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy() for h in yaw])
+
+
 def transform(T: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points through rigid 4x4 transforms: ``T`` [4, 4] with points [..., 3], or ``T`` [F, 4, 4]
     with points [F, N, 3] (one transform per frame)."""

@@ -42,6 +42,11 @@ SIDED = ("soles", "palms")
 REGIONS = ("soles", "soles", "buttocks_thighs", "back", "palms", "palms")
 
 
+def region_mask(groups: np.ndarray, name: str) -> np.ndarray:
+    """Mask over contact vertices (their automatic group ids) of one region of :data:`REGIONS`."""
+    return np.isin(groups, [i for i, r in enumerate(REGIONS) if r == name])
+
+
 def _thin_and_group(v: np.ndarray, regions: dict[str, np.ndarray], per_region: int,
                     lateral: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Thin each region to ``per_region`` spread vertices; label groups (sided regions split by

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..body.contact import REGIONS
+from ..body.contact import REGIONS, region_mask
 
 HELD_M = 0.04  # a region is on its surface when its nearest tenth is within this of it
 
@@ -38,10 +38,8 @@ def contact_held(contact_world: np.ndarray, groups: np.ndarray, label: np.ndarra
     if not len(frames):
         return float("nan")
     d = scene_signed_distance(contact_world[frames], boxes)
-    held = []
-    for k, t in enumerate(frames):
-        mask = np.isin(groups, [i for i, r in enumerate(REGIONS) if r == REGIONS[label[t]]])
-        held.append(abs(np.percentile(d[k, mask], 10)) < HELD_M)
+    masks = {g: region_mask(groups, REGIONS[g]) for g in set(label[frames].tolist())}
+    held = [abs(np.percentile(d[k, masks[label[t]]], 10)) < HELD_M for k, t in enumerate(frames)]
     return float(np.mean(held))
 
 
@@ -56,16 +54,14 @@ def scene_frame(metric_world: np.ndarray, scale: float, world_from_cam: np.ndarr
     return s * (metric_world * scale) @ R.T + t
 
 
-def fitted_contact_in_truth(bodies, truth: dict) -> np.ndarray:
+def fitted_contact_in_truth(bodies, truth: dict, body) -> np.ndarray:
     """[T, C, 3] the contact vertices of a run's fitted bodies (``Workspace.bodies``) in the
-    truth's world (:func:`scene_frame`), posed again from the parameters."""
+    truth's world (:func:`scene_frame`), posed again from the parameters by ``body`` (the run's
+    model: ``fitting.stage.make_body``)."""
     import torch
 
     from ..body.base import BodyParams
-    from ..config import FitConfig
-    from ..fitting.stage import make_body
 
-    body = make_body(FitConfig(body=bodies.model))
     with torch.no_grad():
         ccam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), "body25"
                     ).contact.double().numpy()

@@ -87,10 +87,10 @@ class Support:
 
     def __init__(self, scene: SceneMesh):
         import open3d as o3d
+        import trimesh
 
         v, f = scene.vertices, scene.faces
-        fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-        fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-12)
+        fn = trimesh.Trimesh(v, f, process=False).face_normals  # as the contact term takes them
         up = np.abs(fn @ np.asarray(scene.ground[:3])) > np.cos(np.radians(self.MAX_TILT_DEG))
         self.faces = int(up.sum())
         self.rays = o3d.t.geometry.RaycastingScene()

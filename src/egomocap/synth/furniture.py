@@ -23,7 +23,8 @@ import numpy as np
 import roma
 import torch
 
-from ..body.contact import REGIONS
+from ..body.contact import REGIONS, region_mask
+from ..rigid import yaw_matrices
 from .motion import Motion, _gait, relaxed_pose
 from .wearer import head_turns, min_jerk
 
@@ -90,10 +91,6 @@ def furniture_mesh(boxes: list[Box]) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(vs), np.concatenate(fs)
 
 
-def _yaw_matrices(heading: np.ndarray) -> np.ndarray:
-    return np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy() for h in heading])
-
-
 def _local_contact(body, pose: np.ndarray, shape: torch.Tensor, R: np.ndarray, vertices: bool = False) -> np.ndarray:
     """[T, C, 3] contact vertices (``vertices``: [T, V, 3] every vertex) of the posed body turned
     by R [T, 3, 3], root at the origin."""
@@ -107,9 +104,8 @@ def _local_contact(body, pose: np.ndarray, shape: torch.Tensor, R: np.ndarray, v
 
 
 def _region(body, name: str) -> np.ndarray:
-    """Mask over the contact vertices of one region (:data:`REGIONS`)."""
-    g = body.contact_groups.cpu().numpy()
-    return np.isin(g, [i for i, r in enumerate(REGIONS) if r == name])
+    """Mask over the body's contact vertices of one region (:data:`REGIONS`)."""
+    return region_mask(body.contact_groups.cpu().numpy(), name)
 
 
 def _planted(contact: np.ndarray, soles: np.ndarray, feet_xy: np.ndarray) -> np.ndarray:
@@ -146,7 +142,7 @@ def sitting(body, shape, distance, T, fps, eye_height, rng):
     s = min_jerk(t, t0, 1.2)
     pose = pose * (1 - s)[:, None, None] + seated[None] * s[:, None, None]
     pose[:, idx["lowerarm01.R"], 0] += 0.4 * s * (1 + np.sin(2 * np.pi * 0.8 * t))  # a talking hand
-    R = _yaw_matrices(np.zeros(T))  # anny faces -Y: towards the wearer, who is at -Y
+    R = yaw_matrices(np.zeros(T))  # anny faces -Y: towards the wearer, who is at -Y
     c = _local_contact(body, pose, shape, R)
     cs = _local_contact(body, seated[None], shape, R[:1])[0]
     soles, butt = _region(body, "soles"), _region(body, "buttocks_thighs")
@@ -211,7 +207,7 @@ def steps(body, shape, distance, T, fps, eye_height, rng):
     _gait(pose, idx, phase, 1.0)
     x = speed * (t - t[-1] / 2)
     heading = np.full(T, np.pi / 2)  # anny's -Y forward turned onto +X
-    R = _yaw_matrices(heading)
+    R = yaw_matrices(heading)
     c = _local_contact(body, pose, shape, R)
     soles = _region(body, "soles")
     x0 = -0.3 * speed * t[-1]  # the first riser a fifth of the way in

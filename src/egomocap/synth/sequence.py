@@ -24,7 +24,7 @@ from ..body.base import BodyParams
 from ..keypoints.truncation import inside_image, partial_frames
 from ..look_at import look_along
 from ..projection import project
-from ..rigid import transform
+from ..rigid import transform, yaw_matrices
 from ..types import CameraTrack, Keypoints2D, SceneMesh
 from ..scene.rotation import PIVOT_IN_CAMERA
 from .furniture import FURNITURE_INTERACTIONS, furniture_mesh, furniture_motion
@@ -151,8 +151,7 @@ def stand_on_ground(body, pose: torch.Tensor, heading: np.ndarray, root_xy: np.n
     """global_orient [T, 3] and root [T, 3] of a body turned by ``heading`` about +Z, over
     ``root_xy``, with its lowest contact vertex (a sole) on z = 0 in every frame."""
     T = len(heading)
-    R_wb = np.stack([roma.rotvec_to_rotmat(torch.tensor([0.0, 0.0, h], dtype=torch.float64)).numpy()
-                     for h in heading])
+    R_wb = yaw_matrices(heading)
     zero = torch.zeros(T, 3, dtype=body.dtype)
     with torch.no_grad():
         local = body(BodyParams(zero, zero, pose, shape), joint_set)
