@@ -169,9 +169,9 @@ def main() -> None:
         dv = s * scene.vertices @ R.T + t
         df = scene.faces[scene.face_kind == SceneMesh.DENSE]
         d = report["dense"]
+        pts = sample_mesh(dv, df, 200_000)
         row.update({"s_per_keyframe": d["depth_s_per_keyframe"], "fusion_s": d["fusion_s"], "total_s": d["seconds"],
-                    "faces": len(df), **surface_scores(sample_mesh(dv, df, 200_000), truth),
-                    **furniture_recall(sample_mesh(dv, df, 200_000))})
+                    "faces": len(df), **surface_scores(pts, truth), **furniture_recall(pts)})
         rows.append(row)
         print(row, flush=True)
     print(table(rows))
