@@ -219,6 +219,9 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
                                        "(mediapipe33+hands) for the fit's fingers."),
           face: bool = typer.Option(False, help="keypoints.npz has the partner's face landmarks (where the face is "
                                     "turned towards the camera; gt.npz: face_cam) for the fit's face."),
+          camera_effects: bool = typer.Option(False, help="With --render: the frames as a headset's camera records "
+                                              "them (motion blur of head turns, a wide lens's barrel distortion, "
+                                              "exposure drift, sensor noise, JPEG; gt.npz: dist)."),
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -231,7 +234,7 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
                          distractors=distractors, companions=companions, fingers=fingers, face=face,
-                         **({"joint_set": "mediapipe33+hands"} if fingers else {}))
+                         camera_effects=camera_effects, **({"joint_set": "mediapipe33+hands"} if fingers else {}))
         if distractors < 0 or companions < 0:
             raise ValueError(f"--distractors and --companions must be 0 or more, got {distractors} and {companions}")
         ws, seq = write_synthetic_run(out, spec, render=render)

@@ -21,6 +21,22 @@ def opencv_distortion(dist):
     return d
 
 
+def undistort_pixels(xy, K, dist):
+    """Pixels [..., 2] seen through the lens ``dist`` (COLMAP's order) as the pinhole camera ``K``
+    would see them (OpenCV's iterative inverse, to 1e-9 of a normalised unit)."""
+    import cv2
+    import numpy as np
+
+    xy = np.asarray(xy, np.float64)
+    d = opencv_distortion(dist)
+    if not np.any(d) or xy.size == 0:
+        return xy.copy()
+    K = np.asarray(K, np.float64)
+    criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-9)
+    out = cv2.undistortPointsIter(xy.reshape(-1, 1, 2), K, d, None, K, criteria)
+    return out.reshape(xy.shape)
+
+
 def project(points_cam, K):
     """[..., 3] camera-frame points -> [..., 2] pixels; ``points_cam`` and ``K`` both NumPy or
     both torch (differentiable)."""

@@ -52,6 +52,27 @@ def usable_keypoints(kps: Keypoints2D, path) -> Keypoints2D:
     return kps
 
 
+def pinhole_keypoints(kps: Keypoints2D, cams) -> Keypoints2D:
+    """``kps`` as the pinhole camera ``cams.K`` would see them: the lens distortion the camera
+    stage estimated (``cams.dist``) taken out of every point, body, hands and face, so that the
+    fit, which projects through ``K`` alone, matches them everywhere in the frame (a wide lens's
+    barrel moves a point at the corner of a 640x360 frame by 40 px at k1 = -0.12)."""
+    from ..projection import opencv_distortion, undistort_pixels
+
+    if not np.any(opencv_distortion(cams.dist)):
+        return kps
+
+    def pinhole(xyc):
+        if xyc is None:
+            return None
+        out = xyc.copy()
+        seen = xyc[..., 2] > 0
+        out[seen, :2] = undistort_pixels(xyc[seen, :2], cams.K, cams.dist)
+        return out
+
+    return dataclasses.replace(kps, xyc=pinhole(kps.xyc), face=pinhole(kps.face))
+
+
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -> dict[str, Any]:
     """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it).
 
@@ -62,16 +83,19 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -
     from .optimise import FitDivergedError, Fitter, run_together
 
     kps = usable_keypoints(ws.keypoints(), ws.keypoints_npz)
-    cams = ws.cameras()
+    lens = ws.cameras()
     scene = ws.scene()
-    if len(kps) != len(cams):
-        raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(cams)}")
+    if len(kps) != len(lens):
+        raise EgomocapError(f"{ws.keypoints_npz}: {len(kps)} frames, but {ws.cameras_npz} has {len(lens)}")
+    # the fit sees the frames through a pinhole camera: the lens taken out of the keypoints
+    kps = pinhole_keypoints(kps, lens)
+    cams = dataclasses.replace(lens, dist=np.zeros(0))
     others = {}
     for tid, k in (ws.people() if with_people else {}).items():
         if not (k.xyc[..., 2] > 0).any():
             log.warning("%s: person %d was never detected; not fitted", ws.person_keypoints_npz(tid), tid)
         else:
-            others[tid] = usable_keypoints(k, ws.person_keypoints_npz(tid))
+            others[tid] = pinhole_keypoints(usable_keypoints(k, ws.person_keypoints_npz(tid)), lens)
     body = make_body(cfg)
     fitter = Fitter(body, kps, cams, scene, cfg)
     # the partner's height, where given, is the partner's alone

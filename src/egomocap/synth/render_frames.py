@@ -13,6 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .camera_effects import CameraEffects, canvas_margin, distortion_maps, log_gains, rotation_blur, sensor
 from .furniture import Box
 from .textured_scene import Plane, box_planes, noise_texture, render
 
@@ -62,14 +63,18 @@ def body_meshes(v_world: np.ndarray, faces: np.ndarray, c2w: np.ndarray, clothes
 
 
 def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed: int = 0,
-                    crowd: list = (), crowd_vertices: list = (), people: Path | None = None) -> list[Path]:
+                    crowd: list = (), crowd_vertices: list = (), people: Path | None = None,
+                    effects: CameraEffects | None = None, fps: float = 10.0) -> list[Path]:
     """One PNG per frame into ``out_dir``; returns their paths.
 
     ``crowd``/``crowd_vertices``: other people (``crowd.py``), drawn in their own colours.
     ``people``: where to write each person's silhouette per frame (``people.npz``; row 0 the
     partner, then the crowd): ``silhouette_px`` (pixels of the body in the image, whatever is in
     front), ``visible_px`` (those nothing is in front of) and their boxes ``silhouette_box`` and
-    ``visible_box`` (x0, y0, x1, y1; NaN where none).
+    ``visible_box`` (x0, y0, x1, y1; NaN where none), in the frame as written (with ``effects``'
+    lens distortion where given).
+    ``effects``: a headset camera's motion blur, lens, exposure, noise and JPEG
+    (:mod:`.camera_effects`; ``fps`` times the blur); None: the pinhole image as rendered.
     """
     from ..viz.render import Renderer
 
@@ -77,6 +82,14 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
     planes = scene_for(gt, seed)
     W, H = image_size
     K = gt["K"]
+    margin = (0, 0) if effects is None else canvas_margin(K, image_size, effects.k1)
+    if effects is not None:  # rendered on a wider pinhole canvas, then through the lens onto the frame
+        lens = distortion_maps(K, image_size, effects.k1, margin)
+        gains = log_gains(len(gt["world_from_cam"]), effects, np.random.default_rng([seed, 8]))
+        K = K.copy()
+        K[0, 2] += margin[0]
+        K[1, 2] += margin[1]
+        W, H = W + 2 * margin[0], H + 2 * margin[1]
     r = Renderer(W, H)
     paths = []
     bodies = [(gt["vertices_world"], CLOTHES, SKIN)] + [(v, d.clothes, d.skin) for d, v in zip(crowd, crowd_vertices)]
@@ -99,6 +112,9 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
                 zbuf = np.where(front, z, zbuf)
                 label[front] = k
                 masks.append(drawn)
+            if effects is not None:
+                img, label, masks = _through_camera(img, label, masks, gt["world_from_cam"], t, K, lens, gains[t],
+                                                    effects, fps, np.random.default_rng([seed, 7, t]))
             for k, drawn in enumerate(masks):
                 sil_px[k, t], sil_box[k, t] = _box(drawn)
                 vis_px[k, t], vis_box[k, t] = _box(label == k)
@@ -112,6 +128,20 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
 
         write_npz(people, silhouette_px=sil_px, visible_px=vis_px, silhouette_box=sil_box, visible_box=vis_box)
     return paths
+
+
+def _through_camera(img, label, masks, world_from_cam, t: int, K, lens, log_gain: float, effects: CameraEffects,
+                    fps: float, rng):
+    """A pinhole canvas (``img``, its person ``label`` map and silhouette ``masks``) as the
+    headset's camera records it: blurred by the head's turn, through the lens onto the frame,
+    then the sensor's gain, noise and JPEG (:mod:`.camera_effects`)."""
+    if t > 0:
+        cam_from_prev = world_from_cam[t, :3, :3].T @ world_from_cam[t - 1, :3, :3]
+        img = rotation_blur(img, K, cam_from_prev, min(1.0, effects.exposure_s * fps), effects.blur_samples_per_px)
+    img = cv2.remap(img, *lens, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    label = cv2.remap(label.astype(np.float32), *lens, cv2.INTER_NEAREST, borderValue=-1).astype(int)
+    masks = [cv2.remap(m.astype(np.uint8), *lens, cv2.INTER_NEAREST) > 0 for m in masks]
+    return sensor(img, log_gain, effects, rng), label, masks
 
 
 def _box(mask: np.ndarray) -> tuple[int, np.ndarray]:

@@ -33,6 +33,7 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: boo
         write_json(ws.tracks_json, {"partner": 0, "people_fitted": list(range(1, len(seq.companions) + 1))})
     ws.set_config({}, {"synthetic": asdict(spec)})
     if render:
+        from .camera_effects import HEADSET
         from .companions import looks
         from .render_frames import render_sequence
 
@@ -40,5 +41,5 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: boo
         render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed,
                         crowd=list(seq.crowd) + looks(len(seq.companions)),
                         crowd_vertices=list(seq.crowd_vertices) + list(seq.companion_vertices),
-                        people=ws.root / "people.npz")
+                        people=ws.root / "people.npz", effects=HEADSET if spec.camera_effects else None, fps=spec.fps)
     return ws, seq

@@ -80,6 +80,11 @@ class SynthSpec:
     """other people with the partner, beside them (``companions.py``): seen by the same cameras,
     with keypoints of their own (``Sequence.companions``) and truth (``gt``'s ``companion_*``), for
     fitting everyone in one world; 0: the partner alone."""
+    camera_effects: bool = False
+    """the renders go through a headset's camera (``camera_effects.HEADSET``): motion blur of the
+    head's turns, a wide lens's barrel distortion (the truth then has ``dist``, COLMAP's
+    ``SIMPLE_RADIAL`` k1), auto-exposure drift, sensor noise, JPEG; False: sharp pinhole renders.
+    The keypoint-level files stay pinhole."""
     eye_height: float | None = None
     """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
     adult population (``population.sample_eye_height``, from its own seeded stream)."""
@@ -395,6 +400,10 @@ def make_sequence(spec: SynthSpec, body) -> Sequence:
           "wearer_eye_height": np.array(eye_height), "wearer_height": np.array(eye_height / EYE_HEIGHT_RATIO),
           "partial": partial, "joint_set": np.array(spec.joint_set), "motion_source": np.array(m.source),
           "furniture_boxes": np.array([b.as_array() for b in boxes]).reshape(-1, 6), "contact_label": contact_label}
+    if spec.camera_effects:
+        from .camera_effects import HEADSET
+
+        gt["dist"] = np.array([HEADSET.k1])
     if m.hand_pose is not None:
         gt["hand_pose"] = m.hand_pose
     if face_cam is not None:

@@ -1,0 +1,129 @@
+"""What a head-mounted camera does to a frame that a ray-cast pinhole image does not have.
+
+The renders (:mod:`.render_frames`) are pinhole images, sharp, evenly exposed, noiseless and
+lossless. ``SynthSpec.camera_effects`` puts a headset camera's effects on them, each seeded per
+frame, in the order light meets them:
+
+1. **Motion blur** from the head's rotation while the shutter is open (``exposure_s``): the
+   frame is the mean of the pinhole image turned back along the rotation from the previous frame
+   (a homography ``K R K^-1`` per sample). Rotation only: a turning head is what smears a
+   headset's frames (300 deg/s for 1/60 s is 5 deg, 37 px at 420 px focal length); the
+   translation's blur and the limbs' own are left out.
+2. **Radial lens distortion**, COLMAP's ``SIMPLE_RADIAL`` model (``x_d = x_u (1 + k1 r_u^2)`` in
+   normalised coordinates; ``k1 < 0`` is a wide-angle lens's barrel), which SfM must estimate.
+   The pinhole image is rendered on a wider canvas (:func:`canvas_margin`) so that a barrel
+   lens's corners see what a real one would.
+3. **Exposure**: an auto-exposure's gain drifting from frame to frame (a mean-reverting random
+   walk of the log gain), clipped as a sensor clips.
+4. **Sensor noise**: shot noise (variance growing with the signal) and read noise.
+5. **JPEG** compression at a phone's or headset's video quality.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CameraEffects:
+    exposure_s: float = 1 / 60  # shutter open per frame (indoor video at 30 fps)
+    k1: float = -0.12  # barrel distortion of a wide headset lens: 40 px at a 640x360 frame's corners (f 420 px)
+    gain_step: float = 0.06  # std of the log gain's step per frame
+    gain_memory: float = 0.8  # how much of the last frame's log gain stays (auto-exposure pulls it back)
+    shot_noise: float = 0.06  # variance per unit of signal (8-bit units): 3.4 grey levels of noise at mid grey
+    read_noise: float = 2.0  # std, grey levels
+    jpeg_quality: int = 80
+    blur_samples_per_px: float = 0.5  # samples of the blur per pixel it spans (at least 1, at most 24)
+
+
+HEADSET = CameraEffects()
+
+
+def undistorted_normalised(xd: np.ndarray, yd: np.ndarray, k1: float, iterations: int = 30):
+    """The pinhole point (normalised coordinates) that ``SIMPLE_RADIAL`` with ``k1`` takes to
+    ``(xd, yd)``: ``r_d = r_u (1 + k1 r_u^2)`` solved by fixed-point iteration."""
+    rd = np.hypot(xd, yd)
+    ru = rd.copy()
+    for _ in range(iterations):
+        ru = rd / (1 + k1 * ru ** 2)
+    s = np.divide(ru, rd, out=np.ones_like(rd), where=rd > 0)
+    return xd * s, yd * s
+
+
+def distort_pixels(xy: np.ndarray, K: np.ndarray, k1: float) -> np.ndarray:
+    """Pinhole pixels ``xy`` [..., 2] as the lens with ``k1`` images them."""
+    x = (xy[..., 0] - K[0, 2]) / K[0, 0]
+    y = (xy[..., 1] - K[1, 2]) / K[1, 1]
+    s = 1 + k1 * (x ** 2 + y ** 2)
+    return np.stack([x * s * K[0, 0] + K[0, 2], y * s * K[1, 1] + K[1, 2]], -1)
+
+
+def canvas_margin(K: np.ndarray, size, k1: float) -> tuple[int, int]:
+    """Pixels to add on each side (x, y) of the pinhole render so that every pixel of the
+    distorted frame has a source in it."""
+    w, h = size
+    xs = np.array([0.0, w, 0.0, w, w / 2, 0.0])
+    ys = np.array([0.0, 0.0, h, h, 0.0, h / 2])
+    xu, yu = undistorted_normalised((xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], k1)
+    px, py = xu * K[0, 0] + K[0, 2], yu * K[1, 1] + K[1, 2]
+    mx = max(0.0, -px.min(), px.max() - w)
+    my = max(0.0, -py.min(), py.max() - h)
+    return int(np.ceil(mx)) + 2, int(np.ceil(my)) + 2
+
+
+def distortion_maps(K: np.ndarray, size, k1: float, margin: tuple[int, int]):
+    """``cv2.remap`` maps from the distorted frame (``size``) into the pinhole canvas, whose
+    principal point is shifted by ``margin``."""
+    w, h = size
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    xu, yu = undistorted_normalised((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], k1)
+    mapx = (xu * K[0, 0] + K[0, 2] + margin[0]).astype(np.float32)
+    mapy = (yu * K[1, 1] + K[1, 2] + margin[1]).astype(np.float32)
+    return mapx, mapy
+
+
+def rotation_blur(img: np.ndarray, K: np.ndarray, cam_from_prev: np.ndarray, fraction: float,
+                  samples_per_px: float = 0.5) -> np.ndarray:
+    """``img`` (the pinhole image at the shutter's close) averaged over the rotation the camera
+    made while the shutter was open: ``fraction`` of ``cam_from_prev`` (the rotation from the
+    previous frame's camera to this one's, [3, 3])."""
+    import roma
+    import torch
+
+    rv = roma.rotmat_to_rotvec(torch.as_tensor(cam_from_prev, dtype=torch.float64)).numpy() * fraction
+    span_px = float(np.linalg.norm(rv[:2])) * K[0, 0] + float(abs(rv[2])) * max(img.shape[:2]) / 2
+    n = int(np.clip(np.ceil(span_px * samples_per_px), 1, 24))
+    if n == 1:
+        return img
+    Kinv = np.linalg.inv(K)
+    acc = np.zeros(img.shape, np.float64)
+    for s in np.linspace(0, 1, n):
+        R = roma.rotvec_to_rotmat(torch.as_tensor(rv * s)).numpy()
+        # the pixel p of the frame s of the way back sees what this frame sees at K R p's direction
+        H = K @ R @ Kinv
+        acc += cv2.warpPerspective(img, H, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                                   borderMode=cv2.BORDER_REFLECT)
+    return np.clip(acc / n + 0.5, 0, 255).astype(np.uint8)
+
+
+def log_gains(T: int, effects: CameraEffects, rng: np.random.Generator) -> np.ndarray:
+    """[T] per-frame log gains of the auto-exposure: x_t = memory x_{t-1} + step noise."""
+    x = np.zeros(T)
+    for t in range(1, T):
+        x[t] = effects.gain_memory * x[t - 1] + rng.normal(0, effects.gain_step)
+    return x
+
+
+def sensor(img: np.ndarray, log_gain: float, effects: CameraEffects, rng: np.random.Generator) -> np.ndarray:
+    """The exposure's gain, shot and read noise, clipping, then JPEG's loss; uint8 BGR."""
+    signal = img.astype(np.float64) * np.exp(log_gain)
+    sigma = np.sqrt(effects.shot_noise * np.clip(signal, 0, 255) + effects.read_noise ** 2)
+    noisy = np.clip(signal + rng.normal(0, 1, img.shape) * sigma + 0.5, 0, 255).astype(np.uint8)
+    if effects.jpeg_quality >= 100:
+        return noisy
+    ok, buf = cv2.imencode(".jpg", noisy, [cv2.IMWRITE_JPEG_QUALITY, int(effects.jpeg_quality)])
+    assert ok
+    return cv2.imdecode(buf, cv2.IMREAD_COLOR)
