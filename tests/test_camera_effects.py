@@ -111,3 +111,21 @@ def test_the_fit_sees_keypoints_through_a_pinhole_camera():
     assert pinhole_keypoints(kps, dataclasses.replace(cams, dist=np.zeros(0))) is kps
     with pytest.raises(AssertionError):  # the lens matters: the distorted points are not the pinhole's
         np.testing.assert_allclose(xyc[seen, :2], uv[seen], atol=1.0)
+
+
+def test_the_lens_maps_put_a_pinhole_image_through_the_lens():
+    """A dot drawn at a pinhole pixel lands, through the maps, where the lens images that pixel."""
+    import cv2
+
+    from egomocap.projection import lens_maps
+
+    K = np.array([[420.0, 0, 320], [0, 420.0, 180], [0, 0, 1]])
+    assert lens_maps(K, (640, 360), np.zeros(0)) is None
+    maps = lens_maps(K, (640, 360), np.array([-0.12]))
+    img = np.zeros((360, 640), np.float32)
+    img[40:44, 60:64] = 1.0  # near the top-left corner: the barrel moves it inwards by ~20 px
+    out = cv2.remap(img, *maps, cv2.INTER_LINEAR)
+    ys, xs = np.nonzero(out > 0.5)
+    expect = fx.distort_pixels(np.array([62.0, 42.0]), K, -0.12)  # the dot's centre, pixel centres at i + 0.5
+    assert np.hypot(xs.mean() + 0.5 - expect[0], ys.mean() + 0.5 - expect[1]) < 0.3
+    assert np.hypot(expect[0] - 62.0, expect[1] - 42.0) > 10

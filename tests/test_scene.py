@@ -598,3 +598,28 @@ def test_the_mapper_has_a_time_budget_twice_as_long_for_every_pair_and_none_as_c
     cfg.mapping_budget_s_per_frame = 0
     assert incremental_options(cfg, Attempt("as configured"), frames=100).max_runtime_seconds == -1
     assert incremental_options(cfg, exhaustive, frames=100).max_runtime_seconds == -1
+
+
+def test_the_mapper_starts_from_the_products_focal_guess_unless_a_prior_is_known(tmp_path):
+    """COLMAP starts a camera without EXIF at 1.2 of the long side (45 deg); the product starts
+    it at ``rotation.FOCAL_GUESS`` of it (the rendered walk mapped to 850 px of a true 420 from
+    COLMAP's start). A camera with a prior focal length keeps it."""
+    import pycolmap
+
+    from egomocap.scene.colmap_sfm import start_focal_at_guess
+    from egomocap.scene.rotation import FOCAL_GUESS
+
+    db_path = tmp_path / "database.db"
+    d = pycolmap.Database.open(db_path)
+    video = pycolmap.Camera(model="SIMPLE_RADIAL", width=640, height=360, params=[768.0, 320, 180, 0])
+    photo = pycolmap.Camera(model="SIMPLE_RADIAL", width=800, height=600, params=[650.0, 400, 300, 0])
+    photo.has_prior_focal_length = True
+    ids = [d.write_camera(video), d.write_camera(photo)]
+    d.close()
+    start_focal_at_guess(db_path)
+    d = pycolmap.Database.open(db_path)
+    cams = {c.camera_id: c for c in d.read_all_cameras()}
+    d.close()
+    assert cams[ids[0]].params.tolist() == [FOCAL_GUESS * 640, 320, 180, 0]
+    assert not cams[ids[0]].has_prior_focal_length  # still refined by the mapper
+    assert cams[ids[1]].params.tolist() == [650.0, 400, 300, 0]

@@ -37,6 +37,20 @@ def undistort_pixels(xy, K, dist):
     return out.reshape(xy.shape)
 
 
+def lens_maps(K, size, dist):
+    """``cv2.remap`` maps that put a pinhole image (``K``, ``size``) through the lens ``dist``:
+    for each pixel of the lens's frame, where the pinhole image sees it; None without a lens."""
+    import numpy as np
+
+    if not np.any(opencv_distortion(dist)):
+        return None
+    w, h = (int(v) for v in size)
+    # pixel (i, j)'s centre is at (i + 0.5, j + 0.5) in this package's convention
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
+    src = (undistort_pixels(np.stack([u, v], -1), K, dist) - 0.5).astype(np.float32)
+    return src[..., 0], src[..., 1]
+
+
 def project(points_cam, K):
     """[..., 3] camera-frame points -> [..., 2] pixels; ``points_cam`` and ``K`` both NumPy or
     both torch (differentiable)."""

@@ -101,6 +101,7 @@ def write_thumbnail(run: Path, width: int = 320) -> Path:
     import cv2
     import numpy as np
 
+    from ..projection import lens_maps
     from ..viz.render import Renderer
     from ..viz.run_render import body_vertices, overlay_frame
     from ..workspace import Workspace
@@ -113,7 +114,7 @@ def write_thumbnail(run: Path, width: int = 320) -> Path:
     W, H = (int(v) for v in cams.image_size)
     r = Renderer(W, H)
     try:
-        img = overlay_frame(ws, frames, t, verts[0], faces, cams.K, r)
+        img = overlay_frame(ws, frames, t, verts[0], faces, cams.K, r, lens=lens_maps(cams.K, (W, H), cams.dist))
     finally:
         r.release()
     img = cv2.resize(img, (width, max(1, round(H * width / W))), interpolation=cv2.INTER_AREA)

@@ -434,8 +434,35 @@ def extract_and_match(db: Path, image_dir: Path, names: list[str], cfg: SfmConfi
                               reader_options=reader, extraction_options=extraction,
                               device=pycolmap.Device.cpu)
     timings["features_s"] = time.perf_counter() - t
+    if cfg.intrinsics is None and not attempt.plain:
+        start_focal_at_guess(db)
     steps.update()
     match(db, cfg, attempt, matching, verification, steps, timings)
+
+
+def start_focal_at_guess(db: Path) -> None:
+    """The mapper's first focal length, for every camera that has no prior (EXIF) one:
+    ``rotation.FOCAL_GUESS`` of the long side (a 64 deg field of view), not COLMAP's 1.2 of it
+    (45 deg). The mapper refines it, but a forward walk measures it weakly, and the refinement
+    stays in the minimum nearest its start: the rendered walk (true 420 px at 640 px, 75 deg)
+    mapped to 850 px from COLMAP's 768, 11 deg of rotation error; from 512, to 419 px. The focal
+    lengths SfM measured on the shared clips lie at 0.66-1.0 of the long side
+    (docs/decisions.md, *The mapper's first focal length*)."""
+    import pycolmap
+
+    from .rotation import FOCAL_GUESS
+
+    d = pycolmap.Database.open(db)
+    try:
+        for cam in d.read_all_cameras():
+            if cam.has_prior_focal_length:
+                continue
+            params = np.array(cam.params, dtype=float)
+            params[list(cam.focal_length_idxs())] = FOCAL_GUESS * max(cam.width, cam.height)
+            cam.params = params
+            d.update_camera(cam)
+    finally:
+        d.close()
 
 
 def match(db: Path, cfg: SfmConfig, attempt: Attempt, matching, verification, steps, timings: dict) -> None:

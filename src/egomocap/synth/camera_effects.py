@@ -78,10 +78,11 @@ def distortion_maps(K: np.ndarray, size, k1: float, margin: tuple[int, int]):
     """``cv2.remap`` maps from the distorted frame (``size``) into the pinhole canvas, whose
     principal point is shifted by ``margin``."""
     w, h = size
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    # pixel (i, j)'s centre is at (i + 0.5, j + 0.5) in this package's convention
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
     xu, yu = undistorted_normalised((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], k1)
-    mapx = (xu * K[0, 0] + K[0, 2] + margin[0]).astype(np.float32)
-    mapy = (yu * K[1, 1] + K[1, 2] + margin[1]).astype(np.float32)
+    mapx = (xu * K[0, 0] + K[0, 2] + margin[0] - 0.5).astype(np.float32)
+    mapy = (yu * K[1, 1] + K[1, 2] + margin[1] - 0.5).astype(np.float32)
     return mapx, mapy
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from ..errors import EgomocapError
 from ..look_at import look_at
+from ..projection import lens_maps
 from ..rigid import transform
 from ..types import BodySequence, Frames
 from .contact_sheet import draw_keypoints
@@ -85,15 +86,20 @@ def shown_frames(bodies: BodySequence) -> np.ndarray:
 
 
 def overlay_frame(ws, frames: Frames | None, t: int, verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray,
-                  renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray | None] = ()) -> np.ndarray:
+                  renderer: Renderer, opacity: float = 0.7, others: list[np.ndarray | None] = (),
+                  lens=None) -> np.ndarray:
     """Kept frame ``t`` (grey without frames) with the body mesh of that frame's camera over it
     (and ``others``' [V, 3], the people fitted besides the partner, each in their colour; None
-    for one not shown in this frame)."""
+    for one not shown in this frame). ``lens``: :func:`projection.lens_maps` of the camera's
+    distortion, so that the body lies where the lens shows the person."""
     img = cv2.imread(str(ws.frame_image(frames, t))) if frames is not None else None
     if img is None:
         img = np.full((renderer.height, renderer.width, 3), 40, np.uint8)
     meshes = [Mesh(v, faces, person_colour(k)) for k, v in enumerate([verts_cam, *others]) if v is not None]
-    return composite(img, renderer.draw(meshes, K), opacity)
+    rgba = renderer.draw(meshes, K)
+    if lens is not None:
+        rgba = cv2.remap(rgba, *lens, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return composite(img, rgba, opacity)
 
 
 def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict[str, Any]:
@@ -118,9 +124,10 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
     # overlay: the body from each frame's own (corrected) camera, over the frame
     r = Renderer(W, H)
     vw = _writer(out / "overlay.mp4", fps, (W, H))
+    lens = lens_maps(cams.K, (W, H), cams.dist)
     for t in range(T):
         img = overlay_frame(ws, frames, t, verts_cam[t], faces, cams.K, r, opacity,
-                            [v[t] if m[t] else None for v, m in zip(others_cam, others_shown)])
+                            [v[t] if m[t] else None for v, m in zip(others_cam, others_shown)], lens=lens)
         for k in [kps, *(people_kps.get(tid) for tid in people)]:
             if k is not None:
                 draw_keypoints(img, k.xyc[t], k.joint_set)
