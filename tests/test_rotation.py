@@ -194,3 +194,71 @@ def test_camera_tilt_says_how_far_from_upright_the_cameras_are():
     upside_down[:, :3, 1] *= -1
     upside_down[:, :3, 2] *= -1
     assert camera_tilt_deg(upside_down) > 179 and camera_tilt_deg(upside_down) > MAX_CAMERA_TILT_DEG
+
+
+def _turning_pairs(k1: float, K: np.ndarray, seed: int = 0, turn_deg: float = 6.0, noise_px: float = 0.3):
+    """Matches of far points between views of a camera turning about its centre, through a lens
+    with ``k1`` (SIMPLE_RADIAL), each pair ``turn_deg`` apart about a tilted axis."""
+    from egomocap.synth.camera_effects import distort_pixels
+
+    rng = np.random.default_rng(seed)
+    pairs = []
+    for p in range(8):
+        axis = np.array([0.2, 1.0, 0.1 * p])
+        R = Rotation.from_rotvec(np.radians(turn_deg) * axis / np.linalg.norm(axis)).as_matrix()
+        uv = rng.uniform([10, 10], [630, 350], (300, 2))
+        rays = np.c_[(uv - K[:2, 2]) / K[0, 0], np.ones(300)]
+        seen = rays @ R.T
+        uv2 = seen[:, :2] / seen[:, 2:] * K[0, 0] + K[:2, 2]
+        ok = (uv2 > 0).all(1) & (uv2 < [640, 360]).all(1)
+        a = distort_pixels(uv[ok], K, k1) + rng.normal(0, noise_px, (ok.sum(), 2))
+        b = distort_pixels(uv2[ok], K, k1) + rng.normal(0, noise_px, (ok.sum(), 2))
+        pairs.append((a, b))
+    return pairs
+
+
+def test_a_turning_cameras_lens_is_measured_from_its_homographies_and_none_is_invented():
+    """Through a barrel lens the homographies fit best once the points are undistorted with it;
+    through a pinhole no k1 is taken."""
+    from egomocap.scene.rotation_lens import k1_from_pairs, transfer_error
+
+    K = np.array([[420.0, 0, 320], [0, 420.0, 180], [0, 0, 1]])
+    pairs = _turning_pairs(-0.15, K)
+    assert transfer_error(pairs, K, -0.15) < 0.7 * transfer_error(pairs, K, 0.0)  # 0.6 px: the noise alone
+    k1, info = k1_from_pairs(pairs, K)
+    assert abs(k1 + 0.15) < 0.01 and info["gain"] > 0.3
+    k1, info = k1_from_pairs(_turning_pairs(0.0, K, seed=1), K)
+    assert k1 == 0.0 and info["gain"] < 0.05
+    assert k1_from_pairs(pairs[:2], K)[0] == 0.0  # too few pairs to say
+
+
+@pytest.mark.slow
+def test_the_turning_head_through_a_barrel_lens_is_undistorted_before_its_rotations():
+    """The turning head rendered through ``k1 = -0.15``: the lens is measured from the frames
+    (within the estimator's pull towards 0), and the rotations and focal length from the
+    undistorted frames are as good as a pinhole's."""
+    import cv2
+
+    from egomocap.scene.rotation_lens import radial_k1, undistort_frames
+    from egomocap.synth.camera_effects import canvas_margin, distortion_maps
+
+    truth, k1 = turning_head(), -0.15
+    margin = canvas_margin(K, (480, 270), k1)
+    Kc = K.copy()
+    Kc[:2, 2] += margin
+    maps = distortion_maps(K, (480, 270), k1, margin)
+    scene = default_scene(0)
+    size = (480 + 2 * margin[0], 270 + 2 * margin[1])
+    images = [cv2.remap(render(scene, M, Kc, size), *maps, cv2.INTER_LINEAR) for M in truth]
+    K0 = np.array([[0.8 * 480, 0, 240], [0, 0.8 * 480, 135], [0, 0, 1]])
+    est, info = radial_k1(images, [None] * len(images), K0)
+    k_true_at_guess = k1 * (K0[0, 0] / K[0, 0]) ** 2
+    assert info["gain"] > 0.1 and 1.4 * k_true_at_guess < est < 0.6 * k_true_at_guess
+    flat, masks = undistort_frames(images, [None] * len(images), K0, est)
+    r = rotation_track(flat, masks)
+    assert r.posed.all() and abs(r.focal / 300.0 - 1) < 0.05
+    rel = np.einsum("ij,tjk->tik", truth[0, :3, :3].T, truth[:, :3, :3])
+    err = [np.degrees(Rotation.from_matrix(a @ b.T).magnitude()) for a, b in zip(r.world_from_cam[:, :3, :3], rel)]
+    assert np.median(err) < 1.0
+    # without the lens taken out, the same frames give a longer focal length
+    assert rotation_track(images, [None] * len(images)).focal > r.focal

@@ -83,42 +83,31 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     ok, cameras = estimator.apply(sub_features, sub_pairs, None)
     if not ok or not all(np.isfinite(c.R).all() for c in cameras):
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
-    turned = max(_angle_deg(np.asarray(c.R, np.float64), np.asarray(cameras[0].R, np.float64)) for c in cameras)
     focals = [c.focal for c in cameras if np.isfinite(c.focal) and c.focal > 0]
     focal = float(K[0, 0]) if K is not None else float(np.median(focals)) if focals else float("nan")
-    focal_source = "given" if K is not None else "homographies"
     fov = field_of_view_deg(focal, (w, h)) if np.isfinite(focal) else float("nan")
-    if K is None and (turned < FOCAL_MIN_ROTATION_DEG or not plausible_fov(fov)):
-        # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
-        # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
-        # (26 deg) where SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420
-        # (docs/decisions.md)
-        why = ("a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
-               if turned < FOCAL_MIN_ROTATION_DEG else f"a {fov:.0f} deg field of view is implausible")
-        focal_source = f"guess ({why}; homographies said {focal:.0f} px)"
-        focal = FOCAL_GUESS * max(w, h)
-    refine_focal = focal_source == "homographies"
-    for c in cameras:
-        c.R = c.R.astype(np.float32)
-        if not refine_focal:
-            c.focal = focal
-        if K is not None:
-            c.ppx, c.ppy, c.aspect = float(K[0, 2]), float(K[1, 2]), float(K[1, 1] / K[0, 0])
-    adjuster = cv2.detail_BundleAdjusterRay()
-    adjuster.setConfThresh(CONF_THRESH)
-    adjuster.setTermCriteria((cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, BA_ITERATIONS, 1e-3))
-    mask = np.zeros((3, 3), np.uint8)
-    mask[0, 0] = int(refine_focal)  # the ray adjuster refines fx (when measured) and the rotations
-    adjuster.setRefinementMask(mask)
-    t0 = time.perf_counter()
-    ok, refined = adjuster.apply(sub_features, sub_pairs, cameras)
-    log.info("rotation bundle adjustment: %.1f s", time.perf_counter() - t0)
-    if ok and all(np.isfinite(c.R).all() and c.focal > 0 for c in refined):
-        cameras = refined
-        if refine_focal:
-            focal = float(np.median([c.focal for c in cameras]))
+    if K is not None:
+        cameras, focal_source = _adjust(sub_features, sub_pairs, cameras, focal, False, K), "given"
     else:
-        log.warning("rotation bundle adjustment did not converge; keeping the homography estimate")
+        # the turn is judged on the adjusted rotations: where the frames of a fast, blurred turn
+        # link poorly, the homographies' own chain can say "still" of a 45 deg turn (a rendered
+        # turning head through a headset's camera: every frame within 1 deg of the first)
+        adjusted = _adjust(sub_features, sub_pairs, cameras, focal, True, K) if plausible_fov(fov) else None
+        turned = _turn_deg(adjusted if adjusted is not None else cameras)
+        fov_adjusted = field_of_view_deg(_median_focal(adjusted), (w, h)) if adjusted is not None else fov
+        if adjusted is not None and turned >= FOCAL_MIN_ROTATION_DEG and plausible_fov(fov_adjusted):
+            cameras, focal, focal_source = adjusted, _median_focal(adjusted), "homographies"
+        else:
+            # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
+            # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
+            # (26 deg) where SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420
+            # (docs/decisions.md)
+            why = ("a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
+                   if turned < FOCAL_MIN_ROTATION_DEG else
+                   f"a {fov if not plausible_fov(fov) else fov_adjusted:.0f} deg field of view is implausible")
+            focal_source = f"guess ({why}; homographies said {focal:.0f} px)"
+            focal = FOCAL_GUESS * max(w, h)
+            cameras = _adjust(sub_features, sub_pairs, cameras, focal, False, K)
     R = np.stack([np.asarray(c.R, np.float64) for c in cameras])  # OpenCV stitching: R maps camera to world
     R = np.einsum("ij,tjk->tik", R[0].T, R)  # the first kept frame's axes are the world's
     R = nearest_rotation(R)  # exactly orthonormal
@@ -131,6 +120,43 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     angles = np.array([_angle_deg(np.eye(3), r) for r in R])  # from the first kept frame
     static = bool(angles.max() < STATIC_DEG)
     return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def _adjust(features, pairs, cameras, focal: float, refine_focal: bool, K: np.ndarray | None) -> list:
+    """The rotations (and, with ``refine_focal``, the focal length from ``cameras``' own) after
+    OpenCV's ray bundle adjustment; the cameras as they were where it does not converge."""
+    cams = []
+    for src in cameras:  # copies: the estimator's cameras stay as they were for a second adjustment
+        c = cv2.detail.CameraParams()
+        c.focal, c.aspect, c.ppx, c.ppy = src.focal, src.aspect, src.ppx, src.ppy
+        c.R = np.asarray(src.R).astype(np.float32)
+        c.t = np.asarray(src.t).astype(np.float64)
+        if not refine_focal:
+            c.focal = focal
+        if K is not None:
+            c.ppx, c.ppy, c.aspect = float(K[0, 2]), float(K[1, 2]), float(K[1, 1] / K[0, 0])
+        cams.append(c)
+    adjuster = cv2.detail_BundleAdjusterRay()
+    adjuster.setConfThresh(CONF_THRESH)
+    adjuster.setTermCriteria((cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, BA_ITERATIONS, 1e-3))
+    mask = np.zeros((3, 3), np.uint8)
+    mask[0, 0] = int(refine_focal)  # the ray adjuster refines fx (when asked) and the rotations
+    adjuster.setRefinementMask(mask)
+    t0 = time.perf_counter()
+    ok, refined = adjuster.apply(features, pairs, cams)
+    log.info("rotation bundle adjustment: %.1f s", time.perf_counter() - t0)
+    if ok and all(np.isfinite(c.R).all() and c.focal > 0 for c in refined):
+        return list(refined)
+    log.warning("rotation bundle adjustment did not converge; keeping the homography estimate")
+    return cams
+
+
+def _turn_deg(cameras) -> float:
+    return max(_angle_deg(np.asarray(c.R, np.float64), np.asarray(cameras[0].R, np.float64)) for c in cameras)
+
+
+def _median_focal(cameras) -> float:
+    return float(np.median([c.focal for c in cameras]))
 
 
 def field_of_view_deg(focal: float, size) -> float:

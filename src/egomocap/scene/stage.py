@@ -576,10 +576,11 @@ def _gravity_and_ground(images, masks, K: np.ndarray, world_from_cam: np.ndarray
 
 
 def _save_flat_world(ws, frames: Frames, K: np.ndarray, world_from_cam: np.ndarray, posed: np.ndarray,
-                     source: np.ndarray, plane: np.ndarray, metric: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
-    """Align the world to the ground (rigid: ``gravity_alignment``), and write its cameras, a flat
-    ground mesh under them and the scene picture. Returns the aligned cameras, the alignment and
-    the mesh's vertex count."""
+                     source: np.ndarray, plane: np.ndarray, metric: bool = False,
+                     dist: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Align the world to the ground (rigid: ``gravity_alignment``), and write its cameras (with
+    the lens ``dist``, if any), a flat ground mesh under them and the scene picture. Returns the
+    aligned cameras, the alignment and the mesh's vertex count."""
     from .partner_ground import flat_ground_mesh
 
     A = gravity_alignment(plane, world_from_cam)
@@ -587,8 +588,8 @@ def _save_flat_world(ws, frames: Frames, K: np.ndarray, world_from_cam: np.ndarr
     verts, faces = flat_ground_mesh()
     verts[:, :2] += world_from_cam[:, :2, 3].mean(0)
     CameraTrack(world_from_cam=world_from_cam, K=K, registered=posed, pose_source=source,
-                frame_indices=frames.frame_indices, image_size=frames.image_size, dist=np.zeros(0),
-                metric=metric).save(ws.cameras_npz)
+                frame_indices=frames.frame_indices, image_size=frames.image_size,
+                dist=np.zeros(0) if dist is None else dist, metric=metric).save(ws.cameras_npz)
     SceneMesh(vertices=verts, faces=faces, ground=transform_plane(plane, A)).save(ws.scene_npz)
     _write_ply(ws.scene_ply, verts, faces)
     try:
@@ -608,16 +609,26 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     import time
 
     from .bridge import bridge
-    from .rotation import PIVOT_IN_CAMERA, rotation_track
+    from .rotation import FOCAL_GUESS, PIVOT_IN_CAMERA, rotation_track
+    from .rotation_lens import radial_k1, undistort_frames
 
     sfm = ws.sfm_dir
     w, h = frames.image_size
     images, masks = images_masks if images_masks is not None else _images_and_masks(ws, frames)
     K_given = _given_K(cfg)
     t0 = time.perf_counter()
+    # the lens first (scene.rotation_lens): the frames undistorted, the rotations from them
+    f0 = FOCAL_GUESS * max(w, h) if K_given is None else float(K_given[0, 0])
+    K0 = np.array([[f0, 0, w / 2], [0, f0, h / 2], [0, 0, 1.0]]) if K_given is None else K_given
+    k1, lens = radial_k1(images, masks, K0)
+    if k1 != 0.0:
+        images, masks = undistort_frames(images, masks, K0, k1)
     with native_stderr_to(sfm / "rotation.log"):  # LAPACK's lines from OpenCV's adjuster where it fails
         rt = rotation_track(images, masks, K_given)
     K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
+    # the same lens in the final focal length's units: k1 r^2 is a property of the pixels
+    dist = np.array([k1 * (K[0, 0] / f0) ** 2]) if k1 != 0.0 else np.zeros(0)
+    lens["distortion"] = dist.tolist()
     warn_focal(K, frames.image_size)
     world_from_cam, bridged = bridge(images, masks, K, rt.world_from_cam, rt.posed)
     # a bridged frame's eyes swing about the same pivot as the track's
@@ -632,9 +643,10 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
         images, masks, K, world_from_cam, posed, *_partner_xyc(ws, len(frames)))
     mode = "static" if rt.static else "rotation"
     world_from_cam, A, n_verts = _save_flat_world(ws, frames, K, world_from_cam, posed,
-                                                  np.where(posed, mode, "interpolated"), plane)
+                                                  np.where(posed, mode, "interpolated"), plane, dist=dist)
     report.update({"mode": mode, "why_not_sfm": why, "posed": int(posed.sum()), "bridged": int(bridged.sum()),
-                   "focal_px": float(K[0, 0]), "focal_source": rt.focal_source,
+                   "focal_px": float(K[0, 0]), "focal_source": rt.focal_source, "distortion": dist.tolist(),
+                   "lens": lens,
                    "max_rotation_deg": round(rt.max_angle_deg, 2), "ground_from": ground_from,
                    "gravity_from": gravity_from,
                    "ground_frames": n_frames, "camera_height_m": round(float(np.median(world_from_cam[:, 2, 3])), 3),
