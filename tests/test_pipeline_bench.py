@@ -14,6 +14,9 @@ def test_suite_covers_four_interactions_at_three_distances():
     assert len(suite) == 12 and {s.interaction for s in suite} == {"greeting", "touring", "jogging", "throw_catch"}
     assert len({spec_key(s) for s in suite}) == 12  # one render folder each
     assert spec_key(SynthSpec(seed=1)) != spec_key(SynthSpec(seed=1, motions="bvh"))  # the motion is in the key
+    through = pipeline_suite(camera_effects=True)  # the same sequences through a headset's camera, rendered apart
+    assert all(s.camera_effects for s in through) and not any(s.camera_effects for s in suite)
+    assert not {spec_key(s) for s in through} & {spec_key(s) for s in suite}
 
 
 @pytest.mark.slow

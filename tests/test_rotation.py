@@ -262,3 +262,34 @@ def test_the_turning_head_through_a_barrel_lens_is_undistorted_before_its_rotati
     assert np.median(err) < 1.0
     # without the lens taken out, the same frames give a longer focal length
     assert rotation_track(images, [None] * len(images)).focal > r.focal
+
+
+def test_a_turn_the_homography_chain_missed_is_read_from_the_adjusted_rotations(monkeypatch):
+    """Where the chain puts every frame at the first one's rotation but the rotations adjusted at
+    the guess turn 45 deg, the focal length is the homographies' (adjusted); where the adjusted
+    rotations hardly turn either, it stays the guess, held."""
+    from types import SimpleNamespace
+
+    from egomocap.scene import rotation
+
+    def cams(angles, focal):
+        return [SimpleNamespace(R=Rotation.from_euler("y", a, degrees=True).as_matrix(), focal=focal) for a in angles]
+
+    calls = []
+
+    def adjust(features, pairs, cameras, focal, refine_focal, K):
+        calls.append(refine_focal)
+        return cams(ADJUSTED, 451.0 if refine_focal else focal)
+
+    monkeypatch.setattr(rotation, "_adjust", adjust)
+    still_chain = cams([0.0, 0.2, 0.4], 514.0)
+    ADJUSTED = [0.0, 20.0, 45.0]
+    out, f, source = rotation._focal_and_rotations(None, None, still_chain, 514.0, (640, 360))
+    assert (f, source, calls) == (451.0, "homographies", [False, True])
+    ADJUSTED = [0.0, 2.0, 4.0]
+    calls.clear()
+    out, f, source = rotation._focal_and_rotations(None, None, still_chain, 514.0, (640, 360))
+    assert f == rotation.FOCAL_GUESS * 640 and source.startswith("guess (turns of 4 deg") and calls == [False]
+    calls.clear()  # an implausible field of view from the homographies: the guess, one adjustment
+    out, f, source = rotation._focal_and_rotations(None, None, cams([0.0, 30.0], 100.0), 100.0, (640, 360))
+    assert f == rotation.FOCAL_GUESS * 640 and "implausible" in source and calls == [False]

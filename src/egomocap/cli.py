@@ -266,11 +266,16 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
           dense: Optional[str] = typer.Option(None, help="Pipeline level: the scene mesh, as sfm.dense (cpu, colmap "
                                               "or none: the ground's height field), to measure one against "
                                               "another; default the config's (cpu)."),
+          camera_effects: bool = typer.Option(False, help="Pipeline level: the suite rendered through a headset's "
+                                              "camera (motion blur of head turns, a barrel lens, exposure drift, "
+                                              "sensor noise, JPEG)."),
           verbose: bool = VerboseOpt) -> None:
     """Score the method on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
     if motions is not None and not Path(motions).is_dir():
         raise InputError(f"{motions}: not a folder of BVH clips")
+    if level != "pipeline" and camera_effects:
+        raise InputError("--camera-effects: only at the pipeline level (the keypoint level renders no frames)")
     if level == "pipeline" and starts != 1:
         raise InputError(f"--starts {starts}: only with --level keypoints (the pipeline level fits each rendered run once)")
     if level == "pipeline":
@@ -281,7 +286,8 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
         if dense is not None:
             cfg.sfm.dense = dense
         validate(cfg, flags={"sfm.dense": "--dense"} if dense is not None else {})
-        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, cfg=cfg)
+        result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, cfg=cfg,
+                                    camera_effects=camera_effects)
         typer.echo(markdown(result))
     elif level == "keypoints":
         from .synth.bench import run_bench, spread_markdown, table_markdown

@@ -85,29 +85,10 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
         raise EgomocapError(f"the rotations of the {T} frames could not be estimated from their homographies")
     focals = [c.focal for c in cameras if np.isfinite(c.focal) and c.focal > 0]
     focal = float(K[0, 0]) if K is not None else float(np.median(focals)) if focals else float("nan")
-    fov = field_of_view_deg(focal, (w, h)) if np.isfinite(focal) else float("nan")
     if K is not None:
         cameras, focal_source = _adjust(sub_features, sub_pairs, cameras, focal, False, K), "given"
     else:
-        # the turn is judged on the adjusted rotations: where the frames of a fast, blurred turn
-        # link poorly, the homographies' own chain can say "still" of a 45 deg turn (a rendered
-        # turning head through a headset's camera: every frame within 1 deg of the first)
-        adjusted = _adjust(sub_features, sub_pairs, cameras, focal, True, K) if plausible_fov(fov) else None
-        turned = _turn_deg(adjusted if adjusted is not None else cameras)
-        fov_adjusted = field_of_view_deg(_median_focal(adjusted), (w, h)) if adjusted is not None else fov
-        if adjusted is not None and turned >= FOCAL_MIN_ROTATION_DEG and plausible_fov(fov_adjusted):
-            cameras, focal, focal_source = adjusted, _median_focal(adjusted), "homographies"
-        else:
-            # small turns do not measure it, and a field of view outside FOV_RANGE is not a body
-            # or head camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px
-            # (26 deg) where SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420
-            # (docs/decisions.md)
-            why = ("a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
-                   if turned < FOCAL_MIN_ROTATION_DEG else
-                   f"a {fov if not plausible_fov(fov) else fov_adjusted:.0f} deg field of view is implausible")
-            focal_source = f"guess ({why}; homographies said {focal:.0f} px)"
-            focal = FOCAL_GUESS * max(w, h)
-            cameras = _adjust(sub_features, sub_pairs, cameras, focal, False, K)
+        cameras, focal, focal_source = _focal_and_rotations(sub_features, sub_pairs, cameras, focal, (w, h))
     R = np.stack([np.asarray(c.R, np.float64) for c in cameras])  # OpenCV stitching: R maps camera to world
     R = np.einsum("ij,tjk->tik", R[0].T, R)  # the first kept frame's axes are the world's
     R = nearest_rotation(R)  # exactly orthonormal
@@ -120,6 +101,39 @@ def rotation_track(images: list[np.ndarray], masks: list[np.ndarray | None], K: 
     angles = np.array([_angle_deg(np.eye(3), r) for r in R])  # from the first kept frame
     static = bool(angles.max() < STATIC_DEG)
     return RotationTrack(out, posed, focal, focal_source, static, float(angles.max()))
+
+
+def _focal_and_rotations(features, pairs, cameras, focal: float, size) -> tuple[list, float, str]:
+    """The adjusted cameras, the focal length and where it came from, with no focal length given:
+    the homographies' where the camera turned at least ``FOCAL_MIN_ROTATION_DEG`` and their field
+    of view is plausible, else ``FOCAL_GUESS`` of the long side, held. The turn is read from the
+    homographies' chain and, where that says the camera hardly turned, again from the rotations
+    adjusted at the guess: where the frames of a fast, blurred turn link poorly, the chain can
+    say "still" of a 45 deg turn (a rendered turning head through a headset's camera: every frame
+    within 1 deg of the first; adjusted, 45 deg, and the focal length 451 px of a true 420 where
+    the guess is 512)."""
+    w, h = size
+    guess = FOCAL_GUESS * max(w, h)
+    fov = field_of_view_deg(focal, size) if np.isfinite(focal) else float("nan")
+    turned = _turn_deg(cameras)
+    held = None
+    if plausible_fov(fov) and turned < FOCAL_MIN_ROTATION_DEG:
+        held = _adjust(features, pairs, cameras, guess, False, None)
+        turned = max(turned, _turn_deg(held))
+    if plausible_fov(fov) and turned >= FOCAL_MIN_ROTATION_DEG:
+        adjusted = _adjust(features, pairs, cameras, focal, True, None)
+        f = _median_focal(adjusted)
+        if plausible_fov(field_of_view_deg(f, size)):
+            return adjusted, f, "homographies"
+        fov = field_of_view_deg(f, size)
+    # small turns do not measure it, and a field of view outside FOV_RANGE is not a body or head
+    # camera's: davis-lucia's 16 deg handheld pan (which also travels) gave 1390 px (26 deg) where
+    # SfM says 587; the rendered greeting's 22 deg turn gave 419 for 420 (docs/decisions.md)
+    why = ("a still camera" if turned < STATIC_DEG else f"turns of {turned:.0f} deg do not measure it"
+           if turned < FOCAL_MIN_ROTATION_DEG else f"a {fov:.0f} deg field of view is implausible")
+    if held is None:
+        held = _adjust(features, pairs, cameras, guess, False, None)
+    return held, guess, f"guess ({why}; homographies said {focal:.0f} px)"
 
 
 def _adjust(features, pairs, cameras, focal: float, refine_focal: bool, K: np.ndarray | None) -> list:

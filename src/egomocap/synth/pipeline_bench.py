@@ -34,12 +34,15 @@ DISTANCES = (1.5, 2.5, 3.5)  # m: close (partial frames), conversational, across
 SFM_ONLY = ("W-MPJPE_true_S", "scale_error")  # given only where SfM posed the cameras (run_sequence)
 
 
-def pipeline_suite(quick: bool = False, motions: str | Path | None = None) -> list[SynthSpec]:
+def pipeline_suite(quick: bool = False, motions: str | Path | None = None, camera_effects: bool = False
+                   ) -> list[SynthSpec]:
     """The rendered suite: 4 interactions x 3 distances, 30 frames at 10 fps (quick: two
-    sequences of 20 frames)."""
+    sequences of 20 frames); ``camera_effects``: rendered through a headset's camera
+    (``camera_effects.py``)."""
     pairs = [("touring", 2.5), ("greeting", 2.0)] if quick else [(i, d) for i in INTERACTIONS for d in DISTANCES]
     return [SynthSpec(interaction=i, distance=d, frames=20 if quick else 30, seed=500 + k,
-                      motions=None if motions is None else str(motions)) for k, (i, d) in enumerate(pairs)]
+                      motions=None if motions is None else str(motions), camera_effects=camera_effects)
+            for k, (i, d) in enumerate(pairs)]
 
 
 def spec_key(spec: SynthSpec) -> str:
@@ -121,17 +124,18 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
 
 
 def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path | None = None, jobs: int = 1,
-                       log=print, dense: str | None = None, cfg=None) -> dict:
+                       log=print, dense: str | None = None, cfg=None, camera_effects: bool = False) -> dict:
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
     the cores); writes ``bench.json`` and ``bench.md``. ``cfg``: the run config of every
-    sequence (defaults when None); ``dense``, when given, replaces its ``sfm.dense``."""
+    sequence (defaults when None); ``dense``, when given, replaces its ``sfm.dense``;
+    ``camera_effects``: the suite rendered through a headset's camera."""
     import os
     from concurrent.futures import ProcessPoolExecutor
 
     from ..config import RunConfig
 
     out_dir = Path(out_dir)
-    specs = pipeline_suite(quick, motions)
+    specs = pipeline_suite(quick, motions, camera_effects)
     t0 = time.perf_counter()
     seqs: list[dict] = []
     if jobs <= 1:
