@@ -610,6 +610,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
 
     from .bridge import bridge
     from .rotation import FOCAL_GUESS, PIVOT_IN_CAMERA, rotation_track
+    from ..projection import undistort_pixels
     from .rotation_lens import radial_k1, undistort_frames
 
     sfm = ws.sfm_dir
@@ -639,8 +640,13 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
         raise EgomocapError(f"{sfm / 'report.json'}: {why}, and only {int(posed.sum())} of {len(frames)} frames "
                             "could be related by rotations either; stopping before the fit. Try --fps 5, "
                             "more texture in view, or --colmap-model")
+    xyc, joint_set = _partner_xyc(ws, len(frames))
+    if k1 != 0.0:  # the partner's feet as the undistorted frames show them
+        seen = xyc[..., 2] > 0
+        xyc = xyc.copy()
+        xyc[seen, :2] = undistort_pixels(xyc[seen, :2], K0, [k1])
     plane, gravity_from, ground_from, n_frames, _ = _gravity_and_ground(
-        images, masks, K, world_from_cam, posed, *_partner_xyc(ws, len(frames)))
+        images, masks, K, world_from_cam, posed, xyc, joint_set)
     mode = "static" if rt.static else "rotation"
     world_from_cam, A, n_verts = _save_flat_world(ws, frames, K, world_from_cam, posed,
                                                   np.where(posed, mode, "interpolated"), plane, dist=dist)
