@@ -125,4 +125,6 @@ def test_bench_reads_a_run_config_at_the_pipeline_level_and_dense_overrides_it(t
     assert not (tmp_path / "b").exists()
     assert main(["bench", "--out", str(tmp_path / "b"), "--starts", "3"]) == 2  # the pipeline level fits once
     assert "--starts 3: only with --level keypoints" in capsys.readouterr().err
+    assert main(["bench", "--out", str(tmp_path / "b"), "--level", "keypoints", "--camera-effects"]) == 2
+    assert "--camera-effects: only at the pipeline level" in capsys.readouterr().err
     assert not (tmp_path / "b").exists()
