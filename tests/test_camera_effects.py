@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from egomocap.projection import distort_pixels, undistort_pixels
 from egomocap.synth import camera_effects as fx
 
 
@@ -14,14 +15,13 @@ def test_the_lens_model_and_its_inverse_agree_and_the_canvas_covers_the_corners(
     K = np.array([[420.0, 0, 320], [0, 420.0, 180], [0, 0, 1]])
     rng = np.random.default_rng(0)
     xy = rng.uniform([0, 0], [640, 360], (200, 2))
-    d = fx.distort_pixels(xy, K, -0.12)
+    d = distort_pixels(xy, K, [-0.12])
     # barrel: every point moves towards the centre, the corners most (about 40 px)
     r0, r1 = np.linalg.norm(xy - K[:2, 2], axis=1), np.linalg.norm(d - K[:2, 2], axis=1)
     assert (r1 <= r0 + 1e-9).all()
-    corner = fx.distort_pixels(np.array([[0.0, 0.0]]), K, -0.12)
+    corner = distort_pixels(np.array([[0.0, 0.0]]), K, [-0.12])
     assert 30 < np.linalg.norm(corner[0]) < 50
-    xu, yu = fx.undistorted_normalised((d[:, 0] - 320) / 420, (d[:, 1] - 180) / 420, -0.12)
-    np.testing.assert_allclose(np.stack([xu * 420 + 320, yu * 420 + 180], 1), xy, atol=1e-6)
+    np.testing.assert_allclose(undistort_pixels(d, K, [-0.12]), xy, atol=1e-6)
     mx, my = fx.canvas_margin(K, (640, 360), -0.12)
     mapx, mapy = fx.distortion_maps(K, (640, 360), -0.12, (mx, my))
     assert mapx.min() >= 0 and mapy.min() >= 0 and mapx.max() <= 640 + 2 * mx - 1 and mapy.max() <= 360 + 2 * my - 1
@@ -82,7 +82,7 @@ def test_rendered_frames_through_the_headset_camera_keep_their_silhouettes_on_th
     K = seq.gt["K"]
     cam = seq.gt["joints_cam"]
     uv = cam[..., :2] / cam[..., 2:] * [K[0, 0], K[1, 1]] + K[:2, 2]
-    d = fx.distort_pixels(uv, K, fx.HEADSET.k1)
+    d = distort_pixels(uv, K, [fx.HEADSET.k1])
     for t in range(3):
         inside = ((d[t] >= box[t, :2] - 3) & (d[t] <= box[t, 2:] + 3)).all(1)
         assert inside[(uv[t] > 0).all(1) & (uv[t] < [192, 108]).all(1)].mean() > 0.9
@@ -97,7 +97,7 @@ def test_the_fit_sees_keypoints_through_a_pinhole_camera():
     K = np.array([[420.0, 0, 320], [0, 420.0, 180], [0, 0, 1]])
     rng = np.random.default_rng(3)
     uv = rng.uniform([0, 0], [640, 360], (2, 25, 2))
-    xyc = np.concatenate([fx.distort_pixels(uv, K, -0.12), np.ones((2, 25, 1))], -1)
+    xyc = np.concatenate([distort_pixels(uv, K, [-0.12]), np.ones((2, 25, 1))], -1)
     xyc[0, 3] = [0.0, 0.0, 0.0]
     kps = Keypoints2D(xyc=xyc, joint_set="body25", frame_indices=np.arange(2), image_size=np.array([640, 360]),
                       face=xyc[:, :10].copy())
@@ -126,6 +126,6 @@ def test_the_lens_maps_put_a_pinhole_image_through_the_lens():
     img[40:44, 60:64] = 1.0  # near the top-left corner: the barrel moves it inwards by ~20 px
     out = cv2.remap(img, *maps, cv2.INTER_LINEAR)
     ys, xs = np.nonzero(out > 0.5)
-    expect = fx.distort_pixels(np.array([62.0, 42.0]), K, -0.12)  # the dot's centre, pixel centres at i + 0.5
+    expect = distort_pixels(np.array([62.0, 42.0]), K, [-0.12])  # the dot's centre, pixel centres at i + 0.5
     assert np.hypot(xs.mean() + 0.5 - expect[0], ys.mean() + 0.5 - expect[1]) < 0.3
     assert np.hypot(expect[0] - 62.0, expect[1] - 42.0) > 10

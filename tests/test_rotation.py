@@ -199,7 +199,7 @@ def test_camera_tilt_says_how_far_from_upright_the_cameras_are():
 def _turning_pairs(k1: float, K: np.ndarray, seed: int = 0, turn_deg: float = 6.0, noise_px: float = 0.3):
     """Matches of far points between views of a camera turning about its centre, through a lens
     with ``k1`` (SIMPLE_RADIAL), each pair ``turn_deg`` apart about a tilted axis."""
-    from egomocap.synth.camera_effects import distort_pixels
+    from egomocap.projection import distort_pixels
 
     rng = np.random.default_rng(seed)
     pairs = []
@@ -211,8 +211,8 @@ def _turning_pairs(k1: float, K: np.ndarray, seed: int = 0, turn_deg: float = 6.
         seen = rays @ R.T
         uv2 = seen[:, :2] / seen[:, 2:] * K[0, 0] + K[:2, 2]
         ok = (uv2 > 0).all(1) & (uv2 < [640, 360]).all(1)
-        a = distort_pixels(uv[ok], K, k1) + rng.normal(0, noise_px, (ok.sum(), 2))
-        b = distort_pixels(uv2[ok], K, k1) + rng.normal(0, noise_px, (ok.sum(), 2))
+        a = distort_pixels(uv[ok], K, [k1]) + rng.normal(0, noise_px, (ok.sum(), 2))
+        b = distort_pixels(uv2[ok], K, [k1]) + rng.normal(0, noise_px, (ok.sum(), 2))
         pairs.append((a, b))
     return pairs
 

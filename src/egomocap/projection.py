@@ -21,6 +21,31 @@ def opencv_distortion(dist):
     return d
 
 
+def distort_pixels(xy, K, dist):
+    """Pinhole pixels [..., 2] of ``K`` as the lens ``dist`` (COLMAP's order: radial k1, k2)
+    images them: ``x_d = x_u (1 + k1 r^2 + k2 r^4)`` in normalised coordinates."""
+    import numpy as np
+
+    xy = np.asarray(xy, np.float64)
+    k1, k2 = opencv_distortion(dist)[:2]
+    x = (xy[..., 0] - K[0, 2]) / K[0, 0]
+    y = (xy[..., 1] - K[1, 2]) / K[1, 1]
+    r2 = x ** 2 + y ** 2
+    s = 1 + k1 * r2 + k2 * r2 ** 2
+    return np.stack([x * s * K[0, 0] + K[0, 2], y * s * K[1, 1] + K[1, 2]], -1)
+
+
+def undistort_seen(xyc, K, dist):
+    """Keypoints [..., 3] (x, y, confidence) with the lens ``dist`` taken out of every point seen
+    (confidence above 0; :func:`undistort_pixels`), the others as they were; a copy."""
+    import numpy as np
+
+    out = np.array(xyc, copy=True)
+    seen = out[..., 2] > 0
+    out[seen, :2] = undistort_pixels(out[seen, :2], K, dist)
+    return out
+
+
 def undistort_pixels(xy, K, dist):
     """Pixels [..., 2] seen through the lens ``dist`` (COLMAP's order) as the pinhole camera ``K``
     would see them (OpenCV's iterative inverse, to 1e-9 of a normalised unit)."""

@@ -57,20 +57,12 @@ def pinhole_keypoints(kps: Keypoints2D, cams) -> Keypoints2D:
     stage estimated (``cams.dist``) taken out of every point, body, hands and face, so that the
     fit, which projects through ``K`` alone, matches them everywhere in the frame (a wide lens's
     barrel moves a point at the corner of a 640x360 frame by 40 px at k1 = -0.12)."""
-    from ..projection import opencv_distortion, undistort_pixels
+    from ..projection import opencv_distortion, undistort_seen
 
     if not np.any(opencv_distortion(cams.dist)):
         return kps
-
-    def pinhole(xyc):
-        if xyc is None:
-            return None
-        out = xyc.copy()
-        seen = xyc[..., 2] > 0
-        out[seen, :2] = undistort_pixels(xyc[seen, :2], cams.K, cams.dist)
-        return out
-
-    return dataclasses.replace(kps, xyc=pinhole(kps.xyc), face=pinhole(kps.face))
+    return dataclasses.replace(kps, xyc=undistort_seen(kps.xyc, cams.K, cams.dist),
+                               face=None if kps.face is None else undistort_seen(kps.face, cams.K, cams.dist))
 
 
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -> dict[str, Any]:

@@ -63,8 +63,9 @@ def transfer_error(pairs, K: np.ndarray, k1: float) -> float:
     """Mean over pairs of the RMS distance (px, in the frames as recorded) between each match's
     second point and its first carried by the least-squares homography of the pair's points
     undistorted with ``k1`` (and put through the lens again)."""
+    from ..projection import distort_pixels
+
     d = np.array([k1, 0.0, 0.0, 0.0])
-    f, c = K[0, 0], K[:2, 2]
     errs = []
     for a, b in pairs:
         ua = cv2.undistortPoints(a.reshape(-1, 1, 2), K, d, P=K).reshape(-1, 2)
@@ -72,8 +73,7 @@ def transfer_error(pairs, K: np.ndarray, k1: float) -> float:
         H, _ = cv2.findHomography(ua, ub, 0)
         if H is None:
             continue
-        x = (cv2.perspectiveTransform(ua.reshape(-1, 1, 2), H).reshape(-1, 2) - c) / f
-        x = x * (1 + k1 * (x ** 2).sum(1, keepdims=True)) * f + c
+        x = distort_pixels(cv2.perspectiveTransform(ua.reshape(-1, 1, 2), H).reshape(-1, 2), K, [k1])
         errs.append(float(np.sqrt(np.mean(np.sum((x - b) ** 2, 1)))))
     return float(np.mean(errs)) if errs else float("nan")
 

@@ -610,7 +610,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
 
     from .bridge import bridge
     from .rotation import FOCAL_GUESS, PIVOT_IN_CAMERA, rotation_track
-    from ..projection import undistort_pixels
+    from ..projection import undistort_seen
     from .rotation_lens import radial_k1, undistort_frames
 
     sfm = ws.sfm_dir
@@ -619,8 +619,9 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     K_given = _given_K(cfg)
     t0 = time.perf_counter()
     # the lens first (scene.rotation_lens): the frames undistorted, the rotations from them
-    f0 = FOCAL_GUESS * max(w, h) if K_given is None else float(K_given[0, 0])
-    K0 = np.array([[f0, 0, w / 2], [0, f0, h / 2], [0, 0, 1.0]]) if K_given is None else K_given
+    guess = FOCAL_GUESS * max(w, h)
+    K0 = K_given if K_given is not None else np.array([[guess, 0, w / 2], [0, guess, h / 2], [0, 0, 1.0]])
+    f0 = float(K0[0, 0])
     k1, lens = radial_k1(images, masks, K0)
     if k1 != 0.0:
         images, masks = undistort_frames(images, masks, K0, k1)
@@ -642,9 +643,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
                             "more texture in view, or --colmap-model")
     xyc, joint_set = _partner_xyc(ws, len(frames))
     if k1 != 0.0:  # the partner's feet as the undistorted frames show them
-        seen = xyc[..., 2] > 0
-        xyc = xyc.copy()
-        xyc[seen, :2] = undistort_pixels(xyc[seen, :2], K0, [k1])
+        xyc = undistort_seen(xyc, K0, [k1])
     plane, gravity_from, ground_from, n_frames, _ = _gravity_and_ground(
         images, masks, K, world_from_cam, posed, xyc, joint_set)
     mode = "static" if rt.static else "rotation"

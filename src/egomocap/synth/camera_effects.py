@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..projection import lens_maps, undistort_pixels
+
 
 @dataclass(frozen=True)
 class CameraEffects:
@@ -42,48 +44,22 @@ class CameraEffects:
 HEADSET = CameraEffects()
 
 
-def undistorted_normalised(xd: np.ndarray, yd: np.ndarray, k1: float, iterations: int = 30):
-    """The pinhole point (normalised coordinates) that ``SIMPLE_RADIAL`` with ``k1`` takes to
-    ``(xd, yd)``: ``r_d = r_u (1 + k1 r_u^2)`` solved by fixed-point iteration."""
-    rd = np.hypot(xd, yd)
-    ru = rd.copy()
-    for _ in range(iterations):
-        ru = rd / (1 + k1 * ru ** 2)
-    s = np.divide(ru, rd, out=np.ones_like(rd), where=rd > 0)
-    return xd * s, yd * s
-
-
-def distort_pixels(xy: np.ndarray, K: np.ndarray, k1: float) -> np.ndarray:
-    """Pinhole pixels ``xy`` [..., 2] as the lens with ``k1`` images them."""
-    x = (xy[..., 0] - K[0, 2]) / K[0, 0]
-    y = (xy[..., 1] - K[1, 2]) / K[1, 1]
-    s = 1 + k1 * (x ** 2 + y ** 2)
-    return np.stack([x * s * K[0, 0] + K[0, 2], y * s * K[1, 1] + K[1, 2]], -1)
-
-
 def canvas_margin(K: np.ndarray, size, k1: float) -> tuple[int, int]:
     """Pixels to add on each side (x, y) of the pinhole render so that every pixel of the
     distorted frame has a source in it."""
     w, h = size
-    xs = np.array([0.0, w, 0.0, w, w / 2, 0.0])
-    ys = np.array([0.0, 0.0, h, h, 0.0, h / 2])
-    xu, yu = undistorted_normalised((xs - K[0, 2]) / K[0, 0], (ys - K[1, 2]) / K[1, 1], k1)
-    px, py = xu * K[0, 0] + K[0, 2], yu * K[1, 1] + K[1, 2]
-    mx = max(0.0, -px.min(), px.max() - w)
-    my = max(0.0, -py.min(), py.max() - h)
+    edges = np.array([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h], [w / 2, 0.0], [0.0, h / 2]])
+    p = undistort_pixels(edges, K, [k1])
+    mx = max(0.0, -p[:, 0].min(), p[:, 0].max() - w)
+    my = max(0.0, -p[:, 1].min(), p[:, 1].max() - h)
     return int(np.ceil(mx)) + 2, int(np.ceil(my)) + 2
 
 
 def distortion_maps(K: np.ndarray, size, k1: float, margin: tuple[int, int]):
     """``cv2.remap`` maps from the distorted frame (``size``) into the pinhole canvas, whose
-    principal point is shifted by ``margin``."""
-    w, h = size
-    # pixel (i, j)'s centre is at (i + 0.5, j + 0.5) in this package's convention
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
-    xu, yu = undistorted_normalised((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], k1)
-    mapx = (xu * K[0, 0] + K[0, 2] + margin[0] - 0.5).astype(np.float32)
-    mapy = (yu * K[1, 1] + K[1, 2] + margin[1] - 0.5).astype(np.float32)
-    return mapx, mapy
+    principal point is shifted by ``margin`` (:func:`projection.lens_maps`, shifted)."""
+    mapx, mapy = lens_maps(K, size, [k1])
+    return mapx + np.float32(margin[0]), mapy + np.float32(margin[1])
 
 
 def rotation_blur(img: np.ndarray, K: np.ndarray, cam_from_prev: np.ndarray, fraction: float,

@@ -82,8 +82,8 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
     planes = scene_for(gt, seed)
     W, H = image_size
     K = gt["K"]
-    margin = (0, 0) if effects is None else canvas_margin(K, image_size, effects.k1)
     if effects is not None:  # rendered on a wider pinhole canvas, then through the lens onto the frame
+        margin = canvas_margin(K, image_size, effects.k1)
         lens = distortion_maps(K, image_size, effects.k1, margin)
         gains = log_gains(len(gt["world_from_cam"]), effects, np.random.default_rng([seed, 8]))
         K = K.copy()
