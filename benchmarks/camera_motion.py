@@ -52,6 +52,8 @@ def main() -> None:
                     "(e.g. ../shared/data/mocap/bandai1); default: the procedural motions")
     ap.add_argument("--camera-effects", action="store_true", help="render through a headset's camera "
                     "(motion blur, barrel lens, exposure, noise, JPEG)")
+    ap.add_argument("--scene-photos", default=None, help="a folder of photographs whose mosaics texture the scene "
+                    "(e.g. ../shared/data/sfm/sacre_coeur); default: dead-leaves noise")
     args = ap.parse_args()
     root = args.out or Path(tempfile.mkdtemp(prefix="camera_motion_"))
     rows = []
@@ -59,7 +61,8 @@ def main() -> None:
         if args.only and name not in args.only:
             continue
         spec = SynthSpec(interaction=interaction, distance=distance, frames=args.frames, seed=300 + k, wearer=wearer,
-                         motions=args.motions, camera_effects=args.camera_effects)
+                         motions=args.motions, camera_effects=args.camera_effects,
+                         scene_photos=args.scene_photos)
         syn = rendered(spec, root / "render")  # rendered once per spec
         gt = dict(np.load(syn / "gt.npz"))
         cfg = RunConfig()
@@ -89,7 +92,8 @@ def main() -> None:
     partner = f"partner moved by {args.motions}" if args.motions else "procedural partner"
     lens = (f"through a headset's camera (true focal {SynthSpec().focal:.0f} px, k1 {HEADSET.k1})" if args.camera_effects
             else f"pinhole renders (true focal {SynthSpec().focal:.0f} px, k1 0)")
-    print(f"\nrendered wearer motions, {args.frames} frames at 10 fps, {partner}, {lens}, whole pipeline (full method); "
+    scene = f"scene textured from {args.scene_photos}" if args.scene_photos else "dead-leaves scene"
+    print(f"\nrendered wearer motions, {args.frames} frames at 10 fps, {partner}, {lens}, {scene}, whole pipeline (full method); "
           f"{root}")
     print("| wearer motion | posed | posed by | rotation err deg | centre err cm | of path | path m | focal px | k1 | sfm s | "
           "W-MPJPE mm | scale err | foot slide mm/frame (truth) | wall s |")

@@ -73,9 +73,9 @@ def test_rendered_frames_through_the_headset_camera_keep_their_silhouettes_on_th
     seq = make_sequence(spec, body)
     assert seq.gt["dist"].tolist() == [fx.HEADSET.k1]
     assert "dist" not in make_sequence(dataclasses.replace(spec, camera_effects=False), body).gt
-    render_sequence(seq.gt, body.faces.numpy(), spec.image_size, tmp_path / "fx", seed=4, people=tmp_path / "fx.npz",
+    render_sequence(seq.gt, body, spec.image_size, tmp_path / "fx", seed=4, people=tmp_path / "fx.npz",
                     effects=fx.HEADSET, fps=spec.fps)
-    render_sequence(seq.gt, body.faces.numpy(), spec.image_size, tmp_path / "pin", seed=4, people=tmp_path / "pin.npz")
+    render_sequence(seq.gt, body, spec.image_size, tmp_path / "pin", seed=4, people=tmp_path / "pin.npz")
     a, b = (cv2.imread(str(tmp_path / d / "000001.png")) for d in ("fx", "pin"))
     assert a.shape == b.shape == (108, 192, 3) and np.abs(a.astype(int) - b).mean() > 5
     box = np.load(tmp_path / "fx.npz")["silhouette_box"][0]

@@ -50,7 +50,7 @@ def test_people_npz_counts_each_persons_silhouette_and_what_is_in_front(body, tm
     spec = SynthSpec(interaction="greeting", distance=2.5, frames=4, seed=7, distractors=4, image_size=(160, 90),
                      focal=105.0)
     seq = make_sequence(spec, body)
-    render_sequence(seq.gt, body.faces.numpy(), spec.image_size, tmp_path / "rgb", seed=spec.seed, crowd=seq.crowd,
+    render_sequence(seq.gt, body, spec.image_size, tmp_path / "rgb", seed=spec.seed, crowd=seq.crowd,
                     crowd_vertices=seq.crowd_vertices, people=tmp_path / "people.npz")
     z = np.load(tmp_path / "people.npz")
     sil, vis = z["silhouette_px"], z["visible_px"]
@@ -61,7 +61,7 @@ def test_people_npz_counts_each_persons_silhouette_and_what_is_in_front(body, tm
     b = z["visible_box"][vis > 0]
     assert (b[:, 2] > b[:, 0]).all() and (b[:, 3] > b[:, 1]).all()
     # rendered alone, the partner's silhouette is the same; what the crowd hides is what is gone
-    render_sequence(seq.gt, body.faces.numpy(), spec.image_size, tmp_path / "alone", seed=spec.seed,
+    render_sequence(seq.gt, body, spec.image_size, tmp_path / "alone", seed=spec.seed,
                     people=tmp_path / "alone.npz")
     a = np.load(tmp_path / "alone.npz")
     assert a["silhouette_px"].shape == (1, 4)

@@ -191,6 +191,19 @@ def demo(out: Path = typer.Option(Path("demo_out"), "--out", "-o", help="Run fol
 MotionsOpt = typer.Option(None, "--motions", help="A folder of BVH clips that move the partner (e.g. "
                           "../shared/data/mocap/bandai1; clips chosen by the action in their names: walk, run, "
                           "bow/bye, call/guide); default: procedural motions.")
+PhotosOpt = typer.Option(None, "--scene-photos", help="A folder of photographs (.jpg, .png) whose mosaics texture the "
+                         "rendered scene (e.g. ../shared/data/sfm/sacre_coeur); default: dead-leaves noise.")
+
+
+def check_photos(folder: Path | None) -> None:
+    """One line naming the folder where it holds no readable photographs, before anything is rendered."""
+    if folder is not None:
+        from .synth.photo_textures import photographs
+
+        try:
+            photographs(str(folder))
+        except ValueError as e:
+            raise InputError(f"--scene-photos: {e}") from None
 
 
 @app.command()
@@ -222,6 +235,7 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
           camera_effects: bool = typer.Option(False, help="With --render: the frames as a headset's camera records "
                                               "them (motion blur of head turns, a wide lens's barrel distortion, "
                                               "exposure drift, sensor noise, JPEG; gt.npz: dist)."),
+          scene_photos: Optional[Path] = PhotosOpt,
           verbose: bool = VerboseOpt) -> None:
     """Generate a synthetic egocentric sequence with 3D ground truth (gt.npz)."""
     _setup_logging(verbose)
@@ -231,10 +245,14 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
     try:
         if eye_height is not None:
             check_height(eye_height, "--eye-height")
+        if scene_photos is not None and not render:
+            raise ValueError("--scene-photos: only with --render (the keypoint-level files have no scene to texture)")
+        check_photos(scene_photos)
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
                          distractors=distractors, companions=companions, fingers=fingers, face=face,
-                         camera_effects=camera_effects, **({"joint_set": "mediapipe33+hands"} if fingers else {}))
+                         camera_effects=camera_effects, scene_photos=None if scene_photos is None else str(scene_photos),
+                         **({"joint_set": "mediapipe33+hands"} if fingers else {}))
         if distractors < 0 or companions < 0:
             raise ValueError(f"--distractors and --companions must be 0 or more, got {distractors} and {companions}")
         ws, seq = write_synthetic_run(out, spec, render=render)
@@ -269,6 +287,7 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
           camera_effects: bool = typer.Option(False, help="Pipeline level: the suite rendered through a headset's "
                                               "camera (motion blur of head turns, a barrel lens, exposure drift, "
                                               "sensor noise, JPEG)."),
+          scene_photos: Optional[Path] = PhotosOpt,
           verbose: bool = VerboseOpt) -> None:
     """Score the method on the seeded synthetic suite and print the metrics table."""
     _setup_logging(verbose)
@@ -276,6 +295,9 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
         raise InputError(f"{motions}: not a folder of BVH clips")
     if level != "pipeline" and camera_effects:
         raise InputError("--camera-effects: only at the pipeline level (the keypoint level renders no frames)")
+    if level != "pipeline" and scene_photos is not None:
+        raise InputError("--scene-photos: only at the pipeline level (the keypoint level renders no frames)")
+    check_photos(scene_photos)
     if level == "pipeline" and starts != 1:
         raise InputError(f"--starts {starts}: only with --level keypoints (the pipeline level fits each rendered run once)")
     if level == "pipeline":
@@ -287,7 +309,7 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
             cfg.sfm.dense = dense
         validate(cfg, flags={"sfm.dense": "--dense"} if dense is not None else {})
         result = run_pipeline_bench(out, quick=quick, motions=motions, jobs=jobs, log=typer.echo, cfg=cfg,
-                                    camera_effects=camera_effects)
+                                    camera_effects=camera_effects, scene_photos=scene_photos)
         typer.echo(markdown(result))
     elif level == "keypoints":
         from .synth.bench import run_bench, spread_markdown, table_markdown

@@ -34,14 +34,16 @@ DISTANCES = (1.5, 2.5, 3.5)  # m: close (partial frames), conversational, across
 SFM_ONLY = ("W-MPJPE_true_S", "scale_error")  # given only where SfM posed the cameras (run_sequence)
 
 
-def pipeline_suite(quick: bool = False, motions: str | Path | None = None, camera_effects: bool = False
-                   ) -> list[SynthSpec]:
+def pipeline_suite(quick: bool = False, motions: str | Path | None = None, camera_effects: bool = False,
+                   scene_photos: str | Path | None = None) -> list[SynthSpec]:
     """The rendered suite: 4 interactions x 3 distances, 30 frames at 10 fps (quick: two
     sequences of 20 frames); ``camera_effects``: rendered through a headset's camera
-    (``camera_effects.py``)."""
+    (``camera_effects.py``); ``scene_photos``: the scene textured from that folder's photographs
+    (``photo_textures.py``)."""
     pairs = [("touring", 2.5), ("greeting", 2.0)] if quick else [(i, d) for i in INTERACTIONS for d in DISTANCES]
     return [SynthSpec(interaction=i, distance=d, frames=20 if quick else 30, seed=500 + k,
-                      motions=None if motions is None else str(motions), camera_effects=camera_effects)
+                      motions=None if motions is None else str(motions), camera_effects=camera_effects,
+                      scene_photos=None if scene_photos is None else str(scene_photos))
             for k, (i, d) in enumerate(pairs)]
 
 
@@ -124,18 +126,20 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
 
 
 def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path | None = None, jobs: int = 1,
-                       log=print, dense: str | None = None, cfg=None, camera_effects: bool = False) -> dict:
+                       log=print, dense: str | None = None, cfg=None, camera_effects: bool = False,
+                       scene_photos: str | Path | None = None) -> dict:
     """The suite, ``jobs`` sequences at a time (each in its own process with an equal share of
     the cores); writes ``bench.json`` and ``bench.md``. ``cfg``: the run config of every
     sequence (defaults when None); ``dense``, when given, replaces its ``sfm.dense``;
-    ``camera_effects``: the suite rendered through a headset's camera."""
+    ``camera_effects``: the suite rendered through a headset's camera; ``scene_photos``: its
+    scene textured from that folder's photographs."""
     import os
     from concurrent.futures import ProcessPoolExecutor
 
     from ..config import RunConfig
 
     out_dir = Path(out_dir)
-    specs = pipeline_suite(quick, motions, camera_effects)
+    specs = pipeline_suite(quick, motions, camera_effects, scene_photos)
     t0 = time.perf_counter()
     seqs: list[dict] = []
     if jobs <= 1:
@@ -155,7 +159,9 @@ def run_pipeline_bench(out_dir: Path, quick: bool = False, motions: str | Path |
     rows = method_rows(seqs)
     result = {"level": "pipeline", "suite": [asdict(s) for s in specs], "sequences": seqs, "rows": rows,
               "wall_s": time.perf_counter() - t0, "quick": quick, "jobs": jobs,
-              "dense": dense if dense is not None else (cfg or RunConfig()).sfm.dense}
+              "dense": dense if dense is not None else (cfg or RunConfig()).sfm.dense,
+              "scene": f"photographs of {scene_photos}" if scene_photos is not None else "dead-leaves noise",
+              "camera_effects": camera_effects}
     out_dir.mkdir(parents=True, exist_ok=True)
     write_json(out_dir / "bench.json", result)
     write_text(out_dir / "bench.md", markdown(result))
@@ -210,7 +216,9 @@ def sequence_line(s: dict) -> str:
 
 def markdown(result: dict) -> str:
     seqs = result["sequences"]
-    parts = [f"Whole pipeline on {len(seqs)} rendered sequences ({result['wall_s']:.0f} s, {result['jobs']} job(s)); "
+    lens = ", through a headset's camera" if result.get("camera_effects") else ""
+    parts = [f"Whole pipeline on {len(seqs)} rendered sequences ({result['wall_s']:.0f} s, {result['jobs']} job(s); "
+             f"scene textured with {result.get('scene', 'dead-leaves noise')}{lens}); "
              "scale error and W-MPJPE at the true S only where SfM posed the cameras (a rotation world's "
              "cameras hardly move, so no similarity through them gives the true S), so those two columns "
              "average over fewer sequences than the others.\n",

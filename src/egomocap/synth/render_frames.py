@@ -15,34 +15,39 @@ import numpy as np
 
 from .camera_effects import CameraEffects, canvas_margin, distortion_maps, log_gains, rotation_blur, sensor
 from .furniture import Box
-from .textured_scene import Plane, box_planes, noise_texture, render
+from .outfit import Outfit, body_parts, face_parts, outfit
+from .photo_textures import scene_texture
+from .textured_scene import Plane, box_planes, render
 
 SKIN = (0.86, 0.68, 0.56, 1.0)
-CLOTHES = (0.2, 0.3, 0.55, 1.0)
+CLOTHES = (0.2, 0.3, 0.55, 1.0)  # the partner's top
 
 
-def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
+def scene_for(gt: dict, seed: int = 0, photos: str | None = None) -> list[Plane]:
     """Ground around the action, four walls 7 m out, the partner's furniture (``gt``'s
-    ``furniture_boxes``, if any), and crates kept clear of everyone's paths and the furniture."""
+    ``furniture_boxes``, if any), and crates kept clear of everyone's paths and the furniture;
+    textured with mosaics of the photographs in the folder ``photos`` (``photo_textures.py``),
+    or with dead-leaves noise where None."""
     rng = np.random.default_rng(seed)
     paths = np.concatenate([gt["world_from_cam"][:, :2, 3], gt["joints_world"][:, 0, :2]])
     c = paths.mean(0)
     if "distractor_joints_world" in gt and len(gt["distractor_joints_world"]):  # the crowd's too (not the centre)
         paths = np.concatenate([paths, gt["distractor_joints_world"][:, :, 0, :2].reshape(-1, 2)])
     planes = [Plane(np.array([c[0] - 15, c[1] - 15, 0.0]), np.array([30.0, 0, 0]), np.array([0, 30.0, 0]),
-                    noise_texture(2048, seed))]
+                    scene_texture(2048, seed, photos, (30.0, 30.0)))]
     # each wall its own texture: with one for all four, a head that turned from one wall to the
     # next matched the same pattern there and SfM registered those frames 62 deg off
     # (benchmarks/camera_motion.py, walk_stop_look, docs/decisions.md)
     for k, (o, u) in enumerate((((-7, -7), (14, 0)), ((-7, 7), (14, 0)), ((-7, -7), (0, 14)), ((7, -7), (0, 14)))):
         planes.append(Plane(np.array([c[0] + o[0], c[1] + o[1], 0.0]), np.array([u[0], u[1], 0.0]),
-                            np.array([0, 0, 3.0]), noise_texture(1024, seed + 10 + k)))
+                            np.array([0, 0, 3.0]), scene_texture(1024, seed + 10 + k, photos, (14.0, 3.0), upright=True)))
     boxes = [Box.from_array(a) for a in gt.get("furniture_boxes", np.zeros((0, 6)))]
     for k, b in enumerate(boxes):  # the furniture the partner uses (furniture.py), each its own texture
-        planes += box_planes((b.cx, b.cy), (b.sx, b.sy, b.sz), noise_texture(512, seed + 20 + k))
+        tex = scene_texture(512, seed + 20 + k, photos, (max(b.sx, b.sy), b.sz), upright=True)
+        planes += box_planes((b.cx, b.cy), (b.sx, b.sy, b.sz), tex)
     clear = np.concatenate([paths] + [np.array([[b.cx + x * b.sx / 2, b.cy + y * b.sy / 2] for x in (-1, 0, 1)
                                                 for y in (-1, 0, 1)]) for b in boxes])
-    crate = noise_texture(256, seed + 2)
+    crate = scene_texture(256, seed + 2, photos, (0.7, 0.7), upright=True)
     placed = 0
     while placed < 12:
         p = c + rng.uniform(-6, 6, 2)
@@ -52,22 +57,26 @@ def scene_for(gt: dict, seed: int = 0) -> list[Plane]:
     return planes
 
 
-def body_meshes(v_world: np.ndarray, faces: np.ndarray, c2w: np.ndarray, clothes, skin) -> list:
-    """A two-tone body in the camera frame: below the shoulders clothes, above skin (detectors
-    like contrast)."""
+def body_meshes(v_world: np.ndarray, faces: np.ndarray, c2w: np.ndarray, outfit: Outfit, part_of_face: np.ndarray
+                ) -> list:
+    """A dressed body in the camera frame: one mesh per part of the outfit (``outfit.py``)."""
     from ..viz.render import Mesh
 
     v_cam = v_world @ c2w[:3, :3].T + c2w[:3, 3]
-    head = v_world[:, 2] > np.percentile(v_world[:, 2], 82)
-    return [Mesh(v_cam, faces[~head[faces].all(1)], clothes), Mesh(v_cam, faces[head[faces].all(1)], skin)]
+    return [Mesh(v_cam, faces[part_of_face == k], colour) for k, colour in enumerate(outfit.colours)
+            if (part_of_face == k).any()]
 
 
-def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed: int = 0,
+def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
                     crowd: list = (), crowd_vertices: list = (), people: Path | None = None,
-                    effects: CameraEffects | None = None, fps: float = 10.0) -> list[Path]:
+                    effects: CameraEffects | None = None, fps: float = 10.0, photos: str | None = None
+                    ) -> list[Path]:
     """One PNG per frame into ``out_dir``; returns their paths.
 
-    ``crowd``/``crowd_vertices``: other people (``crowd.py``), drawn in their own colours.
+    ``body``: the body model whose vertices ``gt`` and ``crowd_vertices`` hold (its faces, and the
+    skinning that dresses each person: ``outfit.py``).
+    ``crowd``/``crowd_vertices``: other people (``crowd.py``), each in their own outfit round
+    their own top and skin colours.
     ``people``: where to write each person's silhouette per frame (``people.npz``; row 0 the
     partner, then the crowd): ``silhouette_px`` (pixels of the body in the image, whatever is in
     front), ``visible_px`` (those nothing is in front of) and their boxes ``silhouette_box`` and
@@ -75,11 +84,12 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
     lens distortion where given).
     ``effects``: a headset camera's motion blur, lens, exposure, noise and JPEG
     (:mod:`.camera_effects`; ``fps`` times the blur); None: the pinhole image as rendered.
+    ``photos``: a folder of photographs that texture the scene (``scene_for``).
     """
     from ..viz.render import Renderer
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    planes = scene_for(gt, seed)
+    planes = scene_for(gt, seed, photos)
     W, H = image_size
     K = gt["K"]
     if effects is not None:  # rendered on a wider pinhole canvas, then through the lens onto the frame
@@ -92,7 +102,11 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
         W, H = W + 2 * margin[0], H + 2 * margin[1]
     r = Renderer(W, H)
     paths = []
-    bodies = [(gt["vertices_world"], CLOTHES, SKIN)] + [(v, d.clothes, d.skin) for d, v in zip(crowd, crowd_vertices)]
+    faces = body.faces.numpy()
+    looks = [(CLOTHES, SKIN)] + [(d.clothes, d.skin) for d in crowd]
+    outfits = [outfit(top, skin, [seed, 41, k]) for k, (top, skin) in enumerate(looks)]
+    bodies = [(V, o, face_parts(faces, body_parts(body, o)))
+              for V, o in zip([gt["vertices_world"], *crowd_vertices], outfits)]
     T, n = len(gt["vertices_world"]), len(bodies)
     sil_px, vis_px = np.zeros((n, T), int), np.zeros((n, T), int)
     sil_box, vis_box = np.full((n, T, 4), np.nan), np.full((n, T, 4), np.nan)
@@ -104,8 +118,8 @@ def render_sequence(gt: dict, faces: np.ndarray, image_size, out_dir: Path, seed
             img = bg.copy()
             label = np.full((H, W), -1)
             masks = []
-            for k, (V, clothes, skin) in enumerate(bodies):
-                rgba, z = r.draw(body_meshes(V[t], faces, c2w, clothes, skin), K, depth=True)
+            for k, (V, o, part_of_face) in enumerate(bodies):
+                rgba, z = r.draw(body_meshes(V[t], faces, c2w, o, part_of_face), K, depth=True)
                 drawn = rgba[..., 3] > 0
                 front = drawn & (z < zbuf)
                 img[front] = rgba[front][:, 2::-1]

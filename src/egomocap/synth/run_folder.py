@@ -38,8 +38,9 @@ def write_synthetic_run(out: str | Path, spec: SynthSpec, body=None, render: boo
         from .render_frames import render_sequence
 
         # people.npz: the partner's silhouette, the crowd's, then the companions'
-        render_sequence(seq.gt, body.faces.numpy(), spec.image_size, ws.root / "rgb", seed=spec.seed,
+        render_sequence(seq.gt, body, spec.image_size, ws.root / "rgb", seed=spec.seed,
                         crowd=list(seq.crowd) + looks(len(seq.companions)),
                         crowd_vertices=list(seq.crowd_vertices) + list(seq.companion_vertices),
-                        people=ws.root / "people.npz", effects=HEADSET if spec.camera_effects else None, fps=spec.fps)
+                        people=ws.root / "people.npz", effects=HEADSET if spec.camera_effects else None, fps=spec.fps,
+                        photos=spec.scene_photos)
     return ws, seq

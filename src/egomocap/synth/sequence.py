@@ -85,6 +85,9 @@ class SynthSpec:
     head's turns, a wide lens's barrel distortion (the truth then has ``dist``, COLMAP's
     ``SIMPLE_RADIAL`` k1), auto-exposure drift, sensor noise, JPEG; False: sharp pinhole renders.
     The keypoint-level files stay pinhole."""
+    scene_photos: str | None = None
+    """a folder of photographs whose mosaics texture the rendered scene (``photo_textures.py``;
+    the shared ``../shared/data/sfm/sacre_coeur``); None: dead-leaves noise. Renders only."""
     eye_height: float | None = None
     """m, the wearer's standing eye height (the camera above the ground); None: drawn from the
     adult population (``population.sample_eye_height``, from its own seeded stream)."""
