@@ -1,8 +1,10 @@
-"""Rendered RGB frames of a synthetic sequence: the textured scene and the skinned, lit body.
+"""Rendered RGB frames of a synthetic sequence: the textured scene and the dressed bodies, lit
+by a sun, with their shadows on the ground.
 
-The scene (ground, walls, crates; :mod:`.textured_scene`) is ray-cast with its depth; the body
-is rasterised with moderngl (:mod:`egomocap.viz.render`) with its depth; each pixel shows the
-nearer. Cameras and body come from the sequence's metric truth, so SfM and detection on these
+The scene (ground, walls, crates; :mod:`.textured_scene`, textured with noise or photographs:
+:mod:`.photo_textures`) is ray-cast with its depth; the people's shadows darken the ground
+(:mod:`.shadows`); the bodies, dressed (:mod:`.outfit`), are rasterised with moderngl
+(:mod:`egomocap.viz.render`) with their depth; each pixel shows the nearer. Cameras and body come from the sequence's metric truth, so SfM and detection on these
 frames can be scored against ``gt.npz``.
 """
 
@@ -17,6 +19,7 @@ from .camera_effects import CameraEffects, canvas_margin, distortion_maps, log_g
 from .furniture import Box
 from .outfit import Outfit, body_parts, face_parts, outfit
 from .photo_textures import scene_texture
+from .shadows import SHADE, on_ground, shadow_mask, sun_towards
 from .textured_scene import Plane, box_planes, render
 
 SKIN = (0.86, 0.68, 0.56, 1.0)
@@ -86,7 +89,7 @@ def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
     (:mod:`.camera_effects`; ``fps`` times the blur); None: the pinhole image as rendered.
     ``photos``: a folder of photographs that texture the scene (``scene_for``).
     """
-    from ..viz.render import Renderer
+    from ..viz.render import Mesh, Renderer
 
     out_dir.mkdir(parents=True, exist_ok=True)
     planes = scene_for(gt, seed, photos)
@@ -101,6 +104,7 @@ def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
         K[1, 2] += margin[1]
         W, H = W + 2 * margin[0], H + 2 * margin[1]
     r = Renderer(W, H)
+    sun = sun_towards(np.random.default_rng([seed, 43]))
     paths = []
     faces = body.faces.numpy()
     looks = [(CLOTHES, SKIN)] + [(d.clothes, d.skin) for d in crowd]
@@ -115,11 +119,16 @@ def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
             w2c = gt["world_from_cam"][t]
             bg, zbuf = render(planes, w2c, K, (W, H), return_depth=True)
             c2w = np.linalg.inv(w2c)
+            light = w2c[:3, :3].T @ sun  # towards the sun, camera frame
+            shadows = [Mesh(on_ground(V[t], sun) @ c2w[:3, :3].T + c2w[:3, 3], faces) for V, _, _ in bodies]
+            _, shadow_z = r.draw(shadows, K, depth=True)
             img = bg.copy()
+            shade = shadow_mask(shadow_z, zbuf)
+            img[shade] = (img[shade] * SHADE).astype(np.uint8)
             label = np.full((H, W), -1)
             masks = []
             for k, (V, o, part_of_face) in enumerate(bodies):
-                rgba, z = r.draw(body_meshes(V[t], faces, c2w, o, part_of_face), K, depth=True)
+                rgba, z = r.draw(body_meshes(V[t], faces, c2w, o, part_of_face), K, depth=True, light=light)
                 drawn = rgba[..., 3] > 0
                 front = drawn & (z < zbuf)
                 img[front] = rgba[front][:, 2::-1]

@@ -41,6 +41,7 @@ void main() {
 FRAGMENT_SHADER = """
 #version 330
 uniform int lit;
+uniform vec3 key;                              // towards the key light, camera frame
 in vec3 v_normal;
 in vec3 v_pos;
 in vec4 v_color;
@@ -50,13 +51,15 @@ void main() {
     vec3 n = normalize(v_normal);
     vec3 view = normalize(-v_pos);
     if (dot(n, view) < 0.0) n = -n;            // two-sided lighting
-    vec3 key = normalize(vec3(-0.4, -0.8, -0.5)); // from above-left of the camera (y is down)
-    float diffuse = max(dot(n, key), 0.0);
+    float diffuse = max(dot(n, normalize(key)), 0.0);
     float rim = pow(1.0 - max(dot(n, view), 0.0), 2.0);
     float shade = 0.35 + 0.55 * diffuse + 0.25 * rim;
     f_color = vec4(v_color.rgb * shade, v_color.a);
 }
 """
+
+
+KEY_LIGHT = (-0.4, -0.8, -0.5)  # camera frame: from above-left of the camera (y is down)
 
 
 @dataclass
@@ -92,9 +95,12 @@ class Renderer:
         self.ctx.release()
 
     def draw(self, meshes: list[Mesh], K: np.ndarray, lines: list[tuple[np.ndarray, tuple]] = (),
-             near: float = 0.05, far: float = 500.0, background=(0, 0, 0, 0), depth: bool = False):
+             near: float = 0.05, far: float = 500.0, background=(0, 0, 0, 0), depth: bool = False,
+             light=KEY_LIGHT):
         """RGBA uint8 [H, W, 4]; alpha 0 where nothing was drawn.
 
+        ``light``: the direction towards the key light in the camera frame (a sun, for renders
+        whose shadows it casts: ``synth/shadows.py``).
         ``lines``: (segments [M, 2, 3] in the camera frame, RGBA colour) drawn unlit.
         ``depth``: also return the camera-frame z [H, W] of what was drawn (inf elsewhere).
         """
@@ -107,6 +113,7 @@ class Renderer:
         ctx.enable(moderngl.DEPTH_TEST | moderngl.BLEND)
         ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
         self.prog["proj"].write(projection(K, self.width, self.height, near, far).T.astype("f4").tobytes())
+        self.prog["key"].value = tuple(float(x) for x in light)
         for m in meshes:
             v = np.asarray(m.vertices, np.float32)
             f = np.asarray(m.faces, np.int32)
