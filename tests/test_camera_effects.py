@@ -129,3 +129,34 @@ def test_the_lens_maps_put_a_pinhole_image_through_the_lens():
     expect = distort_pixels(np.array([62.0, 42.0]), K, [-0.12])  # the dot's centre, pixel centres at i + 0.5
     assert np.hypot(xs.mean() + 0.5 - expect[0], ys.mean() + 0.5 - expect[1]) < 0.3
     assert np.hypot(expect[0] - 62.0, expect[1] - 42.0) > 10
+
+
+def test_rolling_shutter_turns_each_row_by_its_moment():
+    K = np.array([[400.0, 0, 320], [0, 400, 180], [0, 0, 1]])
+    still = fx.rolling_shutter_maps(K, (640, 360), np.eye(3), 0.2)
+    xs, ys = np.meshgrid(np.arange(640), np.arange(360))
+    assert np.allclose(still[0], xs, atol=1e-3) and np.allclose(still[1], ys, atol=1e-3)
+    a = np.radians(3.0)  # the head turned 3 deg about the camera's y axis since the last frame
+    yaw = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+    mx, _ = fx.rolling_shutter_maps(K, (640, 360), yaw, 0.2)
+    shift = mx[:, 320] - 320  # column shift of each row, at the centre column
+    assert abs(shift[180]) < 0.05  # the middle row is the truth's moment
+    # the first row was read 10% of a frame before the middle one, the last 10% after: opposite
+    # shifts of about f * 3 deg * 0.1, growing down the frame
+    expect = 400 * np.tan(a * 0.1 * (359.5 / 360 - 0.5) * 2)
+    assert np.sign(shift[0]) == -np.sign(shift[-1]) and np.isclose(abs(shift[0]), expect, rtol=0.05)
+    assert np.all(np.diff(shift) * np.sign(shift[-1] - shift[0]) > 0)
+
+
+def test_people_are_drawn_at_several_moments_only_when_they_move():
+    from egomocap.synth.render_frames import people_blur_steps
+
+    K = np.array([[420.0, 0, 320], [0, 420, 180], [0, 0, 1]])
+    still = np.zeros((2, 50, 3))
+    still[:, :, 2] = 3.0  # three metres in front of the camera
+    c2w = np.eye(4)
+    assert people_blur_steps([(still, None, None)], 1, c2w, K, 1 / 6, 0.5) == [0.0]
+    moving = still.copy()
+    moving[0, :, 0] += 0.6  # 0.6 m since the previous frame: 84 px, 14 px while the shutter is open
+    steps = people_blur_steps([(still, None, None), (moving, None, None)], 1, c2w, K, 1 / 6, 0.5)
+    assert steps[0] == 0.0 and np.isclose(steps[-1], 1 / 6) and len(steps) == 7

@@ -4,19 +4,26 @@ The renders (:mod:`.render_frames`) are pinhole images, sharp, evenly exposed, n
 lossless. ``SynthSpec.camera_effects`` puts a headset camera's effects on them, each seeded per
 frame, in the order light meets them:
 
-1. **Motion blur** from the head's rotation while the shutter is open (``exposure_s``): the
+1. **Rolling shutter**: a CMOS sensor reads its rows one after another (``readout_s`` from the
+   first to the last), so each row sees the turning head at its own moment and a fast turn
+   shears the frame. The truth's pose is the middle row's; row ``y`` is the pinhole image turned
+   along the head's rotation by its offset in time (:func:`rolling_shutter_maps`; the head's
+   rotation only, at the rate from the previous frame).
+2. **Motion blur** from the head's rotation while the shutter is open (``exposure_s``): the
    frame is the mean of the pinhole image turned back along the rotation from the previous frame
-   (a homography ``K R K^-1`` per sample). Rotation only: a turning head is what smears a
-   headset's frames (300 deg/s for 1/60 s is 5 deg, 37 px at 420 px focal length); the
-   translation's blur and the limbs' own are left out.
-2. **Radial lens distortion**, COLMAP's ``SIMPLE_RADIAL`` model (``x_d = x_u (1 + k1 r_u^2)`` in
+   (a homography ``K R K^-1`` per sample). A turning head is what smears a headset's frames
+   (300 deg/s for 1/60 s is 5 deg, 37 px at 420 px focal length). The people's own motion
+   blurs them too: they are drawn at several moments while the shutter is open, their vertices
+   moved back towards the previous frame's, and averaged (``render_frames``). The blur of the
+   camera's translation is left out.
+3. **Radial lens distortion**, COLMAP's ``SIMPLE_RADIAL`` model (``x_d = x_u (1 + k1 r_u^2)`` in
    normalised coordinates; ``k1 < 0`` is a wide-angle lens's barrel), which SfM must estimate.
    The pinhole image is rendered on a wider canvas (:func:`canvas_margin`) so that a barrel
    lens's corners see what a real one would.
-3. **Exposure**: an auto-exposure's gain drifting from frame to frame (a mean-reverting random
+4. **Exposure**: an auto-exposure's gain drifting from frame to frame (a mean-reverting random
    walk of the log gain), clipped as a sensor clips.
-4. **Sensor noise**: shot noise (variance growing with the signal) and read noise.
-5. **JPEG** compression at a phone's or headset's video quality.
+5. **Sensor noise**: shot noise (variance growing with the signal) and read noise.
+6. **JPEG** compression at a phone's or headset's video quality.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from ..projection import lens_maps, undistort_pixels
 @dataclass(frozen=True)
 class CameraEffects:
     exposure_s: float = 1 / 60  # shutter open per frame (indoor video at 30 fps)
+    readout_s: float = 0.02  # first row to last: 15-30 ms on phone and headset CMOS sensors
     k1: float = -0.12  # barrel distortion of a wide headset lens: 40 px at a 640x360 frame's corners (f 420 px)
     gain_step: float = 0.06  # std of the log gain's step per frame
     gain_memory: float = 0.8  # how much of the last frame's log gain stays (auto-exposure pulls it back)
@@ -84,6 +92,25 @@ def rotation_blur(img: np.ndarray, K: np.ndarray, cam_from_prev: np.ndarray, fra
         acc += cv2.warpPerspective(img, H, (img.shape[1], img.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                                    borderMode=cv2.BORDER_REFLECT)
     return np.clip(acc / n + 0.5, 0, 255).astype(np.uint8)
+
+
+def rolling_shutter_maps(K: np.ndarray, size, cam_from_prev: np.ndarray, readout_fraction: float):
+    """``cv2.remap`` maps (float32 [H, W] each) that make a global-shutter pinhole image (the
+    middle row's moment) a rolling-shutter one: row ``y`` was read ``(y / H - 0.5)`` of
+    ``readout_fraction`` of a frame interval after the middle row, when the camera had turned that
+    much further along ``cam_from_prev`` (the rotation from the previous frame's camera to this
+    one's, extrapolated at the same rate)."""
+    import roma
+    import torch
+
+    w, h = size
+    rv = roma.rotmat_to_rotvec(torch.as_tensor(cam_from_prev, dtype=torch.float64))
+    back = (0.5 - (np.arange(h) + 0.5) / h) * readout_fraction  # of the way back towards the previous frame
+    R = roma.rotvec_to_rotmat(torch.as_tensor(back)[:, None] * rv[None]).numpy()  # [H, 3, 3]
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    rays = np.stack([xs + 0.5, ys + 0.5, np.ones_like(xs)], -1) @ np.linalg.inv(K).T  # K's pixel centres at +0.5
+    q = np.einsum("ij,hjk,hwk->hwi", K, R, rays)
+    return (q[..., 0] / q[..., 2] - 0.5).astype(np.float32), (q[..., 1] / q[..., 2] - 0.5).astype(np.float32)
 
 
 def log_gains(T: int, effects: CameraEffects, rng: np.random.Generator) -> np.ndarray:

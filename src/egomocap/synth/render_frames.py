@@ -15,7 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .camera_effects import CameraEffects, canvas_margin, distortion_maps, log_gains, rotation_blur, sensor
+from .camera_effects import (CameraEffects, canvas_margin, distortion_maps, log_gains, rolling_shutter_maps,
+                             rotation_blur, sensor)
 from .furniture import Box
 from .outfit import Outfit, body_parts, face_parts, outfit
 from .photo_textures import scene_texture
@@ -125,16 +126,13 @@ def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
             img = bg.copy()
             shade = shadow_mask(shadow_z, zbuf)
             img[shade] = (img[shade] * SHADE).astype(np.uint8)
-            label = np.full((H, W), -1)
-            masks = []
-            for k, (V, o, part_of_face) in enumerate(bodies):
-                rgba, z = r.draw(body_meshes(V[t], faces, c2w, o, part_of_face), K, depth=True, light=light)
-                drawn = rgba[..., 3] > 0
-                front = drawn & (z < zbuf)
-                img[front] = rgba[front][:, 2::-1]
-                zbuf = np.where(front, z, zbuf)
-                label[front] = k
-                masks.append(drawn)
+            # the people at the shutter's close, and with effects also earlier while it was open
+            backs = [0.0] if effects is None or t == 0 else \
+                people_blur_steps(bodies, t, c2w, K, min(1.0, effects.exposure_s * fps), effects.blur_samples_per_px)
+            drawn = [_draw_people(r, bodies, t, s, faces, c2w, K, light, img, zbuf) for s in backs]
+            _, label, masks = drawn[0]  # the truth's moment: who is where
+            img = drawn[0][0] if len(drawn) == 1 else \
+                np.clip(np.mean([d[0] for d in drawn], axis=0) + 0.5, 0, 255).astype(np.uint8)
             if effects is not None:
                 img, label, masks = _through_camera(img, label, masks, gt["world_from_cam"], t, K, lens, gains[t],
                                                     effects, fps, np.random.default_rng([seed, 7, t]))
@@ -153,13 +151,52 @@ def render_sequence(gt: dict, body, image_size, out_dir: Path, seed: int = 0,
     return paths
 
 
+def people_blur_steps(bodies, t: int, c2w: np.ndarray, K: np.ndarray, fraction: float, samples_per_px: float
+                      ) -> list[float]:
+    """The moments (of the way back from this frame towards the previous one, 0 first) at which
+    the people are drawn while the shutter is open: enough that their fastest vertex moves at
+    most ``1 / samples_per_px`` px between two (at most 8; one where nobody moves)."""
+    span = 0.0
+    for V, _, _ in bodies:
+        a, b = (v @ c2w[:3, :3].T + c2w[:3, 3] for v in (V[t], V[t - 1]))
+        ok = (a[:, 2] > 0.1) & (b[:, 2] > 0.1)
+        if ok.any():
+            pa, pb = (K[0, 0] * p[ok, :2] / p[ok, 2:] for p in (a, b))
+            span = max(span, float(np.linalg.norm(pa - pb, axis=1).max()) * fraction)
+    n = int(np.clip(np.ceil(span * samples_per_px), 1, 8))
+    return [0.0] if n == 1 else list(np.linspace(0.0, fraction, n))
+
+
+def _draw_people(r, bodies, t: int, back: float, faces, c2w, K, light, img, zbuf):
+    """The people drawn over ``img`` (whose depth is ``zbuf``), each body's vertices ``back`` of
+    the way from frame ``t``'s towards frame ``t - 1``'s: the image, the person label of each
+    pixel (-1: none) and each person's silhouette."""
+    img, label, masks = img.copy(), np.full(zbuf.shape, -1), []
+    for k, (V, o, part_of_face) in enumerate(bodies):
+        v = V[t] if back == 0.0 else V[t] + back * (V[t - 1] - V[t])
+        rgba, z = r.draw(body_meshes(v, faces, c2w, o, part_of_face), K, depth=True, light=light)
+        drawn = rgba[..., 3] > 0
+        front = drawn & (z < zbuf)
+        img[front] = rgba[front][:, 2::-1]
+        zbuf = np.where(front, z, zbuf)
+        label[front] = k
+        masks.append(drawn)
+    return img, label, masks
+
+
 def _through_camera(img, label, masks, world_from_cam, t: int, K, lens, log_gain: float, effects: CameraEffects,
                     fps: float, rng):
     """A pinhole canvas (``img``, its person ``label`` map and silhouette ``masks``) as the
-    headset's camera records it: blurred by the head's turn, through the lens onto the frame,
-    then the sensor's gain, noise and JPEG (:mod:`.camera_effects`)."""
+    headset's camera records it: its rows read one after another as the head turns, blurred by
+    the head's turn, through the lens onto the frame, then the sensor's gain, noise and JPEG
+    (:mod:`.camera_effects`)."""
     if t > 0:
         cam_from_prev = world_from_cam[t, :3, :3].T @ world_from_cam[t - 1, :3, :3]
+        if effects.readout_s > 0:
+            rows = rolling_shutter_maps(K, img.shape[1::-1], cam_from_prev, effects.readout_s * fps)
+            img = cv2.remap(img, *rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            label = cv2.remap(label.astype(np.float32), *rows, cv2.INTER_NEAREST, borderValue=-1).astype(int)
+            masks = [cv2.remap(m.astype(np.uint8), *rows, cv2.INTER_NEAREST) > 0 for m in masks]
         img = rotation_blur(img, K, cam_from_prev, min(1.0, effects.exposure_s * fps), effects.blur_samples_per_px)
     img = cv2.remap(img, *lens, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     label = cv2.remap(label.astype(np.float32), *lens, cv2.INTER_NEAREST, borderValue=-1).astype(int)
