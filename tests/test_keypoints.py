@@ -386,6 +386,38 @@ def test_a_partner_who_jumps_half_a_box_in_one_frame_stays_one_track():
     assert len(build_tracks(two)) == 2
 
 
+def test_a_short_track_in_the_partners_gap_joins_it_and_a_crop_away_from_the_partner_is_refused():
+    """A jog's bob threw the partner 73 px for four frames (IoU 0.06 with the box before): those
+    frames became their own track inside the partner's, whose interpolated box crossed them. The
+    short track lies in the gap and is near both its ends: one person. A bystander in the same
+    frames at the other side of the image is not (``fills_gap``); nor is a crop's detection that
+    is far from the partner's box and of another size (``belongs_to_partner``)."""
+    from egomocap.keypoints.stage import belongs_to_partner
+    from egomocap.keypoints.tracking import build_tracks
+
+    def box(x):
+        return np.array([x, 107.0, x + 80, 281])
+
+    boxes = [[box(201.0 + t)] for t in range(10)] + [[box(128.0 + 15 * k)] for k in range(4)] + \
+        [[box(206.0 + t)] for t in range(16)]
+    tracks = build_tracks(boxes)
+    assert len(tracks) == 1 and tracks[0].frames == list(range(30))
+    assert tracks[0].box_at(11)[0] == 143.0  # the box observed there, not one interpolated across
+    # the same four frames far away (another person, or the detector elsewhere): kept apart
+    away = [[b[0]] if 10 <= t < 14 else b for t, b in enumerate(boxes)]
+    for t in range(10, 14):
+        away[t] = [box(520.0 + t)]
+    assert sorted(len(tr.frames) for tr in build_tracks(away)) == [4, 26]
+    # a crop round the partner's box that found someone small in its corner is not the partner
+    partner = tracks[0]
+    kp = np.zeros((33, 3))
+    kp[:, 2] = 1.0
+    kp[:, 0], kp[:, 1] = np.linspace(86, 136, 33), np.linspace(37, 92, 33)
+    assert not belongs_to_partner(kp, 11, partner, tracks)
+    kp[:, 0], kp[:, 1] = np.linspace(150, 225, 33), np.linspace(110, 280, 33)
+    assert belongs_to_partner(kp, 11, partner, tracks)
+
+
 def test_a_person_alone_whom_a_head_turn_throws_across_the_image_stays_one_track():
     """A fast head turn moved a rendered walker 210 px in one frame (far more than LINK_DISTANCE):
     alone in view and looking the same, they stay one track; someone who looks different does

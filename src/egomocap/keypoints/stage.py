@@ -28,7 +28,7 @@ from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
-                       intersection, iou, look_distance)
+                       intersection, iou, look_distance, near)
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -339,7 +339,10 @@ def looks_like(look: np.ndarray | None, typical: np.ndarray | None) -> bool:
 
 def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:
     """Whether a detection at frame t is the partner: it must not match another track's box
-    (observed or interpolated) better than the partner's, and at least ``MIN_IOU`` well.
+    (observed or interpolated) better than the partner's, nor lie away from the partner's box
+    (overlapping it less than ``MIN_IOU`` and not ``near`` it: a crop round the partner's box is
+    larger than the box, and in a rendered jog it found a poster's people in a corner of it,
+    placed 11 m away by the fit).
 
     Frames where the scan missed everyone keep the detection (video-mode Holistic tracks the
     person it followed in the frames before, which were the partner's).
@@ -349,7 +352,10 @@ def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Trac
         return True  # nobody: an all-zero entry either way
     others = [b for b in (tr.box_at(t) for tr in tracks if tr is not partner) if b is not None]
     best_other = max((iou(box, b) for b in others), default=0.0)
-    mine = iou(box, partner.box_at(t)) if partner.box_at(t) is not None else 0.0
+    own = partner.box_at(t)
+    mine = iou(box, own) if own is not None else 0.0
+    if own is not None and mine < MIN_IOU and not near(box, own):
+        return False
     return not (best_other >= MIN_IOU and best_other > mine)
 
 

@@ -40,6 +40,11 @@ LINK_DISTANCE = 0.75
 # other people in the same frame were 0.62-0.99 away (median; 0.15 at the least, glamr's partner's
 # own upper body as a track): the "alone" condition keeps crowds out of this rule.
 LINK_APPEARANCE = 0.45
+# ... or a short track that lies in another's gap (no frame of it seen by the other), near both
+# of the gap's ends (``near``) and not looking apart: one person whom the tracker lost while a
+# jog's bob threw their box across the image (a rendered jog at 3.5 m: 73 px in one frame, IoU
+# 0.06; the four frames apart became a track of their own, the partner's track crossed them on
+# its interpolated box, and the crop there found people in a poster instead).
 LOOKS_COMPARED = 3
 # A detection never joins a track, nor a track another, whose looks (the nearest of the last
 # ``LOOKS_COMPARED``) are farther apart than LOOK_GATE: in rendered crowds a walker crossing in
@@ -192,9 +197,36 @@ def build_tracks(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | No
     return sorted(tracks, key=lambda tr: tr.id)
 
 
+def fills_gap(a: Track, b: Track) -> bool:
+    """Whether b lies in a gap of a and continues a on both sides of it (see ``LINK_APPEARANCE``'s
+    last rule)."""
+    before = [k for k, f in enumerate(a.frames) if f < b.frames[0]]
+    if not before or before[-1] + 1 >= len(a.frames) or a.frames[before[-1] + 1] <= b.frames[-1]:
+        return False  # not inside a's span, or a is seen somewhere inside b's
+    k = before[-1]
+    if a.frames[k + 1] - a.frames[k] > MAX_LINK_GAP:
+        return False
+    if looks_apart(a.looks[max(0, k + 1 - LOOKS_COMPARED):k + 1], b.looks[:LOOKS_COMPARED]):
+        return False
+    return near(a.boxes[k], b.boxes[0]) and near(b.boxes[-1], a.boxes[k + 1])
+
+
+def merge_into(a: Track, b: Track) -> None:
+    """b's boxes into a, in frame order."""
+    rows = sorted(zip(a.frames + b.frames, a.boxes + b.boxes, a.members + b.members, a.looks + b.looks),
+                  key=lambda r: r[0])
+    a.frames, a.boxes, a.members, a.looks = (list(c) for c in zip(*rows))
+
+
 def link_tracks(tracks: list[Track]) -> list[Track]:
-    """Join tracks that continue each other across a gap (see ``MAX_LINK_GAP``)."""
+    """Join tracks that continue each other across a gap (see ``MAX_LINK_GAP``), and short
+    tracks that fill another's gap (``fills_gap``)."""
     tracks = sorted(tracks, key=lambda tr: tr.frames[0])
+    for b in sorted(tracks, key=lambda tr: len(tr.frames)):
+        host = next((a for a in tracks if a is not b and len(a.frames) > len(b.frames) and fills_gap(a, b)), None)
+        if host is not None:
+            merge_into(host, b)
+            tracks.remove(b)
     changed = True
     while changed:
         changed = False
