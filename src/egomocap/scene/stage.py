@@ -25,6 +25,7 @@ from ..types import CameraTrack, Frames, Keypoints2D, SceneMesh
 from .cameras import interpolate_poses, poses_from_model
 from .ground import fit_ground, gravity_alignment, transform_plane
 from .mesh import height_field
+from .path_jump import MAX_JUMP_SHARE, model_path_jump
 from .rotation import FOV_RANGE, field_of_view_deg, plausible_fov
 
 log = logging.getLogger(__name__)
@@ -170,8 +171,10 @@ def attempt_outcomes(records: list[dict]) -> list[str]:
 
 def _rank(a: dict) -> tuple:
     # a model whose focal length is implausible is degenerate however many frames it registered
-    # (pexels, 30 frames: 30 registered at a 104 px focal length, a 156 deg field of view)
-    return (a.get("focal_plausible", True), a.get("registered", -1), a.get("points3D", 0) > 0, -a.get("index", 0))
+    # (pexels, 30 frames: 30 registered at a 104 px focal length, a 156 deg field of view); so is
+    # one whose camera path jumps (path_jump.py)
+    return (a.get("focal_plausible", True), a.get("path_jump", 0.0) < MAX_JUMP_SHARE, a.get("registered", -1),
+            a.get("points3D", 0) > 0, -a.get("index", 0))
 
 
 def focal_of(rec) -> tuple[float, bool]:
@@ -214,8 +217,9 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
             continue
         rec = out.reconstruction
         focal, plausible = focal_of(rec)
+        jump = model_path_jump(rec, names)
         r = {"index": k, "name": a.name, "registered": int(rec.num_reg_images()), "points3D": int(rec.num_points3D()),
-             "focal_px": round(focal, 1), "focal_plausible": plausible,
+             "focal_px": round(focal, 1), "focal_plausible": plausible, "path_jump": round(jump, 3),
              "models": out.num_models, "model_sizes": out.model_sizes,
              **{key: round(v, 2) for key, v in out.timings.items()}}
         records.append(r)
@@ -225,7 +229,7 @@ def reconstruct(ws, frames: Frames, names: list[str], cfg: SfmConfig):
                         k, a.name, r["mapping_budget_cut_s"], r["registered"], len(names))
         if best is None or _rank(r) > _rank(best_record):
             best, best_record, timings = rec, r, out.timings
-        if r["registered"] == len(names) and r["points3D"] > 0 and plausible:
+        if r["registered"] == len(names) and r["points3D"] > 0 and plausible and jump < MAX_JUMP_SHARE:
             break
         shutil.rmtree(work / "models", ignore_errors=True)
     write_json(sfm / "report.json", {"frames": len(names), "attempts": records})
@@ -272,7 +276,7 @@ def run_sfm(ws, cfg: SfmConfig, colmap_model: Path | None = None, scene_mesh: Pa
     if rec is None:
         rec, best, timings, attempts_report = reconstruct(ws, frames, names, cfg)
         report.update({"attempts": attempts_report, "kept_attempt": best["name"], "models": best["models"],
-                       "model_sizes": best["model_sizes"]})
+                       "model_sizes": best["model_sizes"], "path_jump": best.get("path_jump", 0.0)})
     else:
         report.update({"models": 1, "model_sizes": [rec.num_reg_images()], "source": str(colmap_model)})
     (sfm / "model").mkdir(exist_ok=True)
@@ -513,6 +517,9 @@ def why_not_sfm(report: dict[str, Any], cfg: SfmConfig, size, check_rate: bool =
         # deg), the partner upside down in that world
         return (f"COLMAP's focal length {report['K'][0][0]:.0f} px gives a {fov:.0f} deg field of view (outside "
                 f"{FOV_RANGE[0]:.0f}-{FOV_RANGE[1]:.0f}): a degenerate reconstruction")
+    if report.get("path_jump", 0.0) >= MAX_JUMP_SHARE:
+        return (f"the camera path leaps {report['path_jump']:.0%} of its length in two frames and hardly moves "
+                f"elsewhere (over {MAX_JUMP_SHARE:.0%}): a degenerate reconstruction")
     if report["parallax"] < PARALLAX_MIN:
         return (f"the registered cameras spread over {report['parallax']:.3f} of the scene's depth (under "
                 f"{PARALLAX_MIN}): too little parallax for SfM's structure, ground and gravity")
