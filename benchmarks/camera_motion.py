@@ -93,7 +93,8 @@ def main() -> None:
     lens = (f"through a headset's camera (true focal {SynthSpec().focal:.0f} px, k1 {HEADSET.k1})" if args.camera_effects
             else f"pinhole renders (true focal {SynthSpec().focal:.0f} px, k1 0)")
     scene = f"scene textured from {args.scene_photos}" if args.scene_photos else "dead-leaves scene"
-    print(f"\nrendered wearer motions, {args.frames} frames at 10 fps, {partner}, {lens}, {scene}, whole pipeline (full method); "
+    print(f"\nrendered wearer motions, {args.frames} frames at 10 fps, {partner}, {lens}, {scene}, "
+          "whole pipeline (full method); "
           f"{root}")
     print("| wearer motion | posed | posed by | rotation err deg | centre err cm | of path | path m | focal px | k1 | sfm s | "
           "W-MPJPE mm | scale err | foot slide mm/frame (truth) | wall s |")

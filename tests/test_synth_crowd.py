@@ -2,6 +2,7 @@
 partner's sequence as it was, and the silhouettes the crowd benchmark scores against."""
 
 import dataclasses
+import json
 
 import numpy as np
 import pytest
@@ -127,3 +128,33 @@ def test_detect_stays_on_the_partner_among_walkers_at_least_as_often_as_plain_me
     assert product["on_partner"] >= plain["on_partner"]
     assert product["on_partner"] >= 0.8 * product["visible"]
     assert product["on_partner"] >= 0.9 * product["given_visible"]
+
+
+@pytest.mark.slow
+def test_a_partner_alone_in_view_whom_plain_misses_is_found_by_the_crop(tmp_path):
+    """The pipeline bench's greeting at 3.5 m through photographs (the partner in shorts, alone):
+    plain Holistic missed them in frames 0-5 and 13 of 30 where the people scan had them; the
+    crop round the scan's box now runs with one track too (it ran only among several: 23 of 30)."""
+    from conftest import shared
+    from egomocap.config import RunConfig
+    from egomocap.eval.crowd import on_whom
+    from egomocap.stages import Inputs, run_stages
+    from egomocap.synth.pipeline_bench import pipeline_suite
+    from egomocap.synth.run_folder import write_synthetic_run
+    from egomocap.types import Keypoints2D
+    from egomocap.workspace import Workspace
+
+    spec = pipeline_suite(motions=shared("mocap/bandai1"), scene_photos=shared("sfm/sacre_coeur"))[2]
+    assert (spec.interaction, spec.distance) == ("greeting", 3.5)
+    syn, _ = write_synthetic_run(tmp_path / "syn", spec, render=True)
+    boxes = np.load(syn.root / "people.npz")["silhouette_box"]
+    cfg = RunConfig()
+    cfg.video.fps = None
+    run = Workspace(tmp_path / "run")
+    run_stages(run, cfg, Inputs(video=syn.root / "rgb", source_fps=spec.fps), until="detect")
+    info = json.loads((run.root / "keypoints_tracks.json").read_text())
+    kps = Keypoints2D.load(run.keypoints_npz)
+    on = [on_whom(kps.xyc[t], boxes[:, t]) for t in range(spec.frames)]
+    print(info["source_per_frame"], on)
+    assert info["plain_detected"] <= spec.frames - 3  # plain misses the partner in several frames
+    assert on == [0] * spec.frames and "crop" in info["source_per_frame"]

@@ -251,7 +251,8 @@ def synth(out: Path = typer.Option(..., "--out", "-o", help="Folder for the sequ
         spec = SynthSpec(interaction=interaction, distance=distance, frames=frames, scene_scale=scene_scale, seed=seed,
                          eye_height=eye_height, motions=None if motions is None else str(motions), wearer=wearer,
                          distractors=distractors, companions=companions, fingers=fingers, face=face,
-                         camera_effects=camera_effects, scene_photos=None if scene_photos is None else str(scene_photos),
+                         camera_effects=camera_effects,
+                         scene_photos=None if scene_photos is None else str(scene_photos),
                          **({"joint_set": "mediapipe33+hands"} if fingers else {}))
         if distractors < 0 or companions < 0:
             raise ValueError(f"--distractors and --companions must be 0 or more, got {distractors} and {companions}")

@@ -112,7 +112,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         xyc, face = plain.copy(), plain_face.copy()
         source = np.where((plain[:, :, 2] > 0).any(1), "plain", "none").astype(object)
         rejected = 0
-        if len(tracks) > 1 and partner is not None:
+        # alone in view too: a rendered partner at 3.5 m, in shorts, that plain Holistic missed in
+        # six frames where the scan had them (a crop round their box found them)
+        if partner is not None:
             partner_look = typical_look(partner)
             for i in bar(range(T), desc="detect:partner", unit="frame", leave=False):
                 if owner[i] is partner:

@@ -67,7 +67,8 @@ def split(width: int, height: int, rng: np.random.Generator, smallest: int, larg
 
 def crop(photo: np.ndarray, w: int, h: int, rng: np.random.Generator) -> np.ndarray:
     """A ``w`` x ``h`` patch of ``photo``: a crop of 0.4 to 1.5 times that size (as the photo
-    allows; mostly details, so that one building is not on every wall), resized to it, mirrored half the time, its channels scaled by 0.85-1.15."""
+    allows; mostly details, so that one building is not on every wall), resized to it, mirrored
+    half the time, its channels scaled by 0.85-1.15."""
     ph, pw = photo.shape[:2]
     s = min(rng.uniform(0.4, 1.5), pw / w, ph / h)
     cw, ch = max(2, int(w * s)), max(2, int(h * s))
@@ -81,7 +82,8 @@ def crop(photo: np.ndarray, w: int, h: int, rng: np.random.Generator) -> np.ndar
 
 def flatness(patch: np.ndarray) -> float:
     grey = cv2.cvtColor(patch, cv2.COLOR_BGR2GRAY).astype(np.float32)
-    return float(np.abs(cv2.Sobel(grey, cv2.CV_32F, 1, 0)).mean() + np.abs(cv2.Sobel(grey, cv2.CV_32F, 0, 1)).mean()) / 2
+    gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+    return float(np.abs(gx).mean() + np.abs(gy).mean()) / 2
 
 
 PATCH_M = (0.3, 1.5)  # m: the smallest and largest side of a mosaic's pieces (paving slabs, facade panels)

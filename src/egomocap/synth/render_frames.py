@@ -4,8 +4,9 @@ by a sun, with their shadows on the ground.
 The scene (ground, walls, crates; :mod:`.textured_scene`, textured with noise or photographs:
 :mod:`.photo_textures`) is ray-cast with its depth; the people's shadows darken the ground
 (:mod:`.shadows`); the bodies, dressed (:mod:`.outfit`), are rasterised with moderngl
-(:mod:`egomocap.viz.render`) with their depth; each pixel shows the nearer. Cameras and body come from the sequence's metric truth, so SfM and detection on these
-frames can be scored against ``gt.npz``.
+(:mod:`egomocap.viz.render`) with their depth; each pixel shows the nearer. Cameras and body
+come from the sequence's metric truth, so SfM and detection on these frames can be scored
+against ``gt.npz``.
 """
 
 from __future__ import annotations
@@ -43,8 +44,9 @@ def scene_for(gt: dict, seed: int = 0, photos: str | None = None) -> list[Plane]
     # next matched the same pattern there and SfM registered those frames 62 deg off
     # (benchmarks/camera_motion.py, walk_stop_look, docs/decisions.md)
     for k, (o, u) in enumerate((((-7, -7), (14, 0)), ((-7, 7), (14, 0)), ((-7, -7), (0, 14)), ((7, -7), (0, 14)))):
+        wall = scene_texture(1024, seed + 10 + k, photos, (14.0, 3.0), upright=True)
         planes.append(Plane(np.array([c[0] + o[0], c[1] + o[1], 0.0]), np.array([u[0], u[1], 0.0]),
-                            np.array([0, 0, 3.0]), scene_texture(1024, seed + 10 + k, photos, (14.0, 3.0), upright=True)))
+                            np.array([0, 0, 3.0]), wall))
     boxes = [Box.from_array(a) for a in gt.get("furniture_boxes", np.zeros((0, 6)))]
     for k, b in enumerate(boxes):  # the furniture the partner uses (furniture.py), each its own texture
         tex = scene_texture(512, seed + 20 + k, photos, (max(b.sx, b.sy), b.sz), upright=True)
