@@ -34,3 +34,33 @@ def test_an_sfm_world_whose_path_leaps_is_refused_and_ranked_below_a_smooth_one(
     leap = {"index": 0, "registered": 30, "points3D": 5000, "focal_plausible": True, "path_jump": 0.45}
     smooth = {"index": 2, "registered": 27, "points3D": 3000, "focal_plausible": True, "path_jump": 0.02}
     assert _rank(smooth) > _rank(leap)
+
+
+def test_the_attempts_go_on_past_a_complete_model_whose_path_leaps(tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from egomocap.scene import colmap_sfm, stage
+    from egomocap.workspace import Workspace
+
+    names = [f"{i:04d}.png" for i in range(20)]
+
+    def model(xs):
+        images = {k: SimpleNamespace(name=n, has_pose=True, projection_center=lambda x=x: np.array([x, 0.0, 0.0]))
+                  for k, (n, x) in enumerate(zip(names, xs))}
+        return SimpleNamespace(cameras={1: SimpleNamespace(mean_focal_length=lambda: 500.0, width=640, height=360)},
+                               images=images, num_reg_images=lambda: 20, num_points3D=lambda: 500)
+
+    leap = np.concatenate([0.03 * np.arange(10), 1.0 + 0.03 * np.arange(10)])
+    models = iter([model(leap), model(0.1 * np.arange(20))])
+    seen = []
+
+    def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
+        seen.append(attempt.name)
+        return colmap_sfm.SfmOutput(next(models), 1, [20], {"mapping_s": 1.0})
+
+    monkeypatch.setattr(colmap_sfm, "run_colmap_isolated", colmap)
+    ws = Workspace(tmp_path / "run")
+    ws.sfm_dir.mkdir(parents=True)
+    _, best, _, records = stage.reconstruct(ws, None, names, SfmConfig(mask_person=False))
+    assert len(seen) == 2 and best["index"] == 1
+    assert records[0]["path_jump"] > MAX_JUMP_SHARE and records[1]["path_jump"] == 0.0

@@ -404,6 +404,7 @@ def test_an_attempt_with_every_frame_but_an_implausible_focal_length_does_not_en
     class Model:
         def __init__(self, focal, registered):
             self.cameras = {1: SimpleNamespace(mean_focal_length=lambda: focal, width=960, height=540)}
+            self.images = {}  # no posed images: no camera path to judge (path_jump 0)
             self.registered = registered
 
         def num_reg_images(self):
@@ -438,7 +439,7 @@ def test_the_keyframes_attempt_is_skipped_when_the_first_one_mapped_keyframes(tm
     from egomocap.scene import colmap_sfm, stage
 
     model = SimpleNamespace(cameras={1: SimpleNamespace(mean_focal_length=lambda: 900.0, width=960, height=540)},
-                            num_reg_images=lambda: 12, num_points3D=lambda: 500)
+                            images={}, num_reg_images=lambda: 12, num_points3D=lambda: 500)
     seen = []
 
     def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
@@ -479,7 +480,7 @@ def test_a_mapping_cut_by_its_time_budget_is_recorded_and_said(tmp_path, monkeyp
         assert ("mapping_budget_cut_s" in timings) == cut, (seconds, budget)
 
     model = SimpleNamespace(cameras={1: SimpleNamespace(mean_focal_length=lambda: 900.0, width=960, height=540)},
-                            num_reg_images=lambda: 14, num_points3D=lambda: 500)
+                            images={}, num_reg_images=lambda: 14, num_points3D=lambda: 500)
 
     def colmap(image_dir, names, work, cfg, mask_dir=None, log_path=None, attempt=None):
         cut = {"mapping_budget_cut_s": 180.0} if attempt.matcher == "exhaustive" else {}
