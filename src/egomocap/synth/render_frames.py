@@ -196,14 +196,18 @@ def _through_camera(img, label, masks, world_from_cam, t: int, K, lens, log_gain
         cam_from_prev = world_from_cam[t, :3, :3].T @ world_from_cam[t - 1, :3, :3]
         if effects.readout_s > 0:
             rows = rolling_shutter_maps(K, img.shape[1::-1], cam_from_prev, effects.readout_s * fps)
-            img = cv2.remap(img, *rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            label = cv2.remap(label.astype(np.float32), *rows, cv2.INTER_NEAREST, borderValue=-1).astype(int)
-            masks = [cv2.remap(m.astype(np.uint8), *rows, cv2.INTER_NEAREST) > 0 for m in masks]
+            img, label, masks = _remapped(img, label, masks, rows)
         img = rotation_blur(img, K, cam_from_prev, min(1.0, effects.exposure_s * fps), effects.blur_samples_per_px)
-    img = cv2.remap(img, *lens, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    label = cv2.remap(label.astype(np.float32), *lens, cv2.INTER_NEAREST, borderValue=-1).astype(int)
-    masks = [cv2.remap(m.astype(np.uint8), *lens, cv2.INTER_NEAREST) > 0 for m in masks]
+    img, label, masks = _remapped(img, label, masks, lens)
     return sensor(img, log_gain, effects, rng), label, masks
+
+
+def _remapped(img, label, masks, maps):
+    """The image (bilinear), its person labels and silhouettes (nearest) through one ``cv2.remap``."""
+    img = cv2.remap(img, *maps, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    label = cv2.remap(label.astype(np.float32), *maps, cv2.INTER_NEAREST, borderValue=-1).astype(int)
+    masks = [cv2.remap(m.astype(np.uint8), *maps, cv2.INTER_NEAREST) > 0 for m in masks]
+    return img, label, masks
 
 
 def _box(mask: np.ndarray) -> tuple[int, np.ndarray]:
