@@ -309,6 +309,16 @@ def test_on_pose2sim_the_product_is_on_the_hand_labelled_partner_in_every_kept_f
         inside = lambda p: man[0] <= p[0] <= man[2] and man[1] <= p[1] <= man[3]  # noqa: E731
         assert inside(b[:2]) and inside(b[2:]), f"frame {t}: {b.round()} not on the man"
         assert iou(b, woman) < 0.05, f"frame {t}: {b.round()} on the woman"
+    # BlazePose's 3D points come with them, frame for frame: metres about the hips, the image's axes
+    # (y down): the man stands, so his shoulders are above his hips
+    p3 = kps.pose3d
+    assert p3 is not None and ((p3[..., 3] > 0).any(1) == (kps.xyc[:, :33, 2] > 0).any(1)).all()
+    hips, shoulders = p3[:, [23, 24], :3].mean(1), p3[:, [11, 12], :3].mean(1)
+    assert np.abs(hips).max() < 0.02
+    trunk = (shoulders - hips) / np.linalg.norm(shoulders - hips, axis=1, keepdims=True)
+    assert (trunk[:, 1] < -0.8).all(), trunk.round(2)
+    width = np.linalg.norm(p3[:, 11, :3] - p3[:, 12, :3], axis=1)
+    assert ((width > 0.2) & (width < 0.5)).all(), width.round(2)
 
 
 @pytest.mark.slow
@@ -632,7 +642,7 @@ def test_holistic_gives_no_face_on_the_back_of_a_head_and_keeps_the_faces_turned
         with MediaPipeDetector("video") as det:
             out = [det.holistic(cv2.cvtColor(cv2.resize(f, (960, 960 * f.shape[0] // f.shape[1])), cv2.COLOR_BGR2RGB))
                    for f in frames]
-        return sum((k[:33, 2] > 0).any() for k, _ in out), sum((f[:, 2] > 0).any() for _, f in out), len(out)
+        return sum((k[:33, 2] > 0).any() for k, _, _ in out), sum((f[:, 2] > 0).any() for _, f, _ in out), len(out)
 
     bodies, found, n = faces("pexels-walking-dynamic-5738706.mp4", 60, 3)
     assert bodies == n and found == 0

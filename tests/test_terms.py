@@ -180,3 +180,52 @@ def test_hand_shape_of_both_hands_at_once_equals_one_hand_at_a_time_and_follows_
     assert term.dropping(dropped) is other  # the same detections: the same term, not worked out again
     torch.testing.assert_close(other(_state(T, keypoints_cam=Xs))[1], one_at_a_time(dropped, Xs), atol=1e-12, rtol=0)
     assert float(other(_state(T, keypoints_cam=Xs))[1][2]) == 0.0
+
+
+def _bones3d_case(T=3):
+    """Keypoints [T, 33, 3] of a random body-sized cloud in the camera frame, MediaPipe's 33 points."""
+    X = torch.as_tensor(np.c_[rng.uniform(-0.5, 0.5, (T * 33, 2)), rng.uniform(2, 4, T * 33)].reshape(T, 33, 3))
+    return X
+
+
+def test_bones3d_equals_a_per_bone_loop_and_ignores_the_3d_points_place_and_size():
+    from egomocap.body import joint_sets
+    from egomocap.fitting.terms import BONES_3D, Bones3D, geman_mcclure
+
+    T = 3
+    X = _bones3d_case(T)
+    names = joint_sets.names("mediapipe33")
+    other = _bones3d_case(T)  # the detector's 3D: another body, moved and scaled (metres about the hips)
+    vis = torch.as_tensor(rng.uniform(0, 1, (T, 33)))
+    conf = torch.as_tensor(rng.uniform(0, 1, (T, 33)))
+    conf[1, names.index("left_knee")] = 0.0  # a joint the 2D did not give: its bones are not there
+    pose3d = torch.cat([other, vis[..., None]], -1)
+    term = Bones3D(pose3d, "mediapipe33", 0.5, conf)
+    e, per = term(_state(T, keypoints_cam=X))
+    ref = torch.zeros(T, dtype=torch.float64)
+    for t in range(T):
+        for a, b in BONES_3D:
+            i, j = names.index(a), names.index(b)
+            u = (X[t, j] - X[t, i]) / (X[t, j] - X[t, i]).norm()
+            v = (other[t, j] - other[t, i]) / (other[t, j] - other[t, i]).norm()
+            w = min(vis[t, i], vis[t, j]) * min(conf[t, i], conf[t, j])
+            ref[t] += w * geman_mcclure((u - v).square().sum(), 0.5)
+    torch.testing.assert_close(per, ref)
+    assert float(e) == pytest.approx(float(ref.sum()))
+    # its own directions, the points moved and scaled: nothing to pay
+    ones = torch.ones(T, 33, 1, dtype=X.dtype)
+    same = Bones3D(torch.cat([0.3 * X - 2.0, ones], -1), "mediapipe33", 0.5, ones[..., 0])
+    assert float(same(_state(T, keypoints_cam=X))[0]) == pytest.approx(0.0, abs=1e-12)
+    # the joint set's extra points (the hands) do not move which points the bones use
+    hands = Bones3D(pose3d, "mediapipe33+hands", 0.5, torch.cat([conf, torch.ones(T, 42, dtype=X.dtype)], 1))
+    Xh = torch.cat([X, torch.zeros(T, 42, 3, dtype=X.dtype)], 1)
+    torch.testing.assert_close(hands(_state(T, keypoints_cam=Xh))[1], ref)
+
+
+def test_bones3d_gradient_matches_finite_differences():
+    from egomocap.fitting.terms import Bones3D
+
+    X = _bones3d_case(2).requires_grad_(True)
+    pose3d = torch.cat([_bones3d_case(2), torch.ones(2, 33, 1, dtype=torch.float64)], -1)
+    term = Bones3D(pose3d, "mediapipe33", 0.5, torch.ones(2, 33, dtype=torch.float64))
+    assert torch.autograd.gradcheck(lambda x: term(_state(2, keypoints_cam=x))[0], (X,))

@@ -15,9 +15,11 @@ def _roundtrip(obj, tmp_path):
 
 def test_keypoints_roundtrip(tmp_path):
     k = Keypoints2D(xyc=rng.random((5, 33, 3)), joint_set="mediapipe33", frame_indices=[0, 3, 6, 9, 12],
-                    image_size=(640, 480), partial=[True, False, False, True, False])
+                    image_size=(640, 480), partial=[True, False, False, True, False], pose3d=rng.random((5, 33, 4)))
     k2 = _roundtrip(k, tmp_path)
     np.testing.assert_array_equal(k.xyc, k2.xyc)
+    np.testing.assert_array_equal(k.pose3d, k2.pose3d)
+    assert Keypoints2D(xyc=k.xyc, joint_set="mediapipe33", frame_indices=k.frame_indices, image_size=(640, 480)).pose3d is None
     assert k2.joint_set == "mediapipe33" and isinstance(k2.joint_set, str)
     np.testing.assert_array_equal(k2.partial, k.partial)
     np.testing.assert_array_equal(k2.image_size, [640, 480])
@@ -66,6 +68,9 @@ def test_wrong_kind_and_corrupt_file(tmp_path):
 def test_shape_checks():
     with pytest.raises(ValueError, match=r"xyc must be \[T, J, 3\]"):
         Keypoints2D(xyc=np.zeros((2, 3)), joint_set="x", frame_indices=[0, 1], image_size=(1, 1))
+    with pytest.raises(ValueError, match=r"pose3d must be \[2, 33, 4\]"):
+        Keypoints2D(xyc=np.zeros((2, 33, 3)), joint_set="mediapipe33", frame_indices=[0, 1], image_size=(1, 1),
+                    pose3d=np.zeros((2, 33, 3)))
     with pytest.raises(ValueError, match="world_from_cam"):
         CameraTrack(world_from_cam=np.zeros((2, 3, 4)), K=np.eye(3), registered=[1, 1],
                     frame_indices=[0, 1], image_size=(1, 1))

@@ -179,6 +179,13 @@ class FitConfig:
     and an L2 towards the rest pose); None: the body's own only."""
     w_shape: float = 1.0
     w_pose: float = 1.0
+    w_bones3d: float = 0.3
+    """Weight of the detector's 3D bone directions (``fitting.terms.Bones3D``, where the keypoints
+    carry BlazePose's 3D points: the MediaPipe detector's), per bone; 0 turns the term off. 0.3:
+    the rendered suite's MPJPE 163 -> 118 mm, PA-MPJPE 99 -> 76 (0.1: 127 / 81, 1: 118 / 78;
+    docs/decisions.md, *BlazePose's 3D bones*)."""
+    sigma_bones3d: float = 0.5
+    """Its Geman-McClure sigma on the distance of two unit directions (0.5: about 29 degrees)."""
     partner_height: float | None = None
     """The partner's standing height in metres, when known: it fixes the body's size, and so the
     scale S, which otherwise rests on the shape prior's adult mean (1.69 m for anny)."""
@@ -247,12 +254,12 @@ CHOICES = {
 }
 POSITIVE = ("fit.face_iterations", "video.fps", "video.max_size", "video.max_frames", "detect.max_people", "detect.scan_every",
             "sfm.max_features", "sfm.dense_keyframes",
-            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.sigma_face", "fit.outlier_px",
-            "fit.outlier_ratio")
+            "fit.sigma_joint_px", "fit.sigma_contact", "fit.sigma_temporal", "fit.sigma_hand_shape", "fit.sigma_face",
+            "fit.sigma_bones3d", "fit.outlier_px", "fit.outlier_ratio")
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
                 "fit.w_finger_smoothness", "fit.finger_iterations", "fit.finger_stage_w_hand_shape",
-                "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness")
+                "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness", "fit.w_bones3d")
 
 
 def people_ids(people: str, where: str = "detect.people") -> str | list[int]:

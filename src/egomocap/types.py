@@ -119,7 +119,10 @@ class Keypoints2D(NpzContainer):
     frame_indices: [T] int, original video frame of each row.
     image_size: (2,) int, (width, height).
     partial: [T] bool, frame labelled "partially visible" (see ``keypoints.truncation``).
-    face: [T, F, 3] optional face landmarks (MediaPipe's 468), recorded but not fitted.
+    face: [T, F, 3] optional face landmarks (MediaPipe's 468).
+    pose3d: [T, 33, 4] optional: BlazePose's metric 3D body points and their visibility (x right,
+    y down, z away from the camera, metres, the origin between the hips; all zero where none), the
+    same detection as ``xyc``'s body points.
     """
 
     kind: ClassVar[str] = "keypoints2d"
@@ -129,9 +132,14 @@ class Keypoints2D(NpzContainer):
     image_size: np.ndarray
     partial: np.ndarray | None = None
     face: np.ndarray | None = None
+    pose3d: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.xyc = np.asarray(self.xyc, dtype=np.float32)
+        if self.pose3d is not None:
+            self.pose3d = np.asarray(self.pose3d, dtype=np.float32)
+            if self.pose3d.shape != (len(self.xyc), 33, 4):
+                raise ValueError(f"pose3d must be [{len(self.xyc)}, 33, 4], got {list(self.pose3d.shape)}")
         if self.face is not None:
             self.face = np.asarray(self.face, dtype=np.float32)
             if self.face.ndim != 3 or len(self.face) != len(self.xyc):

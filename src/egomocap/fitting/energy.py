@@ -19,10 +19,12 @@ from ..config import FitConfig, FitStage
 
 METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "temporal"),
            "full": ("data", "contact", "temporal")}
-# the terms of each method's energy: the data term E_M (reprojection, the hands' and the face's
-# 2D shape when the fingers and the face are fitted, shape and pose priors), and
+# the terms of each method's energy: the data term E_M (reprojection, the detector's 3D bone
+# directions where it gave them, the hands' and the face's 2D shape when the fingers and the face
+# are fitted, shape and pose priors), and
 # the term each later stage is named after
-METHOD_TERMS = {m: ("reprojection", "shape", "pose", "hands", "finger_smoothness", "face", "face_smoothness",
+METHOD_TERMS = {m: ("reprojection", "bones3d", "shape", "pose", "hands", "finger_smoothness", "face",
+                    "face_smoothness",
                     *(st for st in stages if st != "data"))
                 for m, stages in METHODS.items()}
 
@@ -75,8 +77,11 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
     """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
     terms = METHOD_TERMS[cfg.method]
-    w = {"reprojection": 1.0, "shape": cfg.w_shape, "pose": cfg.w_pose, "hands": cfg.w_hand_shape,
+    w = {"reprojection": 1.0, "bones3d": cfg.w_bones3d, "shape": cfg.w_shape, "pose": cfg.w_pose,
+         "hands": cfg.w_hand_shape,
          "finger_smoothness": cfg.w_finger_smoothness, "face": cfg.w_face, "face_smoothness": cfg.w_face_smoothness}
+    if not w["bones3d"]:
+        w.pop("bones3d")
     if has_stature:
         w["stature"] = 1.0
     if "contact" in terms and has_scene and stage.w_contact > 0:

@@ -39,8 +39,8 @@ from . import energy as energies
 from . import scale_prior
 from .energy import METHODS  # noqa: F401 - the methods' stages, imported from here by callers
 from .init import initial_params
-from .terms import (Contact, FaceShape, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Smoothness, Stature,
-                    Temporal)
+from .terms import (Bones3D, Contact, FaceShape, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Smoothness,
+                    Stature, Temporal)
 
 log = logging.getLogger(__name__)
 
@@ -172,6 +172,10 @@ class Fitter:
             face=torch.zeros(T, F, dtype=dt))
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
                                    keypoints.image_size, cfg.border_px)
+        # the detector's 3D bone directions, where the keypoints are MediaPipe's and carry them
+        self.bones3d = Bones3D(torch.as_tensor(keypoints.pose3d, dtype=dt), self.joint_set, cfg.sigma_bones3d,
+                               self.obs[..., 2]) if keypoints.pose3d is not None and self.joint_set.startswith("mediapipe33") \
+            and (keypoints.pose3d[..., 3] > 0).any() else None
         gmm = None
         if cfg.pose_prior_file:
             from ..body.gmm_prior import GmmPrior
@@ -238,7 +242,7 @@ class Fitter:
         camera corrections' prior, which people fitted together count once)."""
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         pose = self.finger_stage_prior if stage.name == energies.FINGER_STAGE else self.pose_prior
-        terms = {"reprojection": self.reproj, "shape": self.shape_prior, "pose": pose,
+        terms = {"reprojection": self.reproj, "bones3d": self.bones3d, "shape": self.shape_prior, "pose": pose,
                  "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
                  "finger_smoothness": self.finger_smoothness, "face": self.face_shape,
                  "face_smoothness": self.face_smoothness}

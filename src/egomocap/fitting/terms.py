@@ -143,6 +143,55 @@ class HandShape:
         return per_frame.sum(), per_frame
 
 
+# The bones whose direction BlazePose's 3D points give (MediaPipe's 33-point names): the limbs, the
+# trunk's sides, the hip and shoulder lines.
+BONES_3D = (("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist"), ("right_shoulder", "right_elbow"),
+            ("right_elbow", "right_wrist"), ("left_hip", "left_knee"), ("left_knee", "left_ankle"),
+            ("right_hip", "right_knee"), ("right_knee", "right_ankle"), ("left_hip", "left_shoulder"),
+            ("right_hip", "right_shoulder"), ("right_hip", "left_hip"), ("right_shoulder", "left_shoulder"))
+
+
+class Bones3D:
+    """E_B = sum_b w_b rho(|u_b - v_b|^2): each bone's direction u_b in the camera frame (the fit's
+    keypoints) against v_b, the same bone in BlazePose's metric 3D points (``Keypoints2D.pose3d``,
+    whose axes are the camera's), under Geman-McClure.
+
+    The reprojection term sees where a bone lies across the image, not whether it points towards
+    the camera or away (a seated partner's thighs, an arm reaching forward); the detector's own 3D
+    says which. w_b: the lower of the two end points' visibilities in the 3D and their confidences
+    in the 2D detections (``conf`` [T, K]; a joint the detector did not give has no bone). The
+    data stage's dropping of 2D outliers does not drop the bones: a standing fit of a seated
+    partner puts the knees 15 px and more from their detections, which were dropped, and with
+    them the one term that would have sat the body down (the rendered suite scored the same
+    either way; docs/decisions.md, *BlazePose's 3D bones*). Not a term of the paper's: it is part
+    of every method's data term, as the detections are.
+    """
+
+    name = "bones3d"
+
+    def __init__(self, pose3d: torch.Tensor, joint_set: str, sigma: float, conf: torch.Tensor):
+        from ..body import joint_sets
+
+        names = joint_sets.names(joint_set)
+        mp = joint_sets.names("mediapipe33")
+        self.a = torch.tensor([names.index(a) for a, _ in BONES_3D])
+        self.b = torch.tensor([names.index(b) for _, b in BONES_3D])
+        pa = torch.tensor([mp.index(a) for a, _ in BONES_3D])
+        pb = torch.tensor([mp.index(b) for _, b in BONES_3D])
+        d = pose3d[:, pb, :3] - pose3d[:, pa, :3]
+        n = d.norm(dim=-1, keepdim=True)
+        self.target = d / n.clamp(min=1e-9)  # [T, B, 3]
+        seen = torch.minimum(pose3d[:, pa, 3], pose3d[:, pb, 3]) * (n[..., 0] > 1e-6)
+        self.w = seen * torch.minimum(conf[:, self.a], conf[:, self.b])  # [T, B]
+        self.sigma = sigma
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        d = s.keypoints_cam[:, self.b] - s.keypoints_cam[:, self.a]
+        u = d / d.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+        per_frame = (self.w * geman_mcclure((u - self.target).square().sum(-1), self.sigma)).sum(-1)
+        return per_frame.sum(), per_frame
+
+
 def rotated_onto(u: torch.Tensor, x: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
     """2D points u [T, n, 2] turned about the origin by the angle that best lays them on x
     (weighted least squares, weights [T, n]; closed form: the angle of sum w (u . x, u x x))."""

@@ -61,6 +61,15 @@ def faces_away(world: np.ndarray) -> bool:
     return bool(w[0, 2] - (w[7, 2] + w[8, 2]) / 2 >= FACE_AWAY_M)
 
 
+# BlazePose's metric 3D body points (``pose_world_landmarks``): metres, the origin between the hips,
+# axes the image's (x right, y down, z away from the camera), so a bone's direction in them is its
+# direction in the camera frame. Against the truth on the 12 dressed rendered sequences (``python
+# benchmarks/pose3d_bones.py``): 13 deg median over the limbs and the trunk (arms 18-28, legs 10-13),
+# where the fit without them had 15 (arms 23-38); turned onto the ray through the person (the network
+# sees a crop round them) they were no closer (docs/decisions.md, *BlazePose's 3D bones*).
+WORLD_AXES = "x right, y down, z away from the camera (metres, origin between the hips)"
+
+
 def grow(box: np.ndarray, frac: float, width: int, height: int) -> tuple[int, int, int, int]:
     w, h = box[2] - box[0], box[3] - box[1]
     x0 = int(max(0, np.floor(box[0] - frac * w)))
@@ -160,21 +169,23 @@ class MediaPipeDetector:
                 people.append(kp + np.array([x0, y0, 0.0]))
         return merge_fragments(people)[:max_people]
 
-    def holistic(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Keypoints [75, 3] (body 33, left hand 21, right hand 21) and face [468, 3] of one frame.
+    def holistic(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Keypoints [75, 3] (body 33, left hand 21, right hand 21), face [468, 3] and BlazePose's
+        metric 3D body points [33, 4] (:data:`WORLD_AXES`) of one frame.
 
         In video mode, a frame where tracking finds nobody is tried again by a fresh per-image
         Holistic: measured, after two empty frames video-mode Holistic missed the walker for
         the next four frames, which the per-image graph finds. Nobody found: all-zero arrays.
         """
-        kps, face = self._run_holistic(rgb)
-        if self._mode == "video" and not (kps[:, 2] > 0).any():
-            kps, face = self._run_holistic(rgb, static=True)
-        return kps, face
+        out = self._run_holistic(rgb)
+        if self._mode == "video" and not (out[0][:, 2] > 0).any():
+            out = self._run_holistic(rgb, static=True)
+        return out
 
     def holistic_crop(self, rgb: np.ndarray, box: np.ndarray, paint: list[np.ndarray] = ()
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """Holistic on a square crop around ``box`` (others painted out), in full-image pixels.
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Holistic on a square crop around ``box`` (others painted out), in full-image pixels (the
+        3D points as they come: the crop is the image's axes, unrotated).
 
         The crop is ``CROP_GROW`` times the box's long side, padded grey where it leaves the
         image, and resized to ``CROP_SIZE`` so that video mode sees frames of one size.
@@ -196,14 +207,14 @@ class MediaPipeDetector:
         if sx1 > sx0 and sy1 > sy0:
             canvas[sy0 - cy0:sy1 - cy0, sx0 - cx0:sx1 - cx0] = img[sy0:sy1, sx0:sx1]
         canvas = cv2.resize(canvas, (CROP_SIZE, CROP_SIZE), interpolation=cv2.INTER_AREA)
-        kps, face = self._run_holistic(canvas, crop=True)
+        kps, face, world = self._run_holistic(canvas, crop=True)
         for a in (kps, face):  # crop pixels (corner origin) to image pixels: exact affine map
             seen = a[:, 2] > 0
             a[seen, :2] = a[seen, :2] * (side / CROP_SIZE) + np.array([cx0, cy0])
-        return kps, face
+        return kps, face, world
 
     def _run_holistic(self, img: np.ndarray, static: bool = False, crop: bool = False
-                      ) -> tuple[np.ndarray, np.ndarray]:
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         import mediapipe as mp
 
         h, w = img.shape[:2]
@@ -215,8 +226,9 @@ class MediaPipeDetector:
         r = graph.process(img)
         kps = np.zeros((N_BODY + 2 * N_HAND, 3))
         face = np.zeros((N_FACE, 3))
+        world3d = np.zeros((N_BODY, 4))
         if r.pose_landmarks is None:
-            return kps, face
+            return kps, face, world3d
         body = landmarks_to_pixels(r.pose_landmarks, w, h)
         kps[:N_BODY] = body
         names = joint_sets.names("mediapipe33")
@@ -231,4 +243,7 @@ class MediaPipeDetector:
         if r.face_landmarks is not None and not away:  # a face mesh on the back of a head is no face
             face[:] = landmarks_to_pixels(r.face_landmarks, w, h, visibility=False)
             face[:, 2] = body[0, 2]  # the nose's visibility
-        return kps, face
+        if world is not None:
+            world3d[:] = [(lm.x, lm.y, lm.z, lm.visibility) for lm in world.landmark]
+            world3d[:, 3] = np.clip(world3d[:, 3], 0.0, 1.0)
+        return kps, face, world3d

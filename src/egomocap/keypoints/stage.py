@@ -55,7 +55,7 @@ def clean(kps: Keypoints2D, min_confidence: float) -> Keypoints2D:
         face = kps.face.copy()
         face[(face[..., 2] < min_confidence) | ~inside_image(face[..., :2], kps.image_size)] = 0.0
     return Keypoints2D(xyc=xyc, joint_set=kps.joint_set, frame_indices=kps.frame_indices,
-                       image_size=kps.image_size, partial=partial, face=face)
+                       image_size=kps.image_size, partial=partial, face=face, pose3d=kps.pose3d)
 
 
 # -- MediaPipe ------------------------------------------------------------------------------
@@ -89,6 +89,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     T = len(frames)
     plain = np.zeros((T, 75, 3))
     plain_face = np.zeros((T, 468, 3))
+    plain_3d = np.zeros((T, 33, 4))
     boxes: list[list[np.ndarray]] = []
     plain_member: list[int | None] = []
     looks: list[list[np.ndarray | None]] = []
@@ -96,7 +97,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         t0 = time.perf_counter()
         for i in bar(range(T), desc="detect:plain", unit="frame", leave=False):
             rgb = load(i)
-            plain[i], plain_face[i] = det.holistic(rgb)
+            plain[i], plain_face[i], plain_3d[i] = det.holistic(rgb)
             people: list[np.ndarray] = []
             if cfg.max_people > 1 and (i % cfg.scan_every == 0 or i == T - 1):
                 people = det.scan_people(rgb, cfg.max_people)
@@ -109,7 +110,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
         owner = plain_owners(tracks, plain_member)
         followed = [sum(o is tr for o in owner) for tr in tracks]
         partner, rule = choose_partner_by_plain(tracks, followed, frames.image_size, cfg.person)
-        xyc, face = plain.copy(), plain_face.copy()
+        xyc, face, pose3d = plain.copy(), plain_face.copy(), plain_3d.copy()
         source = np.where((plain[:, :, 2] > 0).any(1), "plain", "none").astype(object)
         rejected = 0
         # alone in view too: a rendered partner at 3.5 m, in shorts, that plain Holistic missed in
@@ -121,9 +122,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                     continue
                 box = partner.box_at(i)
                 if box is not None:
-                    kp, fc = person_crop(det, load(i), i, partner, tracks)
+                    kp, fc, w3 = person_crop(det, load(i), i, partner, tracks)
                     if kp is not None:
-                        xyc[i], face[i], source[i] = kp, fc, "crop"
+                        xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop"
                         continue
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
                     continue  # plain's detection is nobody's track (too brief to be one): kept
@@ -132,8 +133,8 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                     continue  # where the partner's track is not elsewhere, plain's look is theirs: kept
                 if (plain[i, :, 2] > 0).any():
                     rejected += 1  # plain was on someone else, and the crop found nobody
-                xyc[i], face[i], source[i] = 0.0, 0.0, "none"
-        others = {tr.id: others_keypoints(det, load, tr, tracks, owner, plain, plain_face)
+                xyc[i], face[i], pose3d[i], source[i] = 0.0, 0.0, 0.0, "none"
+        others = {tr.id: others_keypoints(det, load, tr, tracks, owner, plain, plain_face, plain_3d)
                   for tr in people_besides(tracks, partner, cfg.people)}
         others, info_people = distinct_people(others, xyc, 33, cfg.min_detected)
     info = tracks_info(tracks, partner, frames.image_size)
@@ -147,23 +148,24 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                             for i in range(T)]
     info["scan_ms_per_frame"] = round(1000 * (t1 - t0) / T, 1)  # plain + scan
     kps = Keypoints2D(xyc=xyc, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
-                      image_size=frames.image_size, face=face)
+                      image_size=frames.image_size, face=face, pose3d=pose3d)
     info["people_fitted"] = list(others)
     info["people_skipped"] = info_people
     info["keypoints_ms_per_frame"] = round(1000 * (time.perf_counter() - t1) / T, 1)
     return kps, info, {tid: Keypoints2D(xyc=a, joint_set=JOINT_SET, frame_indices=frames.frame_indices,
-                                        image_size=frames.image_size, face=f) for tid, (a, f) in others.items()}
+                                        image_size=frames.image_size, face=f, pose3d=w)
+                       for tid, (a, f, w) in others.items()}
 
 
 def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]):
     """Holistic on a crop around ``person``'s box at frame i with everyone else painted out:
-    (keypoints [75, 3], face [468, 3]) where it found someone who is that person
-    (:func:`belongs_to_partner`), else (None, None)."""
+    (keypoints [75, 3], face [468, 3], 3D body points [33, 4]) where it found someone who is that
+    person (:func:`belongs_to_partner`), else (None, None, None)."""
     paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not person) if b is not None]
-    kp, fc = det.holistic_crop(rgb, person.box_at(i), paint=paint)
+    kp, fc, w3 = det.holistic_crop(rgb, person.box_at(i), paint=paint)
     if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, person, tracks):
-        return kp, fc
-    return None, None
+        return kp, fc, w3
+    return None, None, None
 
 
 def people_besides(tracks: list[Track], partner: Track | None, people: str) -> list[Track]:
@@ -225,7 +227,7 @@ def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: i
                                  + (f" once {len(dup)} frames on a person already fitted were dropped" if dup else ""))
             log.warning("person %d: %s; not fitted", tid, skipped[str(tid)])
             continue
-        rest = [r.copy() for r in rest]  # the person's other arrays per frame (the face): dropped alike
+        rest = [r.copy() for r in rest]  # the person's other arrays per frame (face, 3D points): dropped alike
         for r in rest:
             r[dup] = 0.0
         kept[tid] = (xyc, *rest)
@@ -234,21 +236,21 @@ def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: i
 
 
 def others_keypoints(det, load, person: Track, tracks: list[Track], owner: list, plain: np.ndarray,
-                     plain_face: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The keypoints [T, 75, 3] and face [T, 468, 3] of a person other than the partner: plain
-    MediaPipe's detection where it is on them, else a crop around their box with the others
+                     plain_face: np.ndarray, plain_3d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The keypoints [T, 75, 3], face [T, 468, 3] and 3D body points [T, 33, 4] of a person other
+    than the partner: plain MediaPipe's detection where it is on them, else a crop around their box with the others
     painted out (:func:`person_crop`), else nothing (a frame between their sightings is filled by
     the fit, never given someone else's detection)."""
     T = len(plain)
-    xyc, face = np.zeros_like(plain), np.zeros_like(plain_face)
+    xyc, face, pose3d = np.zeros_like(plain), np.zeros_like(plain_face), np.zeros_like(plain_3d)
     for i in bar(range(T), desc=f"detect:person {person.id}", unit="frame", leave=False):
         if owner[i] is person:
-            xyc[i], face[i] = plain[i], plain_face[i]
+            xyc[i], face[i], pose3d[i] = plain[i], plain_face[i], plain_3d[i]
         elif person.box_at(i) is not None:
-            kp, fc = person_crop(det, load(i), i, person, tracks)
+            kp, fc, w3 = person_crop(det, load(i), i, person, tracks)
             if kp is not None:
-                xyc[i], face[i] = kp, fc
-    return xyc, face
+                xyc[i], face[i], pose3d[i] = kp, fc, w3
+    return xyc, face, pose3d
 
 
 DUPLICATE_IOU = 0.5  # a scan box overlapping plain's box this much is the same person
