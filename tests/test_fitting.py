@@ -472,3 +472,31 @@ def test_people_fitted_together_share_one_world_and_each_follows_their_own_keypo
     feet = lambda r: r.keypoints_world[..., 2].min(1)  # noqa: E731 (the world is +Z up, ground at the fit's)
     assert abs(np.median(feet(a)) - np.median(feet(b))) < 0.1
     assert np.median(np.linalg.norm(a.joints_world[:, 0, :2] - b.joints_world[:, 0, :2], axis=-1)) > 0.5
+
+
+def test_the_detectors_3d_bones_sit_a_seated_partner_down(body):
+    """A partner seated on a bench, seen from the front: the 2D is explained as well by a body
+    standing lower (the thighs point at the camera), and without the detector's 3D the fit stands
+    (docs/decisions.md, *Sitting, leaning, steps*). With BlazePose-like 3D points (here the truth's,
+    3 cm of noise) the 3D start and the bones term put the thighs where they are."""
+    seq = make_sequence(SynthSpec(interaction="sitting", distance=2.0, frames=30, seed=901, joint_set="mediapipe33"),
+                        body)
+    kc = seq.gt["keypoints_cam"]
+    rng = np.random.default_rng(0)
+    p3 = kc - kc[:, [23, 24]].mean(1, keepdims=True) + rng.normal(0, 0.03, kc.shape)
+    seq.keypoints.pose3d = np.concatenate([p3, np.ones(kc.shape[:2] + (1,))], -1)
+    seated = (seq.gt["contact_label"] >= 0) & (seq.keypoints.xyc[:, [23, 24, 25, 26], 2] > 0).all(1)
+    assert seated.sum() >= 8
+
+    def thigh_error(r):
+        def d(P):
+            v = P[:, [25, 26]] - P[:, [23, 24]]
+            return v / np.linalg.norm(v, axis=-1, keepdims=True)
+        return float(np.median(np.degrees(np.arccos(np.clip((d(r.keypoints_cam) * d(kc)).sum(-1), -1, 1)))[seated]))
+
+    off = FitConfig(method="em", w_bones3d=0.0)
+    without = thigh_error(Fitter(body, seq.keypoints, seq.cameras, seq.scene, off).run())
+    f = Fitter(body, seq.keypoints, seq.cameras, seq.scene, FitConfig(method="em"))
+    assert [s.name for s in f.stages()][:2] == ["pose3d", "data"]
+    with_3d = thigh_error(f.run())
+    assert without > 60 and with_3d < 25, (without, with_3d)

@@ -186,6 +186,9 @@ class FitConfig:
     docs/decisions.md, *BlazePose's 3D bones*)."""
     sigma_bones3d: float = 0.5
     """Its Geman-McClure sigma on the distance of two unit directions (0.5: about 29 degrees)."""
+    pose3d_iterations: int = 200
+    """Iterations of the detector's 3D start (``fitting.energy.pose3d_stage``) before the method's
+    stages, where the keypoints carry BlazePose's 3D points and ``w_bones3d`` is on; 0: none."""
     partner_height: float | None = None
     """The partner's standing height in metres, when known: it fixes the body's size, and so the
     scale S, which otherwise rests on the shape prior's adult mean (1.69 m for anny)."""
@@ -259,7 +262,8 @@ POSITIVE = ("fit.face_iterations", "video.fps", "video.max_size", "video.max_fra
 FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered")
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
                 "fit.w_finger_smoothness", "fit.finger_iterations", "fit.finger_stage_w_hand_shape",
-                "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness", "fit.w_bones3d")
+                "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness", "fit.w_bones3d",
+                "fit.pose3d_iterations")
 
 
 def people_ids(people: str, where: str = "detect.people") -> str | list[int]:

@@ -73,6 +73,21 @@ def finger_stage(cfg: FitConfig) -> FitStage:
     return FitStage(FINGER_STAGE, iterations=cfg.finger_iterations, lr=0.06)
 
 
+# The detector's 3D start, before the method's stages where the keypoints carry BlazePose's 3D
+# points: the body's joints and its turn (not its place, shape or S) moved onto the 3D bones
+# under the pose prior alone. From the rest pose the data stage kept a seated partner standing
+# though the 3D said seated (the keypoint-level sitting suite with true 3D: thighs 80 deg from the
+# truth with the term at 0.3, 11-16 after 200 iterations of this start; docs/decisions.md,
+# *BlazePose's 3D bones*).
+POSE3D_STAGE = "pose3d"
+POSE3D_STAGE_TERMS = ("bones3d", "pose")
+POSE3D_STAGE_W_BONES = 1.0
+
+
+def pose3d_stage(cfg: FitConfig) -> FitStage:
+    return FitStage(POSE3D_STAGE, iterations=cfg.pose3d_iterations, lr=0.05)
+
+
 def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature: bool) -> dict[str, float]:
     """Term name -> weight in ``stage`` for ``cfg.method``. The contact term needs a scene; the
     stature term is there whenever the partner's height is known (given, or fixed by the scale)."""
@@ -92,6 +107,10 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
         w.pop("face"), w.pop("face_smoothness")
     else:  # and that stage has only the terms the neck's and head's rotations change
         w = {k: v for k, v in w.items() if k in FACE_STAGE_TERMS}
+    if stage.name == POSE3D_STAGE:  # the 3D bones and the pose prior alone
+        w = {k: v for k, v in w.items() if k in POSE3D_STAGE_TERMS}
+        if "bones3d" in w:
+            w["bones3d"] = POSE3D_STAGE_W_BONES
     if stage.name == FINGER_STAGE:  # the terms the fingers change, the hands' at that stage's weights
         w = {k: v for k, v in w.items() if k in FINGER_STAGE_TERMS}
         w.update(hands=cfg.finger_stage_w_hand_shape, finger_smoothness=cfg.finger_stage_w_smoothness)

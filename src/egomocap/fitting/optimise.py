@@ -173,9 +173,10 @@ class Fitter:
         self.reproj = Reprojection(self.obs, self.K, cfg.sigma_joint_px, self.base_k.clone(),
                                    keypoints.image_size, cfg.border_px)
         # the detector's 3D bone directions, where the keypoints are MediaPipe's and carry them
+        has_3d = keypoints.pose3d is not None and self.joint_set.startswith("mediapipe33") \
+            and bool((keypoints.pose3d[..., 3] > 0).any())
         self.bones3d = Bones3D(torch.as_tensor(keypoints.pose3d, dtype=dt), self.joint_set, cfg.sigma_bones3d,
-                               self.obs[..., 2]) if keypoints.pose3d is not None and self.joint_set.startswith("mediapipe33") \
-            and (keypoints.pose3d[..., 3] > 0).any() else None
+                               self.obs[..., 2]) if has_3d else None
         gmm = None
         if cfg.pose_prior_file:
             from ..body.gmm_prior import GmmPrior
@@ -255,10 +256,18 @@ class Fitter:
 
     # -- the schedule -----------------------------------------------------------------------
     def stages(self) -> list[FitStage]:
-        """The method's stages, then the fingers' (:func:`energies.finger_stage`) and the face's
+        """The detector's 3D start when the keypoints have BlazePose's 3D (:meth:`start_stages`),
+        the method's stages, then the fingers' (:func:`energies.finger_stage`) and the face's
         (:func:`energies.face_stage`) when they are fitted."""
         fingers = [energies.finger_stage(self.cfg)] if self.fingers and self.cfg.finger_iterations > 0 else []
-        return energies.stages(self.cfg) + fingers + ([energies.face_stage(self.cfg)] if self.face else [])
+        return self.start_stages() + energies.stages(self.cfg) + fingers + \
+            ([energies.face_stage(self.cfg)] if self.face else [])
+
+    def start_stages(self) -> list[FitStage]:
+        """The stages before the method's: the detector's 3D start (:func:`energies.pose3d_stage`)
+        where the keypoints carry BlazePose's 3D and the term is on."""
+        on = self.bones3d is not None and self.cfg.w_bones3d > 0 and self.cfg.pose3d_iterations > 0
+        return [energies.pose3d_stage(self.cfg)] if on else []
 
     def _initial_log_scale(self, method: str, cameras: CameraTrack) -> torch.Tensor:
         # S is solved only with the contact term; without it (em, em+et) the body enters the
@@ -417,6 +426,8 @@ class Fitter:
         return other
 
     def trainable(self, stage: FitStage) -> list[str]:
+        if stage.name == energies.POSE3D_STAGE:
+            return ["global_orient", "body_pose"]
         if stage.name == energies.FACE_STAGE:  # the neck's and head's rotations (run_stage) and the face's own
             return ["body_pose"] + (["face"] if self.v.face.shape[1] else [])
         if stage.name == energies.FINGER_STAGE:
@@ -507,6 +518,11 @@ def run_together(fitters: list[Fitter], progress=None) -> None:
     once, the sum of their energies, one S; then each one's face stage on its own (it moves the
     neck, the head and the face only). One fitter is the fit of one person."""
     share_world(fitters)
+    for f in fitters:  # each one's own start (its joints and turn only)
+        for stage in f.start_stages():
+            if stage.name not in f.history:
+                before_stage_together([f], stage)
+                run_stage_together([f], stage, progress)
     for stage in energies.stages(fitters[0].cfg):
         todo = [f for f in fitters if stage.name not in f.history]
         if todo:
@@ -522,7 +538,7 @@ def run_together(fitters: list[Fitter], progress=None) -> None:
 def before_stage_together(fitters: list[Fitter], stage: FitStage) -> None:
     """The hooks between stages (:meth:`Fitter.before_stage`) for people fitted together."""
     for f in fitters:
-        if stage.name != "data" and f.v.shape.shape[0] > 1:
+        if stage.name not in ("data", energies.POSE3D_STAGE) and f.v.shape.shape[0] > 1:
             f.v.shape = f.v.shape.median(0, keepdim=True).values
     lead = fitters[0]
     if "contact" in energies.stage_weights(lead.cfg, stage, lead.contact is not None, False) \
