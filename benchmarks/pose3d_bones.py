@@ -31,10 +31,17 @@ from egomocap.fitting.terms import BONES_3D  # noqa: E402
 from egomocap.types import Keypoints2D  # noqa: E402
 
 
-def directions(points: np.ndarray, names: list[str]) -> np.ndarray:
-    """Unit directions [T, B, 3] of ``BONES_3D`` in points [T, J, 3] named ``names``."""
-    a = [names.index(x) for x, _ in BONES_3D]
-    b = [names.index(y) for _, y in BONES_3D]
+def index_of(joint_set: str, mp_name: str) -> int:
+    """The point of ``joint_set`` that is MediaPipe's ``mp_name`` (the same body joint: e.g. body25's
+    RShoulder for right_shoulder)."""
+    recipe = dict(joint_sets.get("mediapipe33"))[mp_name]
+    return next(i for i, (_, r) in enumerate(joint_sets.get(joint_set)) if r == recipe)
+
+
+def directions(points: np.ndarray, joint_set: str) -> np.ndarray:
+    """Unit directions [T, B, 3] of ``BONES_3D`` in points [T, J, 3] of ``joint_set``."""
+    a = [index_of(joint_set, x) for x, _ in BONES_3D]
+    b = [index_of(joint_set, y) for _, y in BONES_3D]
     d = points[:, b] - points[:, a]
     return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
 
@@ -43,14 +50,14 @@ def angles(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip((u * v).sum(-1), -1.0, 1.0)))
 
 
-def fitted_in_camera(bodies: Path) -> tuple[np.ndarray, list[str]]:
-    """A fit's keypoints [T, K, 3] in its own cameras' frames, and their names."""
+def fitted_in_camera(bodies: Path) -> tuple[np.ndarray, str]:
+    """A fit's keypoints [T, K, 3] in its own cameras' frames, and their joint set."""
     with np.load(bodies) as z:
         kw, wfc, js = z["keypoints_world"], z["world_from_cam"], str(z["joint_set"])
         scale = float(z["scale"])
     cfw = np.linalg.inv(wfc)  # cameras in SfM units; the keypoints are metric: x S into the SfM world
     kc = np.einsum("tij,tkj->tki", cfw[:, :3, :3], kw * scale) + cfw[:, None, :3, 3]
-    return kc, joint_sets.names(js)
+    return kc, js
 
 
 def measure(bench: Path, fits: list[str]) -> list[dict]:
@@ -64,14 +71,14 @@ def measure(bench: Path, fits: list[str]) -> list[dict]:
             print(f"{run / 'keypoints.npz'}: no 3D points (detected before they were kept); skipped")
             continue
         with np.load(syn / "gt.npz") as gt:
-            truth = directions(gt["keypoints_cam"], joint_sets.names(str(gt["joint_set"])))
+            truth = directions(gt["keypoints_cam"], str(gt["joint_set"]))
         seen = (kps.pose3d[..., 3] > 0).any(1)
         row = {"sequence": syn.name, "frames": int(seen.sum()),
-               "detector 3D": angles(directions(kps.pose3d[..., :3], joint_sets.names("mediapipe33")), truth)[seen]}
+               "detector 3D": angles(directions(kps.pose3d[..., :3], "mediapipe33"), truth)[seen]}
         for f in fits:
             if (run / f / "bodies.npz").exists():
-                kc, names = fitted_in_camera(run / f / "bodies.npz")
-                row[f] = angles(directions(kc, names), truth)[seen]
+                kc, js = fitted_in_camera(run / f / "bodies.npz")
+                row[f] = angles(directions(kc, js), truth)[seen]
         rows.append(row)
     return rows
 

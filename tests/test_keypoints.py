@@ -310,13 +310,13 @@ def test_on_pose2sim_the_product_is_on_the_hand_labelled_partner_in_every_kept_f
         assert inside(b[:2]) and inside(b[2:]), f"frame {t}: {b.round()} not on the man"
         assert iou(b, woman) < 0.05, f"frame {t}: {b.round()} on the woman"
     # BlazePose's 3D points come with them, frame for frame: metres about the hips, the image's axes
-    # (y down): the man stands, so his shoulders are above his hips
+    # (y down): the man stretches, leaning up to 45 deg, his shoulders above his hips
     p3 = kps.pose3d
     assert p3 is not None and ((p3[..., 3] > 0).any(1) == (kps.xyc[:, :33, 2] > 0).any(1)).all()
     hips, shoulders = p3[:, [23, 24], :3].mean(1), p3[:, [11, 12], :3].mean(1)
     assert np.abs(hips).max() < 0.02
     trunk = (shoulders - hips) / np.linalg.norm(shoulders - hips, axis=1, keepdims=True)
-    assert (trunk[:, 1] < -0.8).all(), trunk.round(2)
+    assert (trunk[:, 1] < -0.5).all(), trunk.round(2)
     width = np.linalg.norm(p3[:, 11, :3] - p3[:, 12, :3], axis=1)
     assert ((width > 0.2) & (width < 0.5)).all(), width.round(2)
 

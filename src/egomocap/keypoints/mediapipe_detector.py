@@ -64,7 +64,7 @@ def faces_away(world: np.ndarray) -> bool:
 # BlazePose's metric 3D body points (``pose_world_landmarks``): metres, the origin between the hips,
 # axes the image's (x right, y down, z away from the camera), so a bone's direction in them is its
 # direction in the camera frame. Against the truth on the 12 dressed rendered sequences (``python
-# benchmarks/pose3d_bones.py``): 13 deg median over the limbs and the trunk (arms 18-28, legs 10-13),
+# benchmarks/pose3d_bones.py``): 13 deg median over the limbs and the trunk (arms 18-28, legs 10-14),
 # where the fit without them had 15 (arms 23-38); turned onto the ray through the person (the network
 # sees a crop round them) they were no closer (docs/decisions.md, *BlazePose's 3D bones*).
 WORLD_AXES = "x right, y down, z away from the camera (metres, origin between the hips)"

@@ -185,13 +185,15 @@ def render_run(run: Path, opacity: float = 0.7, compare: list[str] = ()) -> dict
 
 
 def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, K: np.ndarray, size) -> None:
-    """The chase view of several fits of one run, side by side, each labelled with its method."""
+    """The chase view of several fits of one run, side by side, each labelled with its method (and
+    its folder, where two have one method)."""
     from ..workspace import Workspace
 
     ws = Workspace(run)
     scene = ws.scene()
     seqs = []
-    for d in fit_dirs:
+    methods = [ws.fit_summary_of(d).get("method", d) for d in fit_dirs]
+    for d, method in zip(fit_dirs, methods):
         p = run / d / "bodies.npz"
         if not p.exists():
             raise EgomocapError(f"{p}: not found; fit that method into {run / d} first "
@@ -200,7 +202,7 @@ def render_side_by_side(run: Path, fit_dirs: list[str], path: Path, fps: float, 
         v, faces = body_vertices(b)
         m = b.metric_world_from_cam()
         vw_ = b.cam_to_metric_world(v)
-        label = ws.fit_summary_of(d).get("method", d)
+        label = method if methods.count(method) == 1 else f"{d}: {method}"  # two fits of one method: by folder
         seqs.append((label, vw_, faces, m, scene, b))
     T = min(len(s[1]) for s in seqs)
     rw = Renderer(*WORLD_SIZE)
