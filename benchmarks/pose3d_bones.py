@@ -8,7 +8,7 @@ per bone (``fitting.terms.BONES_3D``: upper arms, forearms, thighs, shins, the t
 hip and shoulder lines), the angle between the true bone's direction in the camera frame and:
 
 * *detector 3D*: the same bone in the run's ``keypoints.npz: pose3d`` (BlazePose's metric 3D
-  points, whose axes are the camera's: ``keypoints/mediapipe_detector.py: WORLD_AXES``), in every
+  points, whose axes are the camera's: ``types.Keypoints2D``), in every
   frame where the detector gave them;
 * each fit named by ``--fits``: the fitted keypoints (``bodies.npz``) taken into the camera frame
   of its own corrected cameras, in the same frames.

@@ -181,9 +181,9 @@ class FitConfig:
     w_pose: float = 1.0
     w_bones3d: float = 0.3
     """Weight of the detector's 3D bone directions (``fitting.terms.Bones3D``, where the keypoints
-    carry BlazePose's 3D points: the MediaPipe detector's), per bone; 0 turns the term off. 0.3:
-    the rendered suite's MPJPE 163 -> 118 mm, PA-MPJPE 99 -> 76 (0.1: 127 / 81, 1: 118 / 78;
-    docs/decisions.md, *BlazePose's 3D bones*)."""
+    carry BlazePose's 3D points: the MediaPipe detector's), per bone; 0 turns the term off. 0.3
+    (with the 3D start): the rendered suite's full MPJPE 163 -> 117 mm, PA-MPJPE 99 -> 75 (without
+    the start, 0.1: 127 / 81, 0.3: 118 / 76, 1: 118 / 78; docs/decisions.md, *BlazePose's 3D bones*)."""
     sigma_bones3d: float = 0.5
     """Its Geman-McClure sigma on the distance of two unit directions (0.5: about 29 degrees)."""
     pose3d_iterations: int = 200

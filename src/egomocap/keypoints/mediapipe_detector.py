@@ -67,7 +67,6 @@ def faces_away(world: np.ndarray) -> bool:
 # benchmarks/pose3d_bones.py``): 13 deg median over the limbs and the trunk (arms 18-28, legs 10-14),
 # where the fit without them had 15 (arms 23-38); turned onto the ray through the person (the network
 # sees a crop round them) they were no closer (docs/decisions.md, *BlazePose's 3D bones*).
-WORLD_AXES = "x right, y down, z away from the camera (metres, origin between the hips)"
 
 
 def grow(box: np.ndarray, frac: float, width: int, height: int) -> tuple[int, int, int, int]:
@@ -171,7 +170,7 @@ class MediaPipeDetector:
 
     def holistic(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Keypoints [75, 3] (body 33, left hand 21, right hand 21), face [468, 3] and BlazePose's
-        metric 3D body points [33, 4] (:data:`WORLD_AXES`) of one frame.
+        metric 3D body points [33, 4] (``Keypoints2D.pose3d``'s axes) of one frame.
 
         In video mode, a frame where tracking finds nobody is tried again by a fresh per-image
         Holistic: measured, after two empty frames video-mode Holistic missed the walker for
@@ -239,11 +238,11 @@ class MediaPipeDetector:
                 hand[:, 2] = body[names.index(f"{side}_wrist"), 2]
                 kps[N_BODY + k * N_HAND:N_BODY + (k + 1) * N_HAND] = hand
         world = r.pose_world_landmarks
-        away = world is not None and faces_away([(lm.x, lm.y, lm.z) for lm in world.landmark])
-        if r.face_landmarks is not None and not away:  # a face mesh on the back of a head is no face
-            face[:] = landmarks_to_pixels(r.face_landmarks, w, h, visibility=False)
-            face[:, 2] = body[0, 2]  # the nose's visibility
         if world is not None:
             world3d[:] = [(lm.x, lm.y, lm.z, lm.visibility) for lm in world.landmark]
             world3d[:, 3] = np.clip(world3d[:, 3], 0.0, 1.0)
+        away = world is not None and faces_away(world3d)
+        if r.face_landmarks is not None and not away:  # a face mesh on the back of a head is no face
+            face[:] = landmarks_to_pixels(r.face_landmarks, w, h, visibility=False)
+            face[:, 2] = body[0, 2]  # the nose's visibility
         return kps, face, world3d

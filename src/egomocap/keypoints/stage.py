@@ -238,9 +238,9 @@ def distinct_people(others: dict[int, tuple], partner_xyc: np.ndarray, body_n: i
 def others_keypoints(det, load, person: Track, tracks: list[Track], owner: list, plain: np.ndarray,
                      plain_face: np.ndarray, plain_3d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The keypoints [T, 75, 3], face [T, 468, 3] and 3D body points [T, 33, 4] of a person other
-    than the partner: plain MediaPipe's detection where it is on them, else a crop around their box with the others
-    painted out (:func:`person_crop`), else nothing (a frame between their sightings is filled by
-    the fit, never given someone else's detection)."""
+    than the partner: plain MediaPipe's detection where it is on them, else a crop around their
+    box with the others painted out (:func:`person_crop`), else nothing (a frame between their
+    sightings is filled by the fit, never given someone else's detection)."""
     T = len(plain)
     xyc, face, pose3d = np.zeros_like(plain), np.zeros_like(plain_face), np.zeros_like(plain_3d)
     for i in bar(range(T), desc=f"detect:person {person.id}", unit="frame", leave=False):
