@@ -417,12 +417,18 @@ def with_dense(ws, frames: Frames, cfg: SfmConfig, poses, world_from_cam: np.nda
                             "stereo needs; using the CPU dense step")
                 mode = "cpu"
         if mode == "cpu":
-            from .dense import dense_mesh, undistorted
+            from contextlib import ExitStack
 
-            images, masks = images_masks or _images_and_masks(ws, frames)
-            images = undistorted(images, poses.K, poses.dist)
-            dv, df, rep = dense_mesh(images, masks, poses.K, world_from_cam, poses.registered, points,
-                                     cfg.dense_keyframes)
+            from .dense import dense_mesh, undistorted
+            from .person_mask import Segmenter
+
+            frames_bgr, masks = images_masks or _images_and_masks(ws, frames)
+            images = undistorted(frames_bgr, poses.K, poses.dist)
+            with ExitStack() as stack:
+                if ws is not None:  # a run folder: the partner's silhouette, not their box (given masks: as given)
+                    masks = dense_masks(ws, frames, frames_bgr, stack.enter_context(Segmenter()))
+                dv, df, rep = dense_mesh(images, masks, poses.K, world_from_cam, poses.registered, points,
+                                         cfg.dense_keyframes)
             rep["mode"] = "cpu"
     except (ValueError, ImportError, RuntimeError, OSError) as e:
         log.warning("sfm: no dense scene mesh (%s); the scene is the ground's height field", e)
@@ -543,6 +549,41 @@ def _images_and_masks(ws, frames: Frames):
     boxes = masks_for(ws, frames)
     return (read_frames([ws.frames_dir / p for p in frames.paths]),
             LazyImages(lambda t: box_mask(boxes[t], frames.image_size), len(boxes)))
+
+
+# a tracked box overlapping the partner's keypoints' box this much is the partner's own track
+PARTNER_TRACK_IOU = 0.5
+
+
+def dense_masks(ws, frames: Frames, frames_bgr, seg):
+    """The dense step's masks (255: scene, 0: a person), made when used: every other tracked
+    person's grown box, the partner's silhouette (:mod:`.person_mask`; their grown box in a frame
+    without the trunk's keypoints). ``seg``: an open :class:`.person_mask.Segmenter`."""
+    from ..keypoints.tracking import box_of, iou
+    from .colmap_sfm import box_mask
+    from .frame_images import LazyImages
+    from .person_mask import partner_silhouette
+
+    T, size = len(frames), frames.image_size
+    kps = ws.keypoints(required=False)
+    partner = partner_boxes(kps, T, size)
+    people = people_boxes(ws, T)
+    if kps is not None and not kps.joint_set.startswith("mediapipe33"):
+        kps = None  # another skeleton (OpenPose's): no silhouette drawn, the partner's box masked
+
+    def make(t: int) -> np.ndarray:
+        kp = None if kps is None else kps.xyc[t, :33]
+        own = None if kp is None else box_of(kp, 0.0)
+        others = [grown(b[:2], b[2:], size) for b in people[t] if own is None or iou(b, own) < PARTNER_TRACK_IOU]
+        m = box_mask(others, size)
+        sil = None if partner[t] is None else partner_silhouette(kp, partner[t], seg(frames_bgr[t]), size)
+        if sil is not None:
+            m[sil > 0] = 0
+        elif partner[t] is not None:
+            m &= box_mask([partner[t]], size)
+        return m
+
+    return LazyImages(make, T)
 
 
 def _given_K(cfg: SfmConfig) -> np.ndarray | None:
