@@ -6,7 +6,8 @@ seat under them in every view, and the box round them hid the rest of it too (th
 `benchmarks/furniture_pipeline.py --only sitting`: its top reconstructed at its right end only,
 25-36 cm off the mesh everywhere else, so the buttocks had no seat to reach). So for the dense
 step the partner is masked by their silhouette: capsules along the body's bones from the
-partner's keypoints (a limb is about a fifth of the trunk's length across, given room), joined
+partner's keypoints (a fifth of the trunk's length in radius, where a thigh is about 0.3 of it
+across: room for the keypoints' error), joined
 with MediaPipe's selfie segmentation inside their box (hair, clothing, a bag), grown by
 ``GROW`` of the trunk's length. Other people keep their boxes (their keypoints are not at hand,
 and a bystander's limbs the segmentation misses would be fused as scene); so does the partner in
