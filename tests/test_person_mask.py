@@ -7,6 +7,7 @@ import json
 
 import cv2
 import numpy as np
+import pytest
 
 from conftest import shared
 from egomocap.scene.person_mask import Segmenter, skeleton_mask, trunk_length
@@ -69,6 +70,7 @@ def test_dense_masks_mask_the_partner_by_silhouette_and_the_others_by_their_boxe
     assert m0[50, 600] == 255 and m1[50, 600] == 255  # nobody there
 
 
+@pytest.mark.slow
 def test_selfie_segmentation_finds_the_walker_of_the_shared_clip():
     cap = cv2.VideoCapture(str(shared("video/pexels-walking-dynamic-5738706.mp4")))
     ok, frame = cap.read()
