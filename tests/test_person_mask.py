@@ -91,3 +91,21 @@ def test_keypoints_of_another_skeleton_mask_the_partners_box(tmp_path):
     ws.tracks_json.write_text(json.dumps({"people_boxes": [[], []]}))
     masks = dense_masks(ws, FakeFrames(), [np.zeros((H, W, 3), np.uint8)] * 2, lambda im: np.zeros(im.shape[:2], bool))
     assert masks[0][300, 140] == 0 and masks[0][50, 600] == 255  # inside the partner's grown box; away from it
+
+
+def test_masks_are_undistorted_as_their_frames_are():
+    """The masks are drawn in the recorded frame (where the keypoints are), the depth maps in the
+    undistorted one: a barrel lens moves a person's edge by pixels at the image's side."""
+    from egomocap.scene.dense import undistorted, undistorted_masks
+
+    K = np.array([[500.0, 0, W / 2], [0, 500.0, H / 2], [0, 0, 1]])
+    dist = np.array([-0.25, 0.05])
+    m = np.full((H, W), 255, np.uint8)
+    m[100:400, 40:120] = 0  # a person near the left edge
+    frame = np.repeat(m[:, :, None], 3, axis=2)
+    um = undistorted_masks([m], K, dist)[0]
+    ui = undistorted([frame], K, dist)[0][:, :, 0]
+    assert set(np.unique(um)) <= {0, 255}
+    assert (um != m).mean() > 0.01  # the edge moved
+    assert ((um > 127) != (ui > 127)).mean() < 0.005  # as the frame's did
+    assert undistorted_masks([m], K, np.zeros(2))[0] is m  # no lens: the masks as they are

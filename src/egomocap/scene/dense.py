@@ -184,6 +184,24 @@ def undistorted(images, K: np.ndarray, dist: np.ndarray):
     return mapped(images, lambda im: cv2.undistort(im, K, d))
 
 
+def undistorted_masks(masks, K: np.ndarray, dist: np.ndarray):
+    """Masks moved as :func:`undistorted` moves their images (nearest pixel: a mask stays 0 or
+    255); the masks are drawn in the frames as recorded, where the keypoints and boxes are."""
+    from ..projection import opencv_distortion
+    from .frame_images import mapped
+
+    d = opencv_distortion(dist)
+    if masks is None or not np.any(d):
+        return masks
+
+    def one(m: np.ndarray) -> np.ndarray:
+        h, w = m.shape[:2]
+        mx, my = cv2.initUndistortRectifyMap(K, d, None, K, (w, h), cv2.CV_32FC1)
+        return cv2.remap(m, mx, my, cv2.INTER_NEAREST)  # outside the recorded frame: 0, nothing to use
+
+    return mapped(masks, one)
+
+
 def choose_keyframes(posed: np.ndarray, n: int) -> np.ndarray:
     idx = np.flatnonzero(posed)
     if len(idx) <= n:

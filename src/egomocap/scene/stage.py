@@ -419,7 +419,7 @@ def with_dense(ws, frames: Frames, cfg: SfmConfig, poses, world_from_cam: np.nda
         if mode == "cpu":
             from contextlib import ExitStack
 
-            from .dense import dense_mesh, undistorted
+            from .dense import dense_mesh, undistorted, undistorted_masks
             from .person_mask import Segmenter
 
             frames_bgr, masks = images_masks or _images_and_masks(ws, frames)
@@ -427,8 +427,8 @@ def with_dense(ws, frames: Frames, cfg: SfmConfig, poses, world_from_cam: np.nda
             with ExitStack() as stack:
                 if ws is not None:  # a run folder: the partner's silhouette, not their box (given masks: as given)
                     masks = dense_masks(ws, frames, frames_bgr, stack.enter_context(Segmenter()))
-                dv, df, rep = dense_mesh(images, masks, poses.K, world_from_cam, poses.registered, points,
-                                         cfg.dense_keyframes)
+                dv, df, rep = dense_mesh(images, undistorted_masks(masks, poses.K, poses.dist), poses.K,
+                                         world_from_cam, poses.registered, points, cfg.dense_keyframes)
             rep["mode"] = "cpu"
     except (ValueError, ImportError, RuntimeError, OSError) as e:
         log.warning("sfm: no dense scene mesh (%s); the scene is the ground's height field", e)
