@@ -11,7 +11,8 @@ COLMAP's patch-match stereo needs CUDA, so the CPU path has its own dense step (
    the cost of a hypothesis is the mean of the best ``TOP_K`` neighbours (so one occluded view
    does not veto a depth). Coarse to fine: a full sweep at ``COARSE_WIDTH`` px, then a narrow
    per-pixel sweep around it at the kept frames' size, with a parabola through the best three
-   for sub-hypothesis depth. People are masked out (every tracked person's box).
+   for sub-hypothesis depth. People are masked out: the partner by their silhouette, everyone
+   else by their box (``scene/person_mask.py``, ``stage.dense_masks``).
 3. **Consistency**: a keyframe's depth is kept where at least ``MIN_AGREE`` other keyframes see
    the same surface (their depth at the reprojected pixel within ``AGREE`` of it).
 4. **Fusion** (:func:`fuse`) with Open3D's TSDF voxel-block grid and marching cubes; components
