@@ -195,10 +195,13 @@ def undistorted_masks(masks, K: np.ndarray, dist: np.ndarray):
     if masks is None or not np.any(d):
         return masks
 
+    maps: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}  # by mask size: made once
+
     def one(m: np.ndarray) -> np.ndarray:
         h, w = m.shape[:2]
-        mx, my = cv2.initUndistortRectifyMap(K, d, None, K, (w, h), cv2.CV_32FC1)
-        return cv2.remap(m, mx, my, cv2.INTER_NEAREST)  # outside the recorded frame: 0, nothing to use
+        if (w, h) not in maps:
+            maps[w, h] = cv2.initUndistortRectifyMap(K, d, None, K, (w, h), cv2.CV_32FC1)
+        return cv2.remap(m, *maps[w, h], cv2.INTER_NEAREST)  # outside the recorded frame: 0, nothing to use
 
     return mapped(masks, one)
 

@@ -83,21 +83,20 @@ class Segmenter:
         return r.segmentation_mask > SEGMENT_P
 
 
-def partner_silhouette(kp: np.ndarray | None, box: np.ndarray | None, person: np.ndarray | None, size
+def partner_silhouette(kp: np.ndarray | None, box: np.ndarray, image: np.ndarray, segment, size
                        ) -> np.ndarray | None:
-    """uint8 [h, w], 255 on the partner: :func:`skeleton_mask` joined with the segmentation's
-    ``person`` pixels inside ``box`` (their grown box) and grown like it; None where the skeleton
-    cannot be drawn (the caller masks the box instead)."""
+    """uint8 [h, w], 255 on the partner: :func:`skeleton_mask` joined with ``segment(image)``'s
+    person pixels (a :class:`Segmenter`) inside ``box`` (their grown box) and grown like it; None
+    where the skeleton cannot be drawn (the caller masks the box instead; nothing segmented)."""
     import cv2
 
     m = None if kp is None else skeleton_mask(kp, size)
     if m is None:
         return None
-    if person is not None and box is not None:
-        x0, y0, x1, y1 = (int(v) for v in np.round(box))
-        x0, y0 = max(x0, 0), max(y0, 0)
-        inside = np.zeros_like(m)
-        inside[y0:max(y1, y0), x0:max(x1, x0)] = 255 * person[y0:max(y1, y0), x0:max(x1, x0)]
-        g = max(1, int(round(GROW * trunk_length(kp))))
-        m |= cv2.dilate(inside, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1)))
-    return m
+    person = segment(image)
+    x0, y0, x1, y1 = (int(v) for v in np.round(box))
+    x0, y0 = max(x0, 0), max(y0, 0)
+    inside = np.zeros_like(m)
+    inside[y0:max(y1, y0), x0:max(x1, x0)] = 255 * person[y0:max(y1, y0), x0:max(x1, x0)]
+    g = max(1, int(round(GROW * trunk_length(kp))))
+    return m | cv2.dilate(inside, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * g + 1, 2 * g + 1)))

@@ -562,7 +562,7 @@ def dense_masks(ws, frames: Frames, frames_bgr, seg):
     from ..keypoints.tracking import box_of, iou
     from .colmap_sfm import box_mask
     from .frame_images import LazyImages
-    from .person_mask import partner_silhouette, trunk_length
+    from .person_mask import partner_silhouette
 
     T, size = len(frames), frames.image_size
     kps = ws.keypoints(required=False)
@@ -576,9 +576,7 @@ def dense_masks(ws, frames: Frames, frames_bgr, seg):
         own = None if kp is None else box_of(kp, 0.0)
         others = [grown(b[:2], b[2:], size) for b in people[t] if own is None or iou(b, own) < PARTNER_TRACK_IOU]
         m = box_mask(others, size)
-        sil = None
-        if partner[t] is not None and kp is not None and trunk_length(kp) is not None:
-            sil = partner_silhouette(kp, partner[t], seg(frames_bgr[t]), size)
+        sil = None if partner[t] is None else partner_silhouette(kp, partner[t], frames_bgr[t], seg, size)
         if sil is not None:
             m[sil > 0] = 0
         elif partner[t] is not None:
