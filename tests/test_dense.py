@@ -80,6 +80,57 @@ def test_depth_that_other_keyframes_do_not_see_is_dropped():
     assert (kept[1][:, 5:35] > 0).mean() > 0.9
 
 
+def _plane_depth(Kp: np.ndarray, size, n: np.ndarray, c: float) -> np.ndarray:
+    """Depth [H, W] of the plane n . X = c seen by a camera at the origin."""
+    ys, xs = np.mgrid[0:size[1], 0:size[0]] + 0.5
+    rays = np.stack([(xs - Kp[0, 2]) / Kp[0, 0], (ys - Kp[1, 2]) / Kp[1, 1], np.ones_like(xs)], -1)
+    return (c / (rays @ n)).astype(np.float32)
+
+
+def test_the_surface_behind_a_person_is_the_plane_around_them():
+    Kp = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
+    truth = _plane_depth(Kp, (160, 120), np.array([0.0, 0.6, 0.8]), 1.6)  # a floor-like tilted plane
+    usable = np.full((120, 160), 255, np.uint8)
+    usable[30:90, 60:100] = 0  # a person
+    usable[10:20, :30] = 0  # a person cut by the image's left edge
+    seen = np.where(usable > 0, truth, 0)
+    seen[:, 56:60] = 0  # no depth right beside the person (the ZNCC window over their edge)
+    fill = dense.fill_hidden(seen, usable)
+    assert (fill[usable > 0] == 0).all()
+    body = fill[30:90, 60:100]
+    assert (body > 0).all() and np.abs(body - truth[30:90, 60:100]).max() < 1e-3 * truth.max()
+    assert (fill[10:20, :30] == 0).all()  # no kept depth on its left: nothing to continue
+    far = seen.copy()
+    far[:, 50:60] = 0  # the nearest kept depth 11 px from the run, beyond FILL_REACH (5 px here)
+    assert (dense.fill_hidden(far, usable)[30:90] == 0).all()
+
+
+def test_a_surface_behind_a_person_is_kept_only_where_the_keyframes_agree_on_it():
+    Kp = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
+    cams = np.stack([np.eye(4)] * 4)
+    cams[:, 0, 3] = [0.0, 0.05, 0.1, 0.15]
+    kept, masks = {}, []
+    for t in range(4):  # a wall at z = 2 m, a person 1 m away in front of x = 0.2 m
+        d = np.full((120, 160), 2.0, np.float32)
+        m = np.full((120, 160), 255, np.uint8)
+        u = round(80 + 100 * (0.2 - cams[t, 0, 3]) / 1.0)
+        m[20:100, u - 15:u + 15] = 0
+        d[m == 0] = 0
+        kept[t] = d
+        masks.append(m)
+    kept[3][:, round(80 + 100 * 0.05) + 15:] = 3.0  # this view sees another surface on the right
+    out, added = dense.with_hidden(kept, masks, cams, Kp)
+    for t in range(3):
+        hole = masks[t] == 0
+        assert (out[t][hole] > 0).mean() > 0.9 and np.abs(out[t][hole][out[t][hole] > 0] - 2.0).max() < 0.04
+    hole3 = masks[3] == 0
+    # the slope from 2 m to 3 m across the person in view 3: the others see 2 m there; kept only
+    # where it is still within AGREE of 2 m, at its left end
+    assert (out[3][hole3] > 0).mean() < 0.3 and np.abs(out[3][hole3][out[3][hole3] > 0] - 2.0).max() < 0.04
+    assert added == sum(int(((kept[t] == 0) & (out[t] > 0)).sum()) for t in range(4))
+    assert dense.with_hidden(kept, None, cams, Kp) == (kept, 0)
+
+
 def test_fusion_of_a_plane_is_a_plane():
     Kp = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
     cams = np.stack([np.eye(4)] * 3)

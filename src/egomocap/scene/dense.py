@@ -15,6 +15,9 @@ COLMAP's patch-match stereo needs CUDA, so the CPU path has its own dense step (
    else by their box (``scene/person_mask.py``, ``stage.dense_masks``).
 3. **Consistency**: a keyframe's depth is kept where at least ``MIN_AGREE`` other keyframes see
    the same surface (their depth at the reprojected pixel within ``AGREE`` of it).
+   **Behind the people** (:func:`with_hidden`): the surface round a person continued across
+   them, row by row (:func:`fill_hidden`), kept where the other keyframes' continuations agree
+   by the same test: the seat under a seated partner is hidden in every view.
 4. **Fusion** (:func:`fuse`) with Open3D's TSDF voxel-block grid and marching cubes; components
    below ``MIN_COMPONENT`` of the triangles are dropped and the mesh is simplified by vertex
    clustering to at most ``MAX_TRIANGLES``, then put in a canonical order (:func:`canonical`).
@@ -49,6 +52,10 @@ MIN_COMPONENT = 0.01
 MIN_WEIGHT = 1.5  # a voxel is meshed where at least two depth maps saw it
 MIN_PIXELS = 100  # a depth map with fewer valid pixels is not fused
 MAX_TRIANGLES = 200_000
+# behind a person: a masked run of a row is filled where a kept depth lies within this fraction of
+# the width of either end (the mask is grown past the body, and the ZNCC window fails at its edge)
+FILL_REACH = 0.03
+FILL_BORDER = 5  # kept pixels on each side whose median inverse depth is the run's end
 
 
 def _gray(img: np.ndarray) -> np.ndarray:
@@ -244,16 +251,17 @@ def depth_range(points: np.ndarray, cam_from_world: np.ndarray, K: np.ndarray, s
     return float(lo * 0.7), float(hi * 1.5), float(med)
 
 
-def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np.ndarray) -> dict[int, np.ndarray]:
+def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np.ndarray,
+               only: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
     """Each keyframe's depth kept where at least MIN_AGREE other keyframes agree (module docstring);
-    ``Ks``: one K for all frames, or one per frame."""
+    ``Ks``: one K for all frames, or one per frame; ``only``: the pixels to test (the rest: 0)."""
     out = {}
     keys = list(depths)
     Ks = per_frame(Ks, len(world_from_cam))
     for t in keys:
         d, K = depths[t], Ks[t]
         H, W = d.shape
-        ys, xs = np.nonzero(d > 0)
+        ys, xs = np.nonzero((d > 0) if only is None else (d > 0) & only[t])
         if not len(xs):
             out[t] = d
             continue
@@ -281,6 +289,53 @@ def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np
         keep[ys[sel], xs[sel]] = d[ys[sel], xs[sel]]
         out[t] = keep
     return out
+
+
+def fill_hidden(depth: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """Depth hypotheses [H, W] for the masked pixels (``usable`` 0: a person), 0 elsewhere.
+
+    Each masked run of a row gets the inverse depth interpolated linearly between the kept
+    depths at its two ends (:data:`FILL_REACH`, :data:`FILL_BORDER`): a plane's inverse depth is
+    affine in the pixel, so a seat, a floor or a wall that shows on both sides of a person is
+    continued exactly behind them. Where the two ends lie on different surfaces the hypothesis is
+    wrong, and other keyframes' hypotheses of the same place disagree with it: the caller keeps
+    only the ones that :func:`consistent` keeps.
+    """
+    H, W = depth.shape
+    hidden = ~np.asarray(usable).astype(bool)
+    out = np.zeros_like(depth)
+    reach, k = max(2, round(FILL_REACH * W)), FILL_BORDER
+    for y in np.flatnonzero(hidden.any(1)):
+        edges = np.diff(np.r_[0, hidden[y].astype(np.int8), 0])
+        valid = np.flatnonzero(depth[y] > 0)
+        if len(valid) < 2:
+            continue
+        inv = 1.0 / depth[y, valid]
+        for s, e in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # the run [s, e)
+            i, j = np.searchsorted(valid, s), np.searchsorted(valid, e)
+            if i == 0 or j == len(valid) or s - valid[i - 1] > reach or valid[j] - (e - 1) > reach:
+                continue  # an end at the image's edge, or no kept depth near it
+            left, right = float(np.median(inv[max(0, i - k):i])), float(np.median(inv[j:j + k]))
+            a = (np.arange(s, e) - valid[i - 1]) / (valid[j] - valid[i - 1])
+            out[y, s:e] = 1.0 / ((1 - a) * left + a * right)
+    return out
+
+
+def with_hidden(kept: dict[int, np.ndarray], masks, world_from_cam: np.ndarray, Ks: np.ndarray
+                ) -> tuple[dict[int, np.ndarray], int]:
+    """The kept depth maps with the surfaces behind the people (:func:`fill_hidden`) where the
+    other keyframes' hypotheses agree (:func:`consistent`), and how many pixels were added."""
+    if masks is None or len(kept) < 2:
+        return kept, 0
+    hyp = {t: fill_hidden(d, masks[t]) for t, d in kept.items()}
+    agreed = consistent({t: np.where(d > 0, d, hyp[t]) for t, d in kept.items()}, world_from_cam, Ks,
+                        only={t: hyp[t] > 0 for t in kept})
+    out, added = {}, 0
+    for t, d in kept.items():
+        new = (d == 0) & (agreed[t] > 0)
+        out[t] = np.where(new, agreed[t], d).astype(d.dtype)
+        added += int(new.sum())
+    return out, added
 
 
 def per_frame(K: np.ndarray, T: int) -> np.ndarray:
@@ -380,10 +435,12 @@ def dense_mesh(images: list[np.ndarray], masks: list[np.ndarray] | None, K: np.n
                                  near, far, None if masks is None else masks[t], [Ks[s] for s in nb])
     t1 = time.perf_counter()
     kept = consistent(depths, world_from_cam, Ks) if len(depths) > 1 else depths
+    kept, hidden = with_hidden(kept, masks, world_from_cam, Ks)
     verts, faces = fuse(kept, images, world_from_cam, Ks, median)
     t2 = time.perf_counter()
     report = {"keyframes": len(keys), "depth_maps": len(depths),
               "valid_fraction": round(float(np.mean([(d > 0).mean() for d in kept.values()])) if kept else 0.0, 3),
               "depth_s_per_keyframe": round((t1 - t0) / max(len(depths), 1), 2), "fusion_s": round(t2 - t1, 2),
+              "hidden_pixels": hidden,
               "vertices": len(verts), "faces": len(faces), "voxel": VOXEL * median}
     return verts, faces, report
