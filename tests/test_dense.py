@@ -131,6 +131,67 @@ def test_a_surface_behind_a_person_is_kept_only_where_the_keyframes_agree_on_it(
     assert dense.with_hidden(kept, None, cams, Kp) == (kept, 0)
 
 
+def _consistent_by_counting_every_keyframe(depths, world_from_cam, Ks):
+    """The consistency test written plainly: every other keyframe counted, in the given order."""
+    out = {}
+    for t, d in depths.items():
+        ys, xs = np.nonzero(d > 0)
+        z = d[ys, xs]
+        K = Ks[t]
+        Xw = np.stack([(xs + 0.5 - K[0, 2]) / K[0, 0] * z, (ys + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1) \
+            @ world_from_cam[t, :3, :3].T + world_from_cam[t, :3, 3]
+        agree = np.zeros(len(z), int)
+        for s, ds_map in depths.items():
+            if s == t:
+                continue
+            cfw = np.linalg.inv(world_from_cam[s])
+            Xs = Xw @ cfw[:3, :3].T + cfw[:3, 3]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = np.floor(Xs[:, 0] / Xs[:, 2] * Ks[s, 0, 0] + Ks[s, 0, 2])
+                v = np.floor(Xs[:, 1] / Xs[:, 2] * Ks[s, 1, 1] + Ks[s, 1, 2])
+            ok = (Xs[:, 2] > 0) & (u >= 0) & (u < ds_map.shape[1]) & (v >= 0) & (v < ds_map.shape[0])
+            ds = np.zeros(len(z))
+            ds[ok] = ds_map[v[ok].astype(int), u[ok].astype(int)]
+            agree += ok & (ds > 0) & (np.abs(ds - Xs[:, 2]) < dense.AGREE * Xs[:, 2])
+        keep = np.zeros_like(d)
+        sel = agree >= min(dense.MIN_AGREE, len(depths) - 1)
+        keep[ys[sel], xs[sel]] = d[ys[sel], xs[sel]]
+        out[t] = keep
+    return out
+
+
+def test_the_fast_consistency_test_keeps_what_counting_every_keyframe_keeps(walk):
+    cams, _, depths = walk
+    rng = np.random.default_rng(3)
+    noisy = {}
+    for t in (0, 2, 3, 5, 7):  # the true depth, 0.5% noise, a fifth of it wrong, holes
+        d = np.where(np.isfinite(depths[t]), depths[t], 0).astype(np.float32)
+        d *= 1 + 0.005 * rng.standard_normal(d.shape).astype(np.float32)
+        wrong = rng.random(d.shape) < 0.2
+        d[wrong] *= rng.uniform(0.5, 1.5, wrong.sum()).astype(np.float32)
+        d[rng.random(d.shape) < 0.3] = 0
+        noisy[t] = d
+    Ks = dense.per_frame(K, len(cams))
+    fast, slow = dense.consistent(noisy, cams, K), _consistent_by_counting_every_keyframe(noisy, cams, Ks)
+    for t in noisy:
+        np.testing.assert_array_equal(fast[t], slow[t])
+        assert 0.1 < (fast[t] > 0).mean() < (noisy[t] > 0).mean()  # something kept, something dropped (measured from 0.15)
+
+
+def test_the_sweeps_shortcuts_give_the_plain_formulas():
+    rng = np.random.default_rng(0)
+    for n, k in ((4, 2), (3, 2), (4, 4), (5, 2)):
+        x = rng.standard_normal((n, 20, 30)).astype(np.float32)
+        np.testing.assert_allclose(dense.top_k_mean(x, k), np.sort(x, 0)[-k:].mean(0), atol=1e-6)
+    ref, warped = rng.random((2, 40, 50)).astype(np.float32)
+    w = dense.WINDOW
+    m, mr = dense.box(warped, w), dense.box(ref, w)
+    sd = np.sqrt(np.maximum(dense.box(warped * warped, w) - m * m, 0))
+    sr = np.sqrt(np.maximum(dense.box(ref * ref, w) - mr * mr, 0))
+    plain = (dense.box(warped * ref, w) - mr * m) / (sr * sd + dense.EPS)
+    np.testing.assert_allclose(dense.zncc(dense.ref_stats(ref, w), warped, w), plain, atol=1e-4)
+
+
 def test_fusion_of_a_plane_is_a_plane():
     Kp = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
     cams = np.stack([np.eye(4)] * 3)

@@ -76,11 +76,28 @@ def ref_stats(ref: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def zncc(ref: tuple[np.ndarray, np.ndarray, np.ndarray], warped: np.ndarray, w: int) -> np.ndarray:
-    """ZNCC of the reference (``ref_stats``) against a warped image [H, W] over w x w windows."""
+    """ZNCC of the reference (``ref_stats``) against a warped image [H, W] over w x w windows
+    (the three window sums in one three-channel box filter)."""
     img, mr, sr = ref
-    m = box(warped, w)
-    sd = np.sqrt(np.maximum(box(warped * warped, w) - m * m, 0))
-    return (box(warped * img, w) - mr * m) / (sr * sd + EPS)
+    sums = box(np.dstack([warped, warped * warped, warped * img]), w)
+    m = sums[..., 0]
+    sd = np.sqrt(np.maximum(sums[..., 1] - m * m, 0))
+    return (sums[..., 2] - mr * m) / (sr * sd + EPS)
+
+
+def top_k_mean(scores: np.ndarray, k: int) -> np.ndarray:
+    """Mean of the k largest of scores [n, ...] along the first axis; without ``np.partition``
+    (a fifth of the sweep's time) for the counts the sweep uses."""
+    n = len(scores)
+    if k >= n:
+        return scores.mean(0)
+    if k == n - 1:
+        return (scores.sum(0) - scores.min(0)) / k
+    if n == 4 and k == 2:  # the sum less the two smallest, by a sorting network's first stages
+        a, b = np.minimum(scores[0], scores[1]), np.maximum(scores[0], scores[1])
+        c, d = np.minimum(scores[2], scores[3]), np.maximum(scores[2], scores[3])
+        return (scores.sum(0) - np.minimum(a, c) - np.minimum(np.maximum(a, c), np.minimum(b, d))) / 2
+    return -np.partition(-scores, k - 1, axis=0)[:k].mean(0)
 
 
 EPS = 1e-4  # on the product of window standard deviations (intensities in 0-1): flat patches score ~0
@@ -132,7 +149,7 @@ def sweep(ref: np.ndarray, srcs: list[np.ndarray], K: np.ndarray, src_from_ref: 
         for j, (src, m) in enumerate(zip(srcs, src_from_ref)):
             img, ok = warp(src, K if K_srcs is None else K_srcs[j], m, rays, depth)
             scores[j] = np.where(ok, zncc(stats, img, WINDOW), -1.0)
-        cost[d] = scores.mean(0) if k == len(srcs) else -np.partition(-scores, k - 1, axis=0)[:k].mean(0)
+        cost[d] = top_k_mean(scores, k)
     best = cost.argmax(0)
     take = lambda a, i: np.take_along_axis(a, i[None], 0)[0]  # noqa: E731
     score = take(cost, best)
@@ -254,13 +271,19 @@ def depth_range(points: np.ndarray, cam_from_world: np.ndarray, K: np.ndarray, s
 def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np.ndarray,
                only: dict[int, np.ndarray] | None = None) -> dict[int, np.ndarray]:
     """Each keyframe's depth kept where at least MIN_AGREE other keyframes agree (module docstring);
-    ``Ks``: one K for all frames, or one per frame; ``only``: the pixels to test (the rest: 0)."""
+    ``Ks``: one K for all frames, or one per frame; ``only``: the pixels to test (the rest: 0).
+
+    The other keyframes are visited nearest camera first, and a pixel leaves the test once enough
+    of them agree (the same result as counting every keyframe: ``tests/test_dense.py``; the test
+    was a third of the dense step on a real walk)."""
     out = {}
     keys = list(depths)
     Ks = per_frame(Ks, len(world_from_cam))
+    need = min(MIN_AGREE, len(keys) - 1)
+    cam_from_world = {s: np.linalg.inv(world_from_cam[s]) for s in keys}
+    centres = world_from_cam[:, :3, 3]
     for t in keys:
         d, K = depths[t], Ks[t]
-        H, W = d.shape
         ys, xs = np.nonzero((d > 0) if only is None else (d > 0) & only[t])
         if not len(xs):
             out[t] = d
@@ -269,11 +292,13 @@ def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np
         Xc = np.stack([(xs + 0.5 - K[0, 2]) / K[0, 0] * z, (ys + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
         Xw = Xc @ world_from_cam[t, :3, :3].T + world_from_cam[t, :3, 3]
         agree = np.zeros(len(z), int)
-        for s in keys:
-            if s == t:
-                continue
-            cfw = np.linalg.inv(world_from_cam[s])
-            Xs = Xw @ cfw[:3, :3].T + cfw[:3, 3]
+        todo = np.arange(len(z))  # the pixels still short of ``need``
+        others = sorted((s for s in keys if s != t), key=lambda s: float(np.linalg.norm(centres[s] - centres[t])))
+        for s in others:
+            if not len(todo):
+                break
+            cfw = cam_from_world[s]
+            Xs = Xw[todo] @ cfw[:3, :3].T + cfw[:3, 3]
             zs = Xs[:, 2]
             Hs, Ws = depths[s].shape
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -281,11 +306,12 @@ def consistent(depths: dict[int, np.ndarray], world_from_cam: np.ndarray, Ks: np
                 v = np.floor(Xs[:, 1] / zs * Ks[s, 1, 1] + Ks[s, 1, 2])
             ok = (zs > 0) & (u >= 0) & (u < Ws) & (v >= 0) & (v < Hs)
             u, v = np.where(ok, u, 0).astype(np.int64), np.where(ok, v, 0).astype(np.int64)
-            ds = np.zeros(len(z))
+            ds = np.zeros(len(todo))
             ds[ok] = depths[s][v[ok], u[ok]]
-            agree += (ok & (ds > 0) & (np.abs(ds - zs) < AGREE * zs)).astype(int)
+            agree[todo] += ok & (ds > 0) & (np.abs(ds - zs) < AGREE * zs)
+            todo = todo[agree[todo] < need]
         keep = np.zeros_like(d)
-        sel = agree >= min(MIN_AGREE, len(keys) - 1)
+        sel = agree >= need
         keep[ys[sel], xs[sel]] = d[ys[sel], xs[sel]]
         out[t] = keep
     return out
