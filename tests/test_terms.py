@@ -61,26 +61,70 @@ def _tilted_plane(normal, offset, half=20.0):
     return SceneMesh(vertices=v, faces=np.array([[0, 1, 2], [0, 2, 3]])), n, offset
 
 
+def _contact_by_loop(pts, S, n, off, sigma, groups, centre):
+    """The contact term per frame, written plainly: the nearest group; each region's nearest group
+    within ``terms.BAND``; every vertex inside the surface (seen from the camera) by less than
+    ``terms.INSIDE``."""
+    from egomocap.body.contact import REGIONS
+    from egomocap.fitting import terms
+
+    g = groups.numpy()
+    side = np.sign(n @ centre + off)  # the camera's side of the plane
+    out = []
+    for t in range(len(pts)):
+        d = np.array([side * (n @ (p * S) + off) / S for p in pts[t].numpy()])  # metres, + towards the camera
+        rho = d * d / (sigma ** 2 + d * d)
+        keep = g == min(set(g), key=lambda k: rho[g == k].mean())
+        for region in set(REGIONS[k] for k in set(g)):
+            ks = [k for k in set(g) if REGIONS[k] == region]
+            k = min(ks, key=lambda k: np.abs(d[g == k]).mean())
+            if np.abs(d[g == k]).mean() < terms.BAND:
+                keep |= g == k
+        keep |= (d < 0) & (d > -terms.INSIDE)
+        out.append(rho[keep].sum())
+    return np.array(out)
+
+
 def test_contact_with_groups_equals_a_per_frame_loop_on_a_tilted_plane():
     scene, n, off = _tilted_plane([0.2, -0.1, 1.0], 0.3)
     T, C, S, sigma = 5, 8, 2.5, 0.05
     groups = torch.tensor([0, 0, 0, 1, 1, 2, 2, 2])
     pts = torch.as_tensor(rng.uniform(-1, 1, (T, C, 3)) * [1, 1, 0.08])
-    pts = pts - torch.as_tensor(n * off / S)  # near the plane (metric): some groups on it, some up
-    e, per_frame = Contact(scene, sigma, samples=2000, groups=groups)(
+    pts = pts - torch.as_tensor(n * off / S)  # near the plane (metric): some groups on it, some up, some in
+    centre = 2.0 * n - off * n
+    e, per_frame = Contact(scene, sigma, samples=2000, groups=groups, centres=torch.as_tensor(np.tile(centre, (T, 1))))(
         _state(T, contact_world=pts, scale=torch.tensor(S, dtype=torch.float64)))
-    ref = np.zeros(T)
-    for t in range(T):
-        rho = []
-        for c in range(C):
-            d = (n @ (pts[t, c].numpy() * S) + off) / S  # signed distance to the plane, metres
-            rho.append(d * d / (sigma ** 2 + d * d))
-        rho = np.array(rho)
-        g = groups.numpy()
-        best = min(range(3), key=lambda k: rho[g == k].mean())
-        ref[t] = rho[g == best].sum()
+    ref = _contact_by_loop(pts, S, n, off, sigma, groups, centre)
     np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-8, atol=1e-12)
     assert float(e) == pytest.approx(ref.sum(), rel=1e-8)
+
+
+def test_contact_holds_a_seat_beside_the_feet_and_pushes_out_what_is_inside():
+    from egomocap.fitting import terms
+
+    scene, n, off = _tilted_plane([0.2, -0.1, 1.0], 0.3)
+    T, S, sigma = 4, 2.5, 0.05
+    groups = torch.tensor([0, 0, 0, 1, 1, 1, 2, 2, 2])  # two soles, the buttocks
+    up = rng.uniform(-0.01, 0.01, (T, 9))  # metres above the plane: a sole on it,
+    up[:, 3:6] += [0.25, 0.3, -0.08]  # the other in the air with a vertex 8 cm inside,
+    up[:, 6:] += 0.06  # the buttocks 6 cm above it (a seat)
+    foot = rng.uniform(-1, 1, (T, 9, 3)) * [1, 1, 0] - n * off
+    foot -= np.outer(foot.reshape(-1, 3) @ n + off, n).reshape(T, 9, 3)  # on the plane (SfM units)
+    pts = torch.as_tensor((foot + up[..., None] * S * n) / S)
+    centre = 3.0 * n - off * n  # a camera 3 units above the plane
+    cams = torch.as_tensor(np.tile(centre, (T, 1)))
+    state = _state(T, contact_world=pts, scale=torch.tensor(S, dtype=torch.float64))
+    _, per_frame = Contact(scene, sigma, samples=2000, groups=groups, centres=cams)(state)
+    ref = _contact_by_loop(pts, S, n, off, sigma, groups, centre)
+    np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-6)
+    nearest_only, _ = Contact(scene, sigma, samples=2000, groups=groups)(state)
+    assert terms.BAND > 0.06 and terms.INSIDE > 0.08  # the seat and the sunk vertex count: more than the sole alone
+    assert float(per_frame.sum()) > float(nearest_only) + T * 0.5
+    # the camera on the plane's other side: what was 8 cm inside is 8 cm outside, and the rest inside
+    flipped = torch.as_tensor(np.tile(-3.0 * n - off * n, (T, 1)))
+    _, pf2 = Contact(scene, sigma, samples=2000, groups=groups, centres=flipped)(state)
+    np.testing.assert_allclose(pf2.numpy(), _contact_by_loop(pts, S, n, off, sigma, groups, -3.0 * n - off * n),
+                               rtol=1e-6)
 
 
 def test_contact_gradient_in_the_body_points_and_the_scale_matches_finite_differences():

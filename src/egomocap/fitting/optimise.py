@@ -196,7 +196,8 @@ class Fitter:
         if cfg.contact not in ("nearest", "all"):
             raise EgomocapError(f"fit.contact '{cfg.contact}': expected 'nearest' or 'all'")
         groups = getattr(body, "contact_groups", None) if cfg.contact == "nearest" else None
-        self.contact = Contact(scene, cfg.sigma_contact, groups=groups) \
+        self.contact = Contact(scene, cfg.sigma_contact, groups=groups,
+                               centres=torch.as_tensor(cameras.world_from_cam[:, :3, 3])) \
             if scene is not None and len(scene.faces) else None
         self.support = None  # the scene's upward surfaces for the body cue (scale_prior.Support), built when asked
         self.temporal = Temporal(self.obs[..., 2], cfg.sigma_temporal)

@@ -332,15 +332,28 @@ class PosePrior:
         return e.sum(), e
 
 
+# Besides the nearest group, each region's nearest group whose vertices lie within BAND metres of
+# the scene on average: a seated partner's buttocks on the seat while the feet stand on the
+# ground, a leaning back on the wall (one sole of two, so a swing foot is never pulled).
+# benchmarks/furniture_contact.py: contact held sitting 0.50 -> 0.74, leaning 0.58 -> 0.83;
+# 0.05 held less (docs/decisions.md, *Contact with more than one surface*).
+BAND = 0.10
+# ... and every contact vertex inside a surface (the nearest sample's normal turned towards the
+# frame's camera) by less than INSIDE metres: the band's pull alone pressed a back 4 cm into the wall.
+INSIDE = 0.15
+
+
 class Contact:
     """E_C = sum_t sum_v rho_C(dist(v, scene)) over contact vertices, in metres.
 
     ``groups`` (one id per contact vertex: left sole, right sole, buttocks, back, palms; see
     :mod:`egomocap.body.contact`) restricts the sum in each frame to the group nearest the scene
-    (lowest mean rho). The paper sums over every contact vertex in every frame; for a walking
-    partner that pulls the swing foot, 5-20 cm up, onto the ground as hard as the stance foot,
-    and the cheapest way to lower both is a larger S (measured: docs/decisions.md, *The contact
-    term's nearest group*). ``groups=None`` is the paper's sum; ``fit.contact: all`` selects it.
+    (lowest mean rho), each region's nearest group within :data:`BAND` of it, and, where the
+    cameras' centres are given, the vertices inside a surface by less than :data:`INSIDE`. The
+    paper sums over every contact vertex in every frame; for a walking partner that pulls the
+    swing foot, 5-20 cm up, onto the ground as hard as the stance foot, and the cheapest way to
+    lower both is a larger S (measured: docs/decisions.md, *The contact term's nearest group*).
+    ``groups=None`` is the paper's sum; ``fit.contact: all`` selects it.
 
     ``min over the scene`` is a KD-tree query (scipy) over points sampled densely on the mesh
     surface, with their face normals; the residual is the point-to-plane distance to the
@@ -352,7 +365,7 @@ class Contact:
     name = "contact"
 
     def __init__(self, scene, sigma_m: float, samples: int = 200_000, seed: int = 0,
-                 groups: torch.Tensor | None = None):
+                 groups: torch.Tensor | None = None, centres: torch.Tensor | None = None):
         import trimesh
         from scipy.spatial import cKDTree
 
@@ -363,10 +376,17 @@ class Contact:
         self.tree = cKDTree(self.points.numpy())
         self.sigma = sigma_m
         self.onehot = None  # [C, G] contact vertex -> group, when there are several groups
+        self.kinds: list[torch.Tensor] = []  # the group ids of each region
         if groups is not None and int(groups.max()) > 0:
             self.onehot = torch.nn.functional.one_hot(groups.long(), int(groups.max()) + 1).double()
+            from ..body.contact import REGIONS
+
+            G = self.onehot.shape[1]
+            names = REGIONS[:G] if G <= len(REGIONS) else [str(g) for g in range(G)]
+            self.kinds = [torch.tensor([g for g in range(G) if names[g] == r]) for r in dict.fromkeys(names)]
         self._idx: torch.Tensor | None = None
         self._calls = 0
+        self.centres = None if centres is None else torch.as_tensor(centres, dtype=torch.float64)  # [T, 3] SfM units
 
     # The nearest scene sample of each contact vertex is looked up again every REFRESH calls and
     # reused in between: the vertices move little per Adam step, the residual stays an exact
@@ -383,12 +403,25 @@ class Contact:
         self._calls += 1
         idx = self._idx
         c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
+        oriented = self.centres is not None and len(self.centres) == T
+        if oriented:
+            cam = self.centres.to(pts_sfm).repeat_interleave(C, 0)  # each vertex's camera
+            n = n * torch.where(((cam - c) * n).sum(-1, keepdim=True) < 0, -1.0, 1.0).to(n)  # towards it
         d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
         rho = geman_mcclure(d.square(), self.sigma).reshape(T, C)
         if self.onehot is not None:
             onehot = self.onehot.to(rho)
             mean = (rho.detach() @ onehot) / onehot.sum(0)  # [T, G]
-            rho = rho * onehot[:, mean.argmin(1)].T  # keep the nearest group's vertices
+            keep = onehot[:, mean.argmin(1)].T  # the nearest group's vertices
+            if BAND > 0:
+                near = (d.detach().abs().reshape(T, C) @ onehot) / onehot.sum(0)  # [T, G] mean distance, m
+                for cols in self.kinds:
+                    g = cols[near[:, cols].argmin(1)]  # each region's nearest group (one sole of two)
+                    keep = torch.maximum(keep, onehot[:, g].T * (near[torch.arange(T), g] < BAND)[:, None].to(rho))
+            if oriented:
+                inside = d.detach().reshape(T, C)
+                keep = torch.maximum(keep, ((inside < 0) & (inside > -INSIDE)).to(rho))
+            rho = rho * keep
         per_frame = rho.sum(-1)
         return per_frame.sum(), per_frame
 
