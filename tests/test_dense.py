@@ -175,7 +175,7 @@ def test_the_fast_consistency_test_keeps_what_counting_every_keyframe_keeps(walk
     fast, slow = dense.consistent(noisy, cams, K), _consistent_by_counting_every_keyframe(noisy, cams, Ks)
     for t in noisy:
         np.testing.assert_array_equal(fast[t], slow[t])
-        assert 0.1 < (fast[t] > 0).mean() < (noisy[t] > 0).mean()  # something kept, something dropped (measured from 0.15)
+        assert 0.1 < (fast[t] > 0).mean() < (noisy[t] > 0).mean()  # some kept (measured from 0.15), some dropped
 
 
 def test_the_sweeps_shortcuts_give_the_plain_formulas():

@@ -92,7 +92,8 @@ def test_contact_with_groups_equals_a_per_frame_loop_on_a_tilted_plane():
     pts = torch.as_tensor(rng.uniform(-1, 1, (T, C, 3)) * [1, 1, 0.08])
     pts = pts - torch.as_tensor(n * off / S)  # near the plane (metric): some groups on it, some up, some in
     centre = 2.0 * n - off * n
-    e, per_frame = Contact(scene, sigma, samples=2000, groups=groups, centres=torch.as_tensor(np.tile(centre, (T, 1))))(
+    cams = torch.as_tensor(np.tile(centre, (T, 1)))
+    e, per_frame = Contact(scene, sigma, samples=2000, groups=groups, centres=cams)(
         _state(T, contact_world=pts, scale=torch.tensor(S, dtype=torch.float64)))
     ref = _contact_by_loop(pts, S, n, off, sigma, groups, centre)
     np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-8, atol=1e-12)
@@ -117,9 +118,9 @@ def test_contact_holds_a_seat_beside_the_feet_and_pushes_out_what_is_inside():
     _, per_frame = Contact(scene, sigma, samples=2000, groups=groups, centres=cams)(state)
     ref = _contact_by_loop(pts, S, n, off, sigma, groups, centre)
     np.testing.assert_allclose(per_frame.numpy(), ref, rtol=1e-6)
-    nearest_only, _ = Contact(scene, sigma, samples=2000, groups=groups)(state)
-    assert terms.BAND > 0.06 and terms.INSIDE > 0.08  # the seat and the sunk vertex count: more than the sole alone
-    assert float(per_frame.sum()) > float(nearest_only) + T * 0.5
+    without_cameras, _ = Contact(scene, sigma, samples=2000, groups=groups)(state)  # no side: nothing inside
+    assert terms.BAND > 0.06 and terms.INSIDE > 0.08  # the seat and the sunk vertex count
+    assert float(per_frame.sum()) > float(without_cameras) + T * 0.5  # the sunk vertex: rho 0.72 a frame
     # the camera on the plane's other side: what was 8 cm inside is 8 cm outside, and the rest inside
     flipped = torch.as_tensor(np.tile(-3.0 * n - off * n, (T, 1)))
     _, pf2 = Contact(scene, sigma, samples=2000, groups=groups, centres=flipped)(state)
