@@ -404,20 +404,19 @@ class Contact:
         idx = self._idx
         c, n = self.points[idx].to(pts_sfm), self.normals[idx].to(pts_sfm)
         oriented = self.centres is not None and len(self.centres) == T
-        if oriented:
-            cam = self.centres.to(pts_sfm).repeat_interleave(C, 0)  # each vertex's camera
-            n = n * torch.where(((cam - c) * n).sum(-1, keepdim=True) < 0, -1.0, 1.0).to(n)  # towards it
+        if oriented:  # each normal turned towards its frame's camera
+            towards = ((self.centres.to(pts_sfm)[:, None] - c.view(T, C, 3)) * n.view(T, C, 3)).sum(-1)
+            n = n * torch.where(towards < 0, -1.0, 1.0).to(n).reshape(-1, 1)
         d = ((pts_sfm - c) * n).sum(-1) / s.scale  # metres
         rho = geman_mcclure(d.square(), self.sigma).reshape(T, C)
         if self.onehot is not None:
             onehot = self.onehot.to(rho)
             mean = (rho.detach() @ onehot) / onehot.sum(0)  # [T, G]
             keep = onehot[:, mean.argmin(1)].T  # the nearest group's vertices
-            if BAND > 0:
-                near = (d.detach().abs().reshape(T, C) @ onehot) / onehot.sum(0)  # [T, G] mean distance, m
-                for cols in self.kinds:
-                    g = cols[near[:, cols].argmin(1)]  # each region's nearest group (one sole of two)
-                    keep = torch.maximum(keep, onehot[:, g].T * (near[torch.arange(T), g] < BAND)[:, None].to(rho))
+            near = (d.detach().abs().reshape(T, C) @ onehot) / onehot.sum(0)  # [T, G] mean distance, m
+            for cols in self.kinds:
+                g = cols[near[:, cols].argmin(1)]  # each region's nearest group (one sole of two)
+                keep = torch.maximum(keep, onehot[:, g].T * (near[torch.arange(T), g] < BAND)[:, None].to(rho))
             if oriented:
                 inside = d.detach().reshape(T, C)
                 keep = torch.maximum(keep, ((inside < 0) & (inside > -INSIDE)).to(rho))

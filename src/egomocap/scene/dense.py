@@ -327,7 +327,7 @@ def fill_hidden(depth: np.ndarray, usable: np.ndarray) -> np.ndarray:
     wrong, and other keyframes' hypotheses of the same place disagree with it: the caller keeps
     only the ones that :func:`consistent` keeps.
     """
-    H, W = depth.shape
+    W = depth.shape[1]
     hidden = ~np.asarray(usable).astype(bool)
     out = np.zeros_like(depth)
     reach, k = max(2, round(FILL_REACH * W)), FILL_BORDER
@@ -450,18 +450,21 @@ def dense_mesh(images: list[np.ndarray], masks: list[np.ndarray] | None, K: np.n
         raise ValueError("no keyframe sees 20 SfM points: no depth range")
     median = float(np.median(medians))
     depths: dict[int, np.ndarray] = {}
+    key_masks: dict[int, np.ndarray] = {}  # each drawn once (a silhouette runs the segmentation)
     for t in keys:
         t = int(t)
         nb = choose_neighbours(t, world_from_cam, posed, median)
         if ranges[t] is None or not nb:
             continue
         near, far, _ = ranges[t]
+        if masks is not None:
+            key_masks[t] = masks[t]
         cfw = [np.linalg.inv(world_from_cam[s]) for s in nb]
         depths[t], _ = depth_map(images[t], [images[s] for s in nb], Ks[t], np.linalg.inv(world_from_cam[t]), cfw,
-                                 near, far, None if masks is None else masks[t], [Ks[s] for s in nb])
+                                 near, far, key_masks.get(t), [Ks[s] for s in nb])
     t1 = time.perf_counter()
     kept = consistent(depths, world_from_cam, Ks) if len(depths) > 1 else depths
-    kept, hidden = with_hidden(kept, masks, world_from_cam, Ks)
+    kept, hidden = with_hidden(kept, None if masks is None else key_masks, world_from_cam, Ks)
     verts, faces = fuse(kept, images, world_from_cam, Ks, median)
     t2 = time.perf_counter()
     report = {"keyframes": len(keys), "depth_maps": len(depths),
