@@ -327,7 +327,11 @@ def bench(out: Path = typer.Option(..., "--out", "-o", help="Folder for bench.js
 def train_prior_cmd(mocap_dir: Path = typer.Argument(..., help="A folder of BVH clips."),
                     out: Path = typer.Option(Path("pose_prior.npz"), "--out", "-o", help="Prior file to write."),
                     components: int = typer.Option(8, help="Gaussians in the mixture."),
-                    fps: float = typer.Option(10.0, help="Retarget the clips at this frame rate."),
+                    fps: float = typer.Option(10.0, help="Retarget the clips at this frame rate (the motion "
+                                              "prior's: the runs it weighs must have it)."),
+                    motion_out: Optional[Path] = typer.Option(
+                        None, "--motion-out", help="Also write a motion prior learned from the same clips "
+                        "(use: fit.motion_prior_file)."),
                     verbose: bool = VerboseOpt) -> None:
     """Retarget BVH mocap onto the body and fit a Gaussian-mixture pose prior (use: fit.pose_prior_file)."""
     _setup_logging(verbose)
@@ -336,8 +340,11 @@ def train_prior_cmd(mocap_dir: Path = typer.Argument(..., help="A folder of BVH 
     from .body.anny_body import AnnyBody
     from .body.gmm_prior import train_prior
 
-    info = train_prior(AnnyBody(torch.float32), mocap_dir, out, components, fps, log=typer.echo)
+    info = train_prior(AnnyBody(torch.float32), mocap_dir, out, components, fps, log=typer.echo,
+                       motion_out=motion_out)
     typer.echo(f"wrote {out}: {info['components']} components from {info['poses']} poses of {len(info['clips'])} clips")
+    if motion_out is not None:
+        typer.echo(f"wrote {motion_out}: a motion prior at {fps:g} fps from {info['motion_triples']} frame triples")
 
 
 @app.command("eval")

@@ -177,6 +177,11 @@ class FitConfig:
     pose_prior_file: str | None = None
     """A learned pose prior from ``egomocap train-prior`` (added to the body's own: for anny, joint limits
     and an L2 towards the rest pose); None: the body's own only."""
+    motion_prior_file: str | None = None
+    """A learned motion prior from ``egomocap train-prior --motion-out`` (``body.motion_prior``),
+    charged beside the temporal term in the stages that have it, at ``w_motion``; None: none. Its
+    frame rate must be the run's."""
+    w_motion: float = 0.01
     w_shape: float = 1.0
     w_pose: float = 1.0
     w_bones3d: float = 0.3
@@ -263,7 +268,7 @@ FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered"
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
                 "fit.w_finger_smoothness", "fit.finger_iterations", "fit.finger_stage_w_hand_shape",
                 "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness", "fit.w_bones3d",
-                "fit.pose3d_iterations")
+                "fit.pose3d_iterations", "fit.w_motion")
 
 
 def people_ids(people: str, where: str = "detect.people") -> str | list[int]:

@@ -93,8 +93,12 @@ def fit_gmm(x: np.ndarray, components: int = 8, iterations: int = 100, seed: int
     return GmmPrior(weights, means, covs)
 
 
-def train_prior(body, mocap_dir: Path, out: Path, components: int = 8, fps: float = 10.0,
-                iterations: int = 150, log=print) -> dict:
+def train_prior(body, mocap_dir: Path, out: Path | None, components: int = 8, fps: float = 10.0,
+                iterations: int = 150, log=print, motion_out: Path | None = None) -> dict:
+    """Retarget every BVH clip of ``mocap_dir`` onto ``body`` at ``fps`` and write the pose mixture
+    to ``out`` and, with ``motion_out``, the motion prior (:mod:`.motion_prior`) learned from the
+    same clips; either may be None."""
+    from .motion_prior import fit_motion_prior
     from .retarget import retarget
 
     files = sorted(Path(mocap_dir).glob("*.bvh"))
@@ -107,7 +111,14 @@ def train_prior(body, mocap_dir: Path, out: Path, components: int = 8, fps: floa
         report.append({"clip": f.name, "frames": r.frames, "residual_mm": r.residual_mm})
         log(f"{f.name}: {r.frames} frames, retarget residual {r.residual_mm:.1f} mm")
     x = np.concatenate(poses)
-    prior = fit_gmm(x, components)
-    prior.model = body.name
-    prior.save(out)
-    return {"clips": report, "poses": len(x), "components": len(prior.weights)}
+    info = {"clips": report, "poses": len(x)}
+    if out is not None:
+        prior = fit_gmm(x, components)
+        prior.model = body.name
+        prior.save(out)
+        info["components"] = len(prior.weights)
+    if motion_out is not None:
+        motion = fit_motion_prior(poses, fps, body.name)
+        motion.save(motion_out)
+        info["motion_triples"] = int(sum(max(len(p) - 2, 0) for p in poses))
+    return info

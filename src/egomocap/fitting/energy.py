@@ -22,10 +22,10 @@ METHODS = {"em": ("data",), "em+ec": ("data", "contact"), "em+et": ("data", "tem
 # the terms of each method's energy: the data term E_M (reprojection, the detector's 3D bone
 # directions where it gave them, the hands' and the face's 2D shape when the fingers and the face
 # are fitted, shape and pose priors), and
-# the term each later stage is named after
+# the term each later stage is named after; the learned motion prior beside the temporal term
 METHOD_TERMS = {m: ("reprojection", "bones3d", "shape", "pose", "hands", "finger_smoothness", "face",
                     "face_smoothness",
-                    *(st for st in stages if st != "data"))
+                    *(st for st in stages if st != "data"), *(("motion",) if "temporal" in stages else ()))
                 for m, stages in METHODS.items()}
 
 # Camera corrections are free in the last stage but tied to SfM by this prior (the paper does
@@ -46,7 +46,7 @@ def stages(cfg: FitConfig) -> list[FitStage]:
 # (greeting at 2.5 m: head 9.9 -> 5.4 deg, the body's PA-MPJPE 76 -> 94 mm; through the neck and
 # head only, but in every stage, still 76 -> 84 mm; docs/decisions.md, *The face*).
 FACE_STAGE = "face"
-FACE_STAGE_TERMS = ("reprojection", "pose", "face", "face_smoothness", "temporal")
+FACE_STAGE_TERMS = ("reprojection", "pose", "face", "face_smoothness", "temporal", "motion")
 
 
 def face_stage(cfg: FitConfig) -> FitStage:
@@ -103,6 +103,8 @@ def stage_weights(cfg: FitConfig, stage: FitStage, has_scene: bool, has_stature:
         w["contact"] = stage.w_contact
     if "temporal" in terms and stage.w_temporal > 0:
         w["temporal"] = stage.w_temporal
+        if cfg.motion_prior_file and cfg.w_motion > 0:
+            w["motion"] = cfg.w_motion
     if stage.name != FACE_STAGE:  # the face's terms are its stage's alone
         w.pop("face"), w.pop("face_smoothness")
     else:  # and that stage has only the terms the neck's and head's rotations change

@@ -39,8 +39,8 @@ from . import energy as energies
 from . import scale_prior
 from .energy import METHODS  # noqa: F401 - the methods' stages, imported from here by callers
 from .init import initial_params
-from .terms import (Bones3D, Contact, FaceShape, FitState, HandShape, PosePrior, Reprojection, ShapePrior, Smoothness,
-                    Stature, Temporal)
+from .terms import (Bones3D, Contact, FaceShape, FitState, HandShape, Motion, PosePrior, Reprojection, ShapePrior,
+                    Smoothness, Stature, Temporal)
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +128,8 @@ class FitResult:
 
 class Fitter:
     def __init__(self, body, keypoints: Keypoints2D, cameras: CameraTrack, scene: SceneMesh | None,
-                 cfg: FitConfig):
+                 cfg: FitConfig, fps: float | None = None):
+        """``fps``: the frames' rate, which a learned motion prior (``cfg.motion_prior_file``) needs."""
         if len(keypoints) != len(cameras):
             raise EgomocapError(f"keypoints have {len(keypoints)} frames but cameras {len(cameras)}")
         self.body, self.cfg, self.scene = body, cfg, scene
@@ -186,6 +187,19 @@ class Fitter:
                 raise EgomocapError(f"{cfg.pose_prior_file}: a prior for the '{gmm.model}' body "
                                     f"({gmm.means.shape[1]} values), not for '{body.name}'")
         self.shape_prior, self.pose_prior = ShapePrior(body), PosePrior(body, gmm)
+        self.motion = None
+        if cfg.motion_prior_file:
+            from ..body.motion_prior import MotionPrior
+
+            motion = MotionPrior.load(cfg.motion_prior_file)
+            if motion.model != body.name or motion.dim != 3 * body.num_pose_joints:
+                raise EgomocapError(f"{cfg.motion_prior_file}: a motion prior for the '{motion.model}' body "
+                                    f"({motion.dim} values), not for '{body.name}'")
+            if fps is None:
+                raise EgomocapError(f"{cfg.motion_prior_file}: a motion prior needs the frames' rate, "
+                                    "and none was given")
+            motion.check_rate(fps, cfg.motion_prior_file)
+            self.motion = Motion(motion)
         # the fingers' stage's prior: its own pull towards the relaxed hand (built only where it runs)
         self.finger_stage_prior = PosePrior(body, gmm, hand_weight=energies.FINGER_STAGE_HAND_L2) \
             if self.fingers else self.pose_prior
@@ -245,7 +259,8 @@ class Fitter:
         hands = self.hand_shape.dropping(self.reproj.conf) if self.hand_shape is not None else None
         pose = self.finger_stage_prior if stage.name == energies.FINGER_STAGE else self.pose_prior
         terms = {"reprojection": self.reproj, "bones3d": self.bones3d, "shape": self.shape_prior, "pose": pose,
-                 "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "hands": hands,
+                 "stature": self.stature, "contact": self.contact, "temporal": self.temporal, "motion": self.motion,
+                 "hands": hands,
                  "finger_smoothness": self.finger_smoothness, "face": self.face_shape,
                  "face_smoothness": self.face_smoothness}
         weights = energies.stage_weights(self.cfg, stage, self.contact is not None, self.stature is not None)

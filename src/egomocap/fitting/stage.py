@@ -89,9 +89,10 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -
         else:
             others[tid] = pinhole_keypoints(usable_keypoints(k, ws.person_keypoints_npz(tid)), lens)
     body = make_body(cfg)
-    fitter = Fitter(body, kps, cams, scene, cfg)
+    fps = ws.frames().fps
+    fitter = Fitter(body, kps, cams, scene, cfg, fps)
     # the partner's height, where given, is the partner's alone
-    fitters = [fitter] + [Fitter(body, k, cams, scene, dataclasses.replace(cfg, partner_height=None))
+    fitters = [fitter] + [Fitter(body, k, cams, scene, dataclasses.replace(cfg, partner_height=None), fps)
                           for k in others.values()]
     bars: dict[str, Any] = {}
 

@@ -332,6 +332,24 @@ class PosePrior:
         return e.sum(), e
 
 
+class Motion:
+    """A learned motion prior's cost of the joint rotations' motion (:mod:`egomocap.body.motion_prior`):
+    0.5 e_t' Sigma^-1 e_t of each frame's second-order residual, charged to the triple's middle frame."""
+
+    name = "motion"
+
+    def __init__(self, prior):
+        self.prior = prior
+
+    def __call__(self, s: FitState) -> tuple[torch.Tensor, torch.Tensor]:
+        p = s.body_pose
+        if p.shape[0] < 3:
+            z = p.sum() * 0
+            return z, torch.zeros(p.shape[0], dtype=p.dtype)
+        per = self.prior.torch_nll(p)
+        return per.sum(), torch.cat([per.new_zeros(1), per, per.new_zeros(1)])
+
+
 # Besides the nearest group, each region's nearest group whose vertices lie within BAND metres of
 # the scene on average: a seated partner's buttocks on the seat while the feet stand on the
 # ground, a leaning back on the wall (one sole of two, so a swing foot is never pulled).

@@ -137,7 +137,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
         if quick:
             quick_config(cfg)
         for k in range(starts):
-            base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg)
+            base = Fitter(body, seq.keypoints, seq.cameras, seq.scene, cfg, spec.fps)
             jitter_start(base, k)
             base.run_stage(base.stages()[0])
             for method, _ in rows_used:
@@ -146,7 +146,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
                     tcfg = copy.deepcopy(cfg)
                     tcfg.method = "full"
                     setattr(tcfg, key, float(seq.gt[gt_key]))
-                    told = Fitter(body, seq.keypoints, seq.cameras, seq.scene, tcfg)
+                    told = Fitter(body, seq.keypoints, seq.cameras, seq.scene, tcfg, spec.fps)
                     jitter_start(told, k)
                     r = told.run()
                 else:
