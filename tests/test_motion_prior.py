@@ -70,6 +70,8 @@ def test_save_load_and_refusals(tmp_path):
     with pytest.raises(InputError, match="learned at 12.5 fps cannot weigh a run at 25 fps"):
         back.check_rate(25.0, "x")
     np.savez(tmp_path / "gmm.npz", weights=np.ones(1), means=np.zeros((1, 6)), covs=np.eye(6)[None])
+    with pytest.raises(InputError, match="x: a motion prior weighs motion per frame.*--source-fps"):
+        back.check_rate(float("nan"), "x")
     with pytest.raises(InputError, match="gmm.npz: not a motion prior"):
         MotionPrior.load(tmp_path / "gmm.npz")
     with pytest.raises(InputError, match="motion prior file not found"):
@@ -109,7 +111,7 @@ def test_motion_term_lowers_with_a_smoother_pose_sequence():
     e_smooth, per = m(state(pose))
     e_jitter, _ = m(state(jitter))
     assert float(e_smooth.detach()) * 10 < float(e_jitter)
-    assert per.shape == (20,) and float(per[0]) == 0 and float(per[-1]) == 0
+    assert per.shape == (20,) and float(per[0].detach()) == 0 and float(per[-1].detach()) == 0
     e_smooth.backward()
     assert torch.isfinite(pose.grad).all()
 
@@ -170,3 +172,27 @@ def test_a_fit_charges_the_motion_prior_in_its_temporal_stage_and_refuses_anothe
     with pytest.raises(EgomocapError, match="small.npz: a motion prior for the 'anny' body .9 values"):
         Fitter(body, seq.keypoints, seq.cameras, seq.scene,
                dataclasses.replace(cfg, motion_prior_file=str(tmp_path / "small.npz")), fps=10.0)
+
+
+def test_a_run_is_fitted_with_a_motion_prior_at_its_rate_and_refused_at_another(tmp_path, capsys):
+    from egomocap.body.anny_body import AnnyBody
+    from egomocap.body.motion_prior import fit_motion_prior
+    from egomocap.cli import main
+
+    run = tmp_path / "s"
+    assert main(["synth", "-o", str(run), "--frames", "5", "--seed", "2"]) == 0  # 10 fps
+    P = AnnyBody(torch.float32).num_pose_joints
+    walk = np.cumsum(np.cumsum(np.random.default_rng(6).normal(0, 0.005, (200, P, 3)), 0), 0) * 0.05
+    fit_motion_prior([walk], fps=25.0).save(tmp_path / "m25.npz")
+    (tmp_path / "c.yaml").write_text(f"fit: {{motion_prior_file: {tmp_path / 'm25.npz'}}}\n")
+    assert main(["fit", str(run), "--fit-dir", "fit_m", "--config", str(tmp_path / "c.yaml")]) == 2
+    assert "m25.npz: a motion prior learned at 25 fps cannot weigh a run at 10 fps" in capsys.readouterr().err
+    fit_motion_prior([walk], fps=10.0).save(tmp_path / "m10.npz")
+    (tmp_path / "c.yaml").write_text(f"fit: {{motion_prior_file: {tmp_path / 'm10.npz'},"
+                                     " stages: [{name: data, iterations: 5, lr: 0.03},"
+                                     " {name: temporal, iterations: 5, lr: 0.01, w_temporal: 0.1}]}\n")
+    assert main(["fit", str(run), "--fit-dir", "fit_m", "--config", str(tmp_path / "c.yaml")]) == 0
+    import json
+
+    history = json.loads((run / "fit_m" / "summary.json").read_text())["history"]
+    assert "motion" in history["temporal"][-1] and "motion" not in history["data"][-1]

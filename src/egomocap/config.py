@@ -181,7 +181,9 @@ class FitConfig:
     """A learned motion prior from ``egomocap train-prior --motion-out`` (``body.motion_prior``),
     charged beside the temporal term in the stages that have it, at ``w_motion``; None: none. Its
     frame rate must be the run's."""
-    w_motion: float = 0.01
+    w_motion: float = 0.1
+    """Its weight. 0.1: held-out mocap at the keypoint level, full's PA-MPJPE 114 -> 101 mm, PJE-P
+    17.0 -> 20.6 px; 0.01: 106 mm, 17.7 px (docs/decisions.md, *The learned priors*)."""
     w_shape: float = 1.0
     w_pose: float = 1.0
     w_bones3d: float = 0.3

@@ -91,7 +91,10 @@ class MotionPrior:
 
     def check_rate(self, fps: float, where: str) -> None:
         """One line when a run's frame rate is not the prior's (beyond 10%)."""
-        if not np.isfinite(fps) or abs(fps - self.fps) > 0.1 * self.fps:
+        if not np.isfinite(fps):
+            raise InputError(f"{where}: a motion prior weighs motion per frame, and this run's frame rate is "
+                             "unknown (an image folder: give its rate with --source-fps)")
+        if abs(fps - self.fps) > 0.1 * self.fps:
             raise InputError(f"{where}: a motion prior learned at {self.fps:g} fps cannot weigh a run at "
                              f"{fps:g} fps (train it again: egomocap train-prior DIR --fps {fps:g} --motion-out FILE)")
 

@@ -65,6 +65,15 @@ def pinhole_keypoints(kps: Keypoints2D, cams) -> Keypoints2D:
                                face=None if kps.face is None else undistort_seen(kps.face, cams.K, cams.dist))
 
 
+def frame_rate(ws) -> float | None:
+    """The kept frames' rate: ``frames.npz``'s, or a synthetic run's own; None where neither says."""
+    frames = ws.frames()
+    if frames is not None:
+        return float(frames.fps)
+    fps = ((ws.saved_inputs or {}).get("synthetic") or {}).get("fps")
+    return float(fps) if fps is not None else None
+
+
 def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -> dict[str, Any]:
     """Fit and write ``fit/`` (or ``out_dir``, e.g. ``fit_em/`` to keep another method beside it).
 
@@ -89,7 +98,7 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -
         else:
             others[tid] = pinhole_keypoints(usable_keypoints(k, ws.person_keypoints_npz(tid)), lens)
     body = make_body(cfg)
-    fps = ws.frames().fps
+    fps = frame_rate(ws) if cfg.motion_prior_file else None  # the learned motion prior's check
     fitter = Fitter(body, kps, cams, scene, cfg, fps)
     # the partner's height, where given, is the partner's alone
     fitters = [fitter] + [Fitter(body, k, cams, scene, dataclasses.replace(cfg, partner_height=None), fps)
