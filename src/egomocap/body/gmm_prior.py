@@ -19,6 +19,7 @@ import torch
 
 from ..atomic import write_npz
 from ..errors import InputError
+from .prior_files import load_prior
 
 COV_FLOOR = 1e-3  # rad^2 added to every covariance's diagonal: keeps rare joints from collapsing
 
@@ -60,14 +61,8 @@ class GmmPrior:
 
     @classmethod
     def load(cls, path: Path) -> "GmmPrior":
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(f"{path}: pose prior file not found")
-        try:
-            with np.load(path) as z:
-                return cls(z["weights"], z["means"], z["covs"], str(z["model"]))
-        except (KeyError, ValueError, OSError) as e:
-            raise InputError(f"{path}: not a pose prior written by 'egomocap train-prior' ({e})") from e
+        return load_prior(path, "pose prior", "egomocap train-prior",
+                          lambda z: cls(z["weights"], z["means"], z["covs"], str(z["model"])))
 
 
 def fit_gmm(x: np.ndarray, components: int = 8, iterations: int = 100, seed: int = 0) -> GmmPrior:

@@ -30,6 +30,7 @@ import torch
 
 from ..atomic import write_npz
 from ..errors import InputError
+from .prior_files import load_prior
 
 # added to the residuals' covariance diagonal, as a fraction of its median: values the mocap never
 # moves (a retarget holds them) must stay movable by the fit.
@@ -77,17 +78,12 @@ class MotionPrior:
 
     @classmethod
     def load(cls, path: Path) -> "MotionPrior":
-        path = Path(path)
-        if not path.is_file():
-            raise InputError(f"{path}: motion prior file not found")
-        try:
-            with np.load(path) as z:
-                if str(z["kind"]) != "motion_prior":
-                    raise KeyError("kind")
-                return cls(z["mean"], z["a1"], z["a2"], z["cov"], float(z["fps"]), str(z["model"]))
-        except (KeyError, ValueError, OSError) as e:
-            raise InputError(f"{path}: not a motion prior written by 'egomocap train-prior --motion-out' "
-                             f"({e})") from e
+        def build(z):
+            if str(z["kind"]) != "motion_prior":
+                raise KeyError("kind")
+            return cls(z["mean"], z["a1"], z["a2"], z["cov"], float(z["fps"]), str(z["model"]))
+
+        return load_prior(path, "motion prior", "egomocap train-prior --motion-out", build)
 
     def check_rate(self, fps: float, where: str) -> None:
         """One line when a run's frame rate is not the prior's (beyond 10%)."""
