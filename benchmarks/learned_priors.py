@@ -44,6 +44,7 @@ def main() -> None:
     ap.add_argument("--weights", type=float, nargs="+", default=[0.01, 0.1])
     ap.add_argument("--motion-prior", type=Path, help="a motion prior already learned from --train")
     ap.add_argument("--pose-prior", type=Path, help="a GMM pose prior already learned from --train")
+    ap.add_argument("--no-gmm", action="store_true", help="leave out the GMM pose prior's rows")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     body = AnnyBody(torch.float32)
@@ -69,11 +70,12 @@ def main() -> None:
                 f.cfg.w_motion = w
                 name = label + (f", motion prior {w:g}" if w else "")
                 rows.setdefault(name, []).append(score(f.run(), seq, spec))
-        gcfg = FitConfig(method="em", pose_prior_file=str(pose_file))
-        g = Fitter(body, seq.keypoints, seq.cameras, seq.scene, gcfg, spec.fps)
-        g.run_stage(g.stages()[0])
-        rows.setdefault("E_M, GMM pose prior", []).append(score(g.branch("em", seq.cameras).run(), seq, spec))
-        rows.setdefault("full, GMM pose prior", []).append(score(g.branch("full", seq.cameras).run(), seq, spec))
+        if not a.no_gmm:
+            gcfg = FitConfig(method="em", pose_prior_file=str(pose_file))
+            g = Fitter(body, seq.keypoints, seq.cameras, seq.scene, gcfg, spec.fps)
+            g.run_stage(g.stages()[0])
+            rows.setdefault("E_M, GMM pose prior", []).append(score(g.branch("em", seq.cameras).run(), seq, spec))
+            rows.setdefault("full, GMM pose prior", []).append(score(g.branch("full", seq.cameras).run(), seq, spec))
         print(f"{spec.interaction}@{spec.distance:g}m done ({time.perf_counter() - t0:.0f} s): "
               + "  ".join(f"{k}: PA {v[-1]['PA-MPJPE']:.0f}" for k, v in rows.items()), flush=True)
     head = "| prior | " + " | ".join(COLUMNS) + " |"
