@@ -12,7 +12,7 @@ import torch
 
 from egomocap.body.anny_body import AnnyBody
 from egomocap.config import FitConfig
-from egomocap.eval.evaluate import evaluate
+from egomocap.eval.evaluate import evaluate_result
 from egomocap.fitting.optimise import Fitter
 from egomocap.synth.bench import suite
 from egomocap.synth.sequence import make_sequence
@@ -31,9 +31,7 @@ def main() -> None:
             if fill:
                 f.fill_undetected()
             r = f.result()
-            rows[name].append(evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                                        "world_from_cam": r.world_from_cam, "scale": r.scale},
-                                       seq.gt, spec.image_size))
+            rows[name].append(evaluate_result(r, seq.gt, spec.image_size))
     print("| em | " + " | ".join(COLS) + " |")
     print("|---|" + "---|" * len(COLS))
     for name, ms in rows.items():

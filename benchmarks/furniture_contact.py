@@ -27,7 +27,7 @@ import torch
 from egomocap.body.anny_body import AnnyBody
 from egomocap.config import FitConfig
 from egomocap.eval.contact_metrics import contact_held, penetration, scene_frame
-from egomocap.eval.evaluate import evaluate
+from egomocap.eval.evaluate import evaluate_result
 from egomocap.fitting.optimise import Fitter
 from egomocap.synth.bench import jitter_start, quick_config
 from egomocap.synth.furniture import Box
@@ -40,8 +40,7 @@ COLS = ["W-MPJPE", "MPJPE", "S err %", "penetr. mm", "contact held"]
 
 def score(fitter: Fitter, r, seq) -> dict:
     gt = seq.gt
-    m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                  "world_from_cam": r.world_from_cam, "scale": r.scale}, gt, seq.spec.image_size)
+    m = evaluate_result(r, gt, seq.spec.image_size)
     with torch.no_grad():
         cw = scene_frame(fitter.state().contact_world.double().numpy(), r.scale, r.world_from_cam, gt["world_from_cam"])
     boxes = [Box.from_array(a) for a in gt["furniture_boxes"]]

@@ -13,7 +13,6 @@ computation per sequence; the GMM acts in every stage, so its rows are fits of t
 differences with the spread over starts (``bench --starts 3``: 0.1-0.6 mm on the suite's means).
 """
 import argparse
-import copy
 import time
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from egomocap.atomic import write_json
 from egomocap.body.anny_body import AnnyBody
 from egomocap.body.gmm_prior import train_prior
 from egomocap.config import FitConfig
-from egomocap.eval.evaluate import evaluate
+from egomocap.eval.evaluate import evaluate_result
 from egomocap.fitting.optimise import Fitter
 from egomocap.synth.bench import mean_row, suite
 from egomocap.synth.sequence import make_sequence
@@ -32,8 +31,7 @@ COLUMNS = ["MPJPE", "PA-MPJPE", "W-MPJPE", "PJE-P", "PJE-U", "smoothness", "stan
 
 
 def score(r, seq, spec) -> dict:
-    return evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                     "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
+    return evaluate_result(r, seq.gt, spec.image_size)
 
 
 def main() -> None:

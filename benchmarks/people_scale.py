@@ -20,7 +20,7 @@ import torch
 
 from egomocap.body.anny_body import AnnyBody
 from egomocap.config import FitConfig
-from egomocap.eval.evaluate import evaluate
+from egomocap.eval.evaluate import evaluate_result
 from egomocap.fitting.optimise import Fitter, run_together
 from egomocap.synth.bench import quick_config, suite
 from egomocap.synth.companions import companion_truth
@@ -28,8 +28,7 @@ from egomocap.synth.sequence import SynthSpec, make_sequence
 
 
 def w_mpjpe(r, gt, spec) -> float:
-    return evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                     "world_from_cam": r.world_from_cam, "scale": r.scale}, gt, spec.image_size)["W-MPJPE"]
+    return evaluate_result(r, gt, spec.image_size)["W-MPJPE"]
 
 
 def main() -> None:

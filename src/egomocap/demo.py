@@ -20,7 +20,7 @@ from pathlib import Path
 import typer
 
 from .config import FitConfig, RunConfig
-from .eval.evaluate import evaluate
+from .eval.evaluate import evaluate_result
 from .synth.bench import METHOD_ROWS, table_markdown
 from .synth.run_folder import write_synthetic_run
 from .synth.sequence import SynthSpec
@@ -40,8 +40,7 @@ def keypoint_level_table(body, seq) -> list[dict]:
     rows = []
     for method, label in METHOD_ROWS:
         r = base.branch(method, seq.cameras).run()
-        m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                      "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, DEMO_SPEC.image_size)
+        m = evaluate_result(r, seq.gt, DEMO_SPEC.image_size)
         rows.append({"method": method, "label": label, **m})
     return rows
 

@@ -127,6 +127,12 @@ def evaluate(fit: dict, gt: dict, image_size) -> dict[str, float]:
     return out
 
 
+
+def evaluate_result(r, gt: dict, image_size) -> dict[str, float]:
+    """:func:`evaluate` of a fit's result (``fitting.optimise.FitResult``: its keypoints, cameras and S)."""
+    return evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
+                     "world_from_cam": r.world_from_cam, "scale": r.scale}, gt, image_size)
+
 def w_mpjpe_at_scale(fit: dict, gt: dict, S: float) -> float:
     """W-MPJPE (mm) of the fitted camera-frame bodies put into the world at scale ``S``."""
     cams = metric_cameras(fit["world_from_cam"], S)

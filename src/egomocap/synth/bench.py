@@ -15,7 +15,7 @@ import numpy as np
 
 from ..atomic import write_json, write_text
 from ..config import FitConfig
-from ..eval.evaluate import evaluate
+from ..eval.evaluate import evaluate_result
 from .sequence import SynthSpec, make_sequence
 
 METHOD_ROWS = [("em", "E_M (SMPLify-X style)"), ("em+ec", "E_M + E_C"), ("em+et", "E_M + E_T"),
@@ -151,8 +151,7 @@ def run_bench(out_dir: Path, quick: bool = False, log=print, fit_cfg: FitConfig 
                     r = told.run()
                 else:
                     r = base.branch(method, seq.cameras).run()
-                m = evaluate({"keypoints_cam": r.keypoints_cam, "keypoints_world": r.keypoints_world,
-                              "world_from_cam": r.world_from_cam, "scale": r.scale}, seq.gt, spec.image_size)
+                m = evaluate_result(r, seq.gt, spec.image_size)
                 m["sequence"] = f"{spec.interaction}@{spec.distance}m"
                 m["scale"] = r.scale
                 m["start"] = k
