@@ -106,6 +106,12 @@ class SfmConfig:
     """When the first attempt leaves frames unregistered, try again: wider matching with a relaxed
     initialisation, then plain COLMAP's own settings (no masks), and keep the attempt that
     registered most (``scene.stage.attempts``; each is recorded in ``sfm/report.json``)."""
+    chunk_frames: int = 300
+    """A clip longer than 1.5 times this many frames is mapped in chunks of this many, merged
+    through the frames they share (``scene/chunks.py``), so that no bundle adjustment spans the
+    whole clip; 0 maps every clip in one piece."""
+    chunk_overlap: int = 30
+    """Frames that consecutive chunks share (under half a chunk)."""
 
 
 @dataclass
@@ -270,7 +276,7 @@ FRACTION = ("detect.min_confidence", "detect.min_detected", "sfm.min_registered"
 NON_NEGATIVE = ("fit.border_px", "fit.w_shape", "fit.w_pose", "fit.w_eye_height", "fit.w_hand_shape",
                 "fit.w_finger_smoothness", "fit.finger_iterations", "fit.finger_stage_w_hand_shape",
                 "fit.finger_stage_w_smoothness", "fit.w_face", "fit.w_face_smoothness", "fit.w_bones3d",
-                "fit.pose3d_iterations", "fit.w_motion")
+                "fit.pose3d_iterations", "fit.w_motion", "sfm.chunk_frames", "sfm.chunk_overlap")
 
 
 def people_ids(people: str, where: str = "detect.people") -> str | list[int]:
@@ -326,6 +332,9 @@ def validate(cfg: "RunConfig", where: str = "config", flags: dict[str, str] | No
     for i, st in enumerate(cfg.fit.stages):
         if st.iterations < 0 or not (math.isfinite(st.lr) and st.lr > 0):
             raise InputError(f"{where}: fit.stages[{i}] ({st.name}): iterations must be >= 0 and lr positive")
+    if cfg.sfm.chunk_frames and not cfg.sfm.chunk_overlap < cfg.sfm.chunk_frames // 2:
+        raise InputError(f"{where}: sfm.chunk_overlap = {cfg.sfm.chunk_overlap}: must be under half of "
+                         f"sfm.chunk_frames ({cfg.sfm.chunk_frames})")
     if cfg.sfm.intrinsics is not None:
         k = cfg.sfm.intrinsics
         if len(k) != 4 or not all(math.isfinite(v) for v in k) or k[0] <= 0 or k[1] <= 0:

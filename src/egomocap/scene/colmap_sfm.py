@@ -8,7 +8,8 @@ Steps, each logged with its wall time:
    video), ``exhaustive`` (every pair; right for a few photos) or ``vocabtree`` (sequential with
    vocabulary-tree loop closure, needs a vocabulary file).
 3. Mapping: COLMAP's incremental mapper (default) or its global mapper (GLOMAP). One shared
-   camera (``SIMPLE_RADIAL``) with intrinsics estimated, or fixed when the user gives them.
+   camera (``SIMPLE_RADIAL``) with intrinsics estimated, or fixed when the user gives them. A
+   long clip is mapped in overlapping chunks (``sfm.chunk_frames``, :func:`map_chunks`).
 
 The largest model is kept when COLMAP splits the video into several.
 """
@@ -202,28 +203,16 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
     if models_dir.exists():
         shutil.rmtree(models_dir)
     models_dir.mkdir()
+    chunked = False
     if cfg.mapper == "incremental":
-        opts = incremental_options(cfg, attempt, frames=len(names if keyframes is None else keyframes))
-        if keyframes is not None:
-            key_dir = work / "keyframe_models"
-            shutil.rmtree(key_dir, ignore_errors=True)
-            key_dir.mkdir()
-            opts.image_names = keyframes
-            recs = incremental_mapping(db, image_dir, key_dir, opts, timings)
-            if recs:  # every other frame registered into the keyframes' largest model
-                k = max(recs, key=lambda i: recs[i].num_reg_images())
-                log.info("sfm: %d of %d keyframes registered; registering the other frames",
-                         recs[k].num_reg_images(), len(keyframes))
-                recs = incremental_mapping(db, image_dir, models_dir,
-                                           incremental_options(cfg, attempt, into_keyframes=True, frames=len(names)),
-                                           timings, input_path=key_dir / str(k))
-            elif attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
-                log.info("sfm: no model from the keyframes; mapping every frame")
-                timings["keyframes_failed"] = 1.0
-                recs = incremental_mapping(db, image_dir, models_dir, incremental_options(cfg, attempt, frames=len(names)),
-                                           timings)
+        from .chunks import chunk_ranges
+
+        ranges = chunk_ranges(len(names), cfg.chunk_frames, cfg.chunk_overlap)
+        chunked = len(ranges) > 1
+        if chunked:
+            recs = map_chunks(db, image_dir, work, names, keyframes, ranges, cfg, attempt, timings)
         else:
-            recs = incremental_mapping(db, image_dir, models_dir, opts, timings)
+            recs = map_frames(db, image_dir, models_dir, names, keyframes, cfg, attempt, timings)
     elif cfg.mapper == "global":
         recs = pycolmap.global_mapping(db, image_dir, models_dir)
     else:
@@ -236,11 +225,131 @@ def run_colmap(image_dir: Path, names: list[str], work: Path, cfg: SfmConfig,
                             "(too little texture or motion); see sfm/colmap.log, or give --colmap-model")
     sizes = sorted((r.num_reg_images() for r in recs.values()), reverse=True)
     best = max(recs.values(), key=lambda r: r.num_reg_images())
-    if cfg.mapper == "incremental" and cfg.intrinsics is None and not attempt.plain:
+    if cfg.mapper == "incremental" and cfg.intrinsics is None and not attempt.plain and not chunked:
         t = time.perf_counter()
         best = refine_lens(best, cfg)
         timings["lens_ba_s"] = time.perf_counter() - t
     return SfmOutput(best, len(recs), sizes, timings)
+
+
+def map_frames(db: Path, image_dir: Path, out: Path, names: list[str], keyframes: list[str] | None, cfg: SfmConfig,
+               attempt: Attempt, timings: dict, fixed_camera: bool = False, seed: Path | None = None) -> dict:
+    """COLMAP's incremental mapper on ``names`` into ``out``: ``keyframes`` (a subset, or None)
+    mapped first and the other frames registered into their largest model; every frame mapped
+    where the keyframes give none and the attempt only guessed them (``auto_keyframes``).
+    ``seed``: a model of some of ``names`` to register the others into, its frames held."""
+    first = list(names if keyframes is None else keyframes)
+    opts = incremental_options(cfg, attempt, frames=len(first), fixed_camera=fixed_camera)
+    kw = {}
+    if seed is not None:
+        import pycolmap
+
+        held = {im.name for im in pycolmap.Reconstruction(seed).images.values()}
+        first = list(dict.fromkeys(first + [n for n in names if n in held]))
+        opts.fix_existing_frames = True
+        kw["input_path"] = seed
+    opts.image_names = first
+    if keyframes is None:
+        return incremental_mapping(db, image_dir, out, opts, timings, **kw)
+    key_dir = out.parent / f"keyframe_{out.name}"
+    shutil.rmtree(key_dir, ignore_errors=True)
+    key_dir.mkdir()
+    recs = incremental_mapping(db, image_dir, key_dir, opts, timings, **kw)
+    into = incremental_options(cfg, attempt, into_keyframes=True, frames=len(names), fixed_camera=fixed_camera)
+    into.image_names = list(names)
+    into.fix_existing_frames = seed is not None
+    if recs:  # every other frame registered into the keyframes' largest model
+        k = max(recs, key=lambda i: recs[i].num_reg_images())
+        log.info("sfm: %d of %d keyframes registered; registering the other frames",
+                 recs[k].num_reg_images(), len(keyframes))
+        kept = key_dir / "kept"  # COLMAP writes a continued model to the output folder itself, not into 0/
+        kept.mkdir(exist_ok=True)
+        recs[k].write(kept)
+        return incremental_mapping(db, image_dir, out, into, timings, input_path=kept)
+    if attempt.auto_keyframes:  # the pairs' hint was wrong: every frame, as COLMAP maps them
+        log.info("sfm: no model from the keyframes; mapping every frame")
+        timings["keyframes_failed"] = 1.0
+        return map_frames(db, image_dir, out, names, None, cfg, attempt, timings, fixed_camera, seed)
+    return recs
+
+
+def map_chunks(db: Path, image_dir: Path, work: Path, names: list[str], keyframes: list[str] | None,
+               ranges: list[tuple[int, int]], cfg: SfmConfig, attempt: Attempt, timings: dict) -> dict:
+    """A long clip mapped chunk by chunk into ``work/models`` (``scene/chunks.py``): each chunk
+    registered into the model so far cut to the frames it shares with it (held fixed), or mapped
+    on its own and aligned where that model has too few of them; the first chunk that gives a
+    model has its lens refined, which the later chunks then hold. ``{index: model}`` as COLMAP's
+    mapper returns."""
+    from .chunks import ChunkMerger
+
+    merger = ChunkMerger()
+    fixed = cfg.intrinsics is not None
+    ids = image_ids(db)
+    for k, (a, b) in enumerate(ranges):
+        out = work / "chunks" / str(k)
+        shutil.rmtree(out, ignore_errors=True)
+        out.mkdir(parents=True)
+        chunk = names[a:b]
+        in_chunk = set(chunk)
+        keys = None if keyframes is None else [n for n in keyframes if n in in_chunk]
+        seed = merger.seed([ids[n] for n in chunk])
+        seed_dir = None
+        if seed is not None:
+            seed_dir = work / "chunks" / f"seed_{k}"
+            shutil.rmtree(seed_dir, ignore_errors=True)
+            seed_dir.mkdir(parents=True)
+            seed.write(seed_dir)
+        log.info("sfm: chunk %d of %d, frames %d-%d%s", k + 1, len(ranges), a, b - 1,
+                 f", from {seed.num_reg_images()} shared frames" if seed is not None else "")
+        t = time.perf_counter()
+        recs = map_frames(db, image_dir, out, chunk, keys if keys and len(keys) >= 2 else None, cfg, attempt,
+                          timings, fixed_camera=fixed, seed=seed_dir)
+        best = max(recs.values(), key=lambda r: r.num_reg_images()) if recs else None
+        if best is not None and not fixed:
+            if not attempt.plain and cfg.intrinsics is None:
+                best = refine_lens(best, cfg)
+            hold_camera(db, best)
+            fixed = True
+        t_merge = time.perf_counter()
+        how = merger.add(k, best, seeded=seed is not None)
+        log.info("sfm: chunk %d: %s", k + 1, how)
+        timings[f"chunk{k}_s"] = time.perf_counter() - t
+        timings[f"chunk{k}_merge_s"] = time.perf_counter() - t_merge
+        timings[f"chunk{k}_registered"] = float(best.num_reg_images() if best is not None else 0)
+    timings["chunks"] = float(len(ranges))
+    out = work / "models"
+    recs = {}
+    for i, rec in enumerate(merger.models()):
+        (out / str(i)).mkdir(parents=True, exist_ok=True)
+        rec.write(out / str(i))
+        recs[i] = rec
+    return recs
+
+
+def image_ids(db: Path) -> dict[str, int]:
+    """The database's image id of each image name."""
+    import pycolmap
+
+    d = pycolmap.Database.open(db)
+    try:
+        return {im.name: im.image_id for im in d.read_all_images()}
+    finally:
+        d.close()
+
+
+def hold_camera(db: Path, rec) -> None:
+    """Write the model's camera into the database, for the next chunks' mapper to start from and
+    hold (``incremental_options(fixed_camera=True)``)."""
+    import pycolmap
+
+    d = pycolmap.Database.open(db)
+    try:
+        for cam in d.read_all_cameras():
+            if rec.exists_camera(cam.camera_id):
+                cam.params = np.array(rec.camera(cam.camera_id).params, dtype=float)
+                d.update_camera(cam)
+    finally:
+        d.close()
 
 
 # Registering the other frames into the keyframes' model: a global adjustment when the model has
@@ -293,7 +402,8 @@ def mapping_budget_s(cfg: SfmConfig, attempt: Attempt, frames: int) -> int:
     return int(np.ceil(factor * max(MAPPING_MIN_S, cfg.mapping_budget_s_per_frame * frames)))
 
 
-def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, *, frames: int):
+def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool = False, *, frames: int,
+                        fixed_camera: bool = False):
     """COLMAP's incremental mapper's options for ``attempt``. The lens distortion stays fixed
     while mapping, except in plain COLMAP's attempts (:func:`refine_lens` adjusts it at the end):
     refined from the first two frames of the shared forward walk it reached k = 1.33, over
@@ -315,7 +425,7 @@ def incremental_options(cfg: SfmConfig, attempt: Attempt, into_keyframes: bool =
     if attempt.relaxed:
         for k, v in RELAXED.items():
             setattr(opts.mapper, k, v)
-    if cfg.intrinsics is not None:
+    if cfg.intrinsics is not None or fixed_camera:  # given, or a long clip's first chunk's (map_chunks)
         opts.ba_refine_focal_length = False
         opts.ba_refine_principal_point = False
         opts.ba_refine_extra_params = False
