@@ -26,21 +26,42 @@ from pathlib import Path
 import numpy as np
 
 
-def sfm_in_child(run: Path, chunk: int, dense: str) -> tuple[float, float]:
+def run_config(frames: int, chunk: int | None = None, dense: str = "none"):
+    """The rows' config: every rendered frame up to ``frames`` kept; the sfm stage's chunks."""
+    from egomocap.config import RunConfig
+
+    cfg = RunConfig()
+    cfg.video.fps = None
+    cfg.video.max_frames = frames
+    if chunk is not None:
+        cfg.sfm.chunk_frames = chunk
+    cfg.sfm.dense = dense
+    return cfg
+
+
+def sfm_in_child(run: Path, frames_in: Path, frames: int, chunk: int, dense: str) -> tuple[float, float]:
     """The sfm stage of ``run`` in a child process: (wall s, peak resident memory GB)."""
-    cfg = run.parent / f"{run.name}.yaml"
-    cfg.write_text(f"sfm:\n  chunk_frames: {chunk}\n  dense: {dense}\n")
     t = time.perf_counter()
-    p = subprocess.Popen([str(Path(sys.executable).parent / "egomocap"), "sfm", str(run), "--config", str(cfg)],
+    p = subprocess.Popen([sys.executable, __file__, "--child", str(run), str(frames_in), str(frames), str(chunk), dense],
                          stdout=subprocess.DEVNULL, stderr=open(run.parent / f"{run.name}.log", "w"))
     _, status, usage = os.wait4(p.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"egomocap sfm {run} failed; see {run.parent / (run.name + '.log')}")
+        raise RuntimeError(f"the sfm stage of {run} failed; see {run.parent / (run.name + '.log')}")
     return time.perf_counter() - t, usage.ru_maxrss / 2**20  # kB on Linux
 
 
+def child(run: str, frames_in: str, frames: str, chunk: str, dense: str) -> None:
+    import logging
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    from egomocap.stages import Inputs, run_stages
+    from egomocap.workspace import Workspace
+
+    run_stages(Workspace(Path(run)), run_config(int(frames), int(chunk), dense), Inputs(video=Path(frames_in),
+               source_fps=10.0), until="sfm")
+
+
 def main() -> None:
-    from egomocap.config import RunConfig
     from egomocap.eval.metrics import camera_errors
     from egomocap.stages import Inputs, run_stages
     from egomocap.synth.pipeline_bench import rendered
@@ -59,16 +80,13 @@ def main() -> None:
     rows = []
     for n in args.frames:
         det = Workspace(args.out / f"detect_{n}")
-        cfg = RunConfig()
-        cfg.video.fps = None
-        cfg.video.max_frames = n
-        run_stages(det, cfg, Inputs(video=syn / "rgb", source_fps=spec.fps), until="detect")
+        run_stages(det, run_config(n), Inputs(video=syn / "rgb", source_fps=spec.fps), until="detect")
         for chunk in args.chunks:
             run = args.out / f"run_{n}_{chunk}"
             if not (run / "cameras.npz").exists():
                 shutil.rmtree(run, ignore_errors=True)
                 shutil.copytree(det.root, run, ignore=shutil.ignore_patterns("sfm"))
-                wall, peak = sfm_in_child(run, chunk, args.dense)
+                wall, peak = sfm_in_child(run, syn / "rgb", n, chunk, args.dense)
                 (run / "bench.json").write_text(json.dumps({"wall_s": wall, "peak_gb": peak}))
             b = json.loads((run / "bench.json").read_text())
             ws = Workspace(run)
@@ -95,4 +113,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:2] == ["--child"]:
+        child(*sys.argv[2:])
+    else:
+        main()

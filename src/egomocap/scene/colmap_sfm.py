@@ -323,6 +323,7 @@ def map_chunks(db: Path, image_dir: Path, work: Path, names: list[str], keyframe
         (out / str(i)).mkdir(parents=True, exist_ok=True)
         rec.write(out / str(i))
         recs[i] = rec
+    shutil.rmtree(work / "chunks", ignore_errors=True)  # each chunk's model and seed: 60 MB per 300 frames
     return recs
 
 

@@ -20,6 +20,7 @@ MAX_TILT_DEG = 30.0
 INLIER_FRACTION = 0.01  # inlier distance, as a fraction of the median camera-to-point distance
 RANSAC_ITERATIONS = 2000
 MIN_INLIERS = 30
+MAX_DEPTH_CAMERAS = 100  # cameras the median camera-to-point distance is taken over
 
 
 def camera_up(world_from_cam: np.ndarray) -> np.ndarray:
@@ -34,7 +35,10 @@ def fit_ground(points: np.ndarray, world_from_cam: np.ndarray, seed: int = 0
     rng = np.random.default_rng(seed)
     up = camera_up(world_from_cam)
     centres = world_from_cam[:, :3, 3]
-    depth = np.median(np.linalg.norm(points[:, None] - centres[None, :: max(1, len(centres) // 10)], axis=-1))
+    # every camera up to MAX_DEPTH_CAMERAS, evenly spaced beyond: all 600 of a long clip's cameras took
+    # 3.4 GB and 35 s for 46,000 points (the median moves by under 1% between the two)
+    step = -(-len(centres) // MAX_DEPTH_CAMERAS)
+    depth = np.median(np.linalg.norm(points[:, None] - centres[::step][None], axis=-1))
     tau = INLIER_FRACTION * depth
     cos_max = np.cos(np.radians(MAX_TILT_DEG))
     best, best_count = None, 0
@@ -63,7 +67,7 @@ def fit_ground(points: np.ndarray, world_from_cam: np.ndarray, seed: int = 0
     # refine on the inliers (least squares), keep the orientation towards the cameras
     p = points[inliers]
     c = p.mean(0)
-    n = np.linalg.svd(p - c)[2][-1]
+    n = np.linalg.svd(p - c, full_matrices=False)[2][-1]  # full: an [M, M] U, 7 GB and 29 s for 30,000 inliers
     if n @ up < 0:
         n = -n
     d = -n @ c

@@ -92,7 +92,7 @@ def vertical_direction(images: list[np.ndarray], masks: list[np.ndarray | None],
     if best is None or best_count < MIN_INLIERS:
         return None, best_count, 0
     inl = np.abs(N @ best) < tol
-    u = np.linalg.svd(N[inl])[2][-1]  # the direction most perpendicular to every inlier normal
+    u = np.linalg.svd(N[inl], full_matrices=False)[2][-1]  # the direction most perpendicular to every inlier normal
     if u @ prior_up < 0:
         u = -u
     inl = np.abs(N @ u) < tol
