@@ -35,8 +35,8 @@ def fit_ground(points: np.ndarray, world_from_cam: np.ndarray, seed: int = 0
     rng = np.random.default_rng(seed)
     up = camera_up(world_from_cam)
     centres = world_from_cam[:, :3, 3]
-    # every camera up to MAX_DEPTH_CAMERAS, evenly spaced beyond: all 600 of a long clip's cameras took
-    # 3.4 GB and 35 s for 46,000 points (the median moves by under 1% between the two)
+    # every camera up to MAX_DEPTH_CAMERAS, evenly spaced beyond: all 600 of a long clip's cameras made a
+    # [46,000, 600, 3] array; every sixth moved the median by at most 0.01% (docs/decisions.md)
     step = -(-len(centres) // MAX_DEPTH_CAMERAS)
     depth = np.median(np.linalg.norm(points[:, None] - centres[::step][None], axis=-1))
     tau = INLIER_FRACTION * depth
@@ -67,7 +67,7 @@ def fit_ground(points: np.ndarray, world_from_cam: np.ndarray, seed: int = 0
     # refine on the inliers (least squares), keep the orientation towards the cameras
     p = points[inliers]
     c = p.mean(0)
-    n = np.linalg.svd(p - c, full_matrices=False)[2][-1]  # full: an [M, M] U, 7 GB and 29 s for 30,000 inliers
+    n = np.linalg.svd(p - c, full_matrices=False)[2][-1]  # full: an [M, M] U, 29 s and GBs on a 600-frame clip
     if n @ up < 0:
         n = -n
     d = -n @ c

@@ -487,7 +487,9 @@ def parallax_ratio(rec) -> float:
     pts, _ = model_points(rec)
     if len(centres) < 2 or len(pts) == 0:
         return 0.0
-    spread = float(np.max(np.linalg.norm(centres[:, None] - centres[None], axis=-1)))
+    from scipy.spatial.distance import pdist
+
+    spread = float(pdist(centres).max())  # not [T, T, 3] at once: 860 MB for a 6,000-frame clip
     depth = float(np.median(np.linalg.norm(pts - centres.mean(0), axis=1)))
     return spread / depth if depth > 0 else 0.0
 
