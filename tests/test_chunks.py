@@ -85,8 +85,8 @@ def test_a_chunk_in_another_similarity_is_aligned_and_merged_through_shared_keyp
     moved = pycolmap.Sim3d(2.5, pycolmap.Rotation3d(R), np.array([1.0, -4.0, 7.0]))
     second.transform(moved)  # as if mapped on its own: its own scale, rotation and origin
     merger = ChunkMerger()
-    merger.add(0, first, seeded=False)
-    how = merger.add(1, second, seeded=False)
+    merger.add(first, seeded=False)
+    how = merger.add(second, seeded=False)
     assert how.startswith("aligned (scale 0.400)"), how
     (merged,) = merger.models()
     assert sorted(merged.reg_image_ids()) == list(range(1, 15))
@@ -114,15 +114,15 @@ def test_a_chunk_in_another_similarity_is_aligned_and_merged_through_shared_keyp
 def test_a_chunk_with_too_few_shared_frames_starts_another_model(scene):
     cams, pts = scene
     merger = ChunkMerger()
-    merger.add(0, _model(cams, pts, range(0, 7)), seeded=False)
-    assert "another model" in merger.add(1, _model(cams, pts, range(5, 14)), seeded=False)  # 2 shared
+    merger.add(_model(cams, pts, range(0, 7)), seeded=False)
+    assert "another model" in merger.add(_model(cams, pts, range(5, 14)), seeded=False)  # 2 shared
     assert [m.num_reg_images() for m in merger.models()] == [9, 7]
 
 
 def test_the_seed_is_the_shared_frames_with_their_tracks_cut(scene):
     cams, pts = scene
     merger = ChunkMerger()
-    merger.add(0, _model(cams, pts, range(0, 8)), seeded=False)
+    merger.add(_model(cams, pts, range(0, 8)), seeded=False)
     assert merger.seed([7, 8, 9, 10]) is None  # the model so far has two of them (ids 7, 8)
     seed = merger.seed([6, 7, 8, 9, 10])
     assert sorted(seed.reg_image_ids()) == [6, 7, 8]
@@ -155,3 +155,15 @@ def test_a_rendered_walk_mapped_in_three_chunks_is_one_model_near_the_truth(tmp_
     assert np.linalg.norm(c - truth[:, :3, 3], axis=1).max() < 0.01 * path
     rot = [Rotation.from_matrix(R @ e[:3, :3] @ g[:3, :3].T).magnitude() for e, g in zip(cams.world_from_cam, truth)]
     assert np.degrees(max(rot)) < 1.5
+
+
+def test_a_chunk_mapped_from_the_seed_is_added_without_a_similarity(scene):
+    cams, pts = scene
+    merger = ChunkMerger()
+    merger.add(_model(cams, pts, range(0, 8)), seeded=False)
+    assert merger.seed(list(range(6, 15))) is not None
+    how = merger.add(_model(cams, pts, range(5, 14)), seeded=True)  # as COLMAP returns it: in the seed's world
+    assert how.startswith("continued from the shared frames: 6 frames"), how
+    (merged,) = merger.models()
+    for i, c in _centres(merged).items():
+        np.testing.assert_allclose(c, cams[i - 1, :3, 3], atol=1e-9)

@@ -2,15 +2,16 @@
 
 COLMAP's incremental mapper adjusts the whole model again each time it grows by a tenth, so its
 time grows faster than the clip (session 20: three adjustments of a 600-frame model took 4 of
-its 8 minutes; ``docs/decisions.md``, *Long clips*). Here each chunk of ``sfm.chunk_frames``
-frames is mapped on its own (the features and matches are the clip's, in one database, so image
-ids are shared), the first chunk's lens is refined and then held for the others (one camera for
-the clip), and chunk k+1 is moved onto the model so far by the similarity its shared frames'
-observations give (COLMAP's ``align_reconstructions_via_reprojections``), its new frames and
-points added, and a point seen through a shared keypoint merged with the one already there. No
-adjustment spans more than one chunk. A chunk that cannot be aligned (no model, or too few
-shared frames registered in both) starts another model; the caller keeps the largest, as it
-keeps COLMAP's largest.
+its 8 minutes; ``docs/decisions.md``, *Long clips*). Here the clip's features and matches are
+made once, in one database (so the chunks share image ids and keypoints), and the frames are
+mapped ``sfm.chunk_frames`` at a time (``colmap_sfm.map_chunks``): each chunk after the first is
+registered into the model so far cut to the frames it shares with it (:meth:`ChunkMerger.seed`,
+those frames held fixed), so it lands in the same world; its new frames and points are then
+added (:func:`add_chunk`), a point seen through a keypoint that the model already holds
+extending that point's track. A chunk whose shared frames the model lacks is mapped on its own
+and moved onto the model by the similarity of the points both hold (:func:`align`). No bundle
+adjustment spans more than one chunk. A chunk that cannot be aligned starts another model; the
+caller keeps the largest, as it keeps COLMAP's largest.
 """
 
 from __future__ import annotations
@@ -173,8 +174,8 @@ class ChunkMerger:
         ids = set(image_ids) & set(self.current.reg_image_ids())
         return subset(self.current, ids) if len(ids) >= MIN_SHARED else None
 
-    def add(self, k: int, rec, seeded: bool) -> str:
-        """Merge chunk ``k``'s model; ``seeded``: mapped from :meth:`seed`'s model with its frames
+    def add(self, rec, seeded: bool) -> str:
+        """Merge the next chunk's model; ``seeded``: mapped from :meth:`seed`'s model with its frames
         held, so already in this world. Returns what was done, for the log."""
         import pycolmap
 

@@ -311,7 +311,7 @@ def map_chunks(db: Path, image_dir: Path, work: Path, names: list[str], keyframe
             hold_camera(db, best)
             fixed = True
         t_merge = time.perf_counter()
-        how = merger.add(k, best, seeded=seed is not None)
+        how = merger.add(best, seeded=seed is not None)
         log.info("sfm: chunk %d: %s", k + 1, how)
         timings[f"chunk{k}_s"] = time.perf_counter() - t
         timings[f"chunk{k}_merge_s"] = time.perf_counter() - t_merge
