@@ -185,13 +185,15 @@ class ChunkMerger:
             self.current = subset(rec, rec.reg_image_ids())
             return f"{rec.num_reg_images()} frames, the first model"
         shared = len(self.current.find_common_reg_image_ids(rec))
-        sim = None if seeded and shared >= MIN_SHARED else align(rec, self.current)
-        if sim is None and not (seeded and shared >= MIN_SHARED):
+        anchored = seeded and shared >= MIN_SHARED  # already in this world: no similarity to find
+        sim = None if anchored else align(rec, self.current)
+        if sim is None and not anchored:
             self.done.append(self.current)
             self.current = subset(rec, rec.reg_image_ids())
             return f"{rec.num_reg_images()} frames; not aligned ({shared} shared frames): another model"
-        moved = pycolmap.Reconstruction(rec)
+        moved = rec
         if sim is not None:
+            moved = pycolmap.Reconstruction(rec)  # the caller's model stays as COLMAP gave it
             moved.transform(sim)
         added, points = add_chunk(self.current, moved)
         how = "continued from the shared frames" if sim is None else f"aligned (scale {sim.scale:.3f})"
