@@ -367,7 +367,9 @@ class RunConfig:
             write_json(path, self.to_dict())
 
     @classmethod
-    def load(cls, path: str | Path) -> "RunConfig":
+    def load(cls, path: str | Path, base: dict[str, Any] | None = None) -> "RunConfig":
+        """The config in a YAML or JSON file; with ``base`` (a run folder's saved config), the
+        file's keys over it, so a file that sets only ``sfm:`` keeps the run's other settings."""
         path = Path(path)
         if not path.is_file():
             raise InputError(f"{path}: config file not found")
@@ -378,7 +380,15 @@ class RunConfig:
             raise InputError(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'} ({e})") from e
         if not isinstance(d, dict):
             raise InputError(f"{path}: expected a mapping of stage sections at the top level")
-        return cls.from_dict(d, source=str(path))
+        return cls.from_dict(_over(base, d) if base is not None else d, source=str(path))
+
+
+def _over(base: dict[str, Any], d: dict[str, Any]) -> dict[str, Any]:
+    """``d`` laid over ``base``: mappings merged key by key, any other value replaced."""
+    out = dict(base)
+    for k, v in d.items():
+        out[k] = _over(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
 
 
 def _build(cls: type, d: dict[str, Any], where: str) -> Any:

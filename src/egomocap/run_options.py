@@ -16,7 +16,8 @@ from .errors import InputError
 
 def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, base: dict | None = None,
                  named=None, **overrides) -> RunConfig:
-    """The run's config: a file (or a run folder's saved one, or the defaults), then the flags
+    """The run's config: a file (its keys over a run folder's saved config where ``base`` is one),
+    or that saved config, or the defaults; then the flags
     given on the command line, checked together (``config.validate``). ``named(option)`` is how
     messages name an option (default: its flag, ``--max-frames``; a batch manifest names its
     file, row and column)."""
@@ -24,7 +25,7 @@ def build_config(config: Optional[Path], *, all_frames=False, intrinsics=None, b
     from .config import validate
 
     if config is not None:
-        cfg = RunConfig.load(config)
+        cfg = RunConfig.load(config, base=base)
     elif base is not None:
         cfg = RunConfig.from_dict(base, source="run.json")
     else:
