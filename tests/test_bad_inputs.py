@@ -6,9 +6,12 @@ Exit codes: 0 done, 2 bad input or usage, 130 interrupted, 1 a bug (traceback in
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -364,6 +367,49 @@ def test_a_native_crash_in_a_child_is_a_clear_error():
     with pytest.raises(InputError, match="bad.mp4: no frames"):
         run_in_child(_raise_input)
     assert run_in_child(sum, [1, 2, 3]) == 6
+
+
+CHILD_SCRIPT = """
+import os, sys, time
+from egomocap.isolate import run_in_child
+
+def sleeper(path):
+    open(path + ".tmp", "w").write(str(os.getpid()))
+    os.replace(path + ".tmp", path)
+    time.sleep(120)
+
+if __name__ == "__main__":
+    run_in_child(sleeper, sys.argv[1])
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_child_dies_with_its_parent_killed_by_sigterm(tmp_path):
+    """A batch scheduler's SIGTERM to egomocap runs no exit handler: COLMAP's child must not run on."""
+    script, pid_file = tmp_path / "parent.py", tmp_path / "child.pid"
+    script.write_text(CHILD_SCRIPT)
+    parent = subprocess.Popen([sys.executable, str(script), str(pid_file)])
+    deadline = time.time() + 60
+    while not pid_file.exists() and time.time() < deadline:
+        time.sleep(0.1)
+    assert pid_file.exists(), "the child never started"
+    child = int(pid_file.read_text())
+    assert _alive(child)
+    parent.send_signal(signal.SIGTERM)
+    parent.wait(timeout=30)
+    deadline = time.time() + 10
+    while _alive(child) and time.time() < deadline:
+        time.sleep(0.1)
+    if _alive(child):
+        os.kill(child, signal.SIGKILL)
+        pytest.fail(f"child {child} outlived its parent")
 
 
 @pytest.mark.slow
