@@ -41,6 +41,9 @@ def video30(tmp_path) -> Path:
     return make_video(tmp_path / "clip.mp4")
 
 
+SHORT_FIT_DIVISOR = 5
+
+
 def short_fit_stages() -> list:
     """The default schedule (the paper's three stages, same weights and rates) with a fifth of
     the iterations: for tests of what runs around the fit (batch, the bench's cache, bad
@@ -49,13 +52,27 @@ def short_fit_stages() -> list:
 
     from egomocap.config import FitConfig
 
-    return [dataclasses.replace(s, iterations=s.iterations // 5) for s in FitConfig().stages]
+    return [dataclasses.replace(s, iterations=s.iterations // SHORT_FIT_DIVISOR) for s in FitConfig().stages]
+
+
+def short_fit():
+    """The default fit config with :func:`short_fit_stages`, and a fifth of the fingers', the
+    face's and the 3D bones' iterations too."""
+    from egomocap.config import FitConfig
+
+    cfg = FitConfig(stages=short_fit_stages())
+    for k in ("finger_iterations", "face_iterations", "pose3d_iterations"):
+        setattr(cfg, k, getattr(cfg, k) // SHORT_FIT_DIVISOR)
+    return cfg
 
 
 def short_fit_yaml(extra: str = "") -> str:
-    """A run config (YAML) with :func:`short_fit_stages`, and ``extra`` sections appended."""
+    """A run config (YAML) with :func:`short_fit`'s iterations, and ``extra`` sections appended."""
     import dataclasses
 
     import yaml
 
-    return yaml.safe_dump({"fit": {"stages": [dataclasses.asdict(s) for s in short_fit_stages()]}}) + extra
+    cfg = short_fit()
+    fit = {"stages": [dataclasses.asdict(s) for s in cfg.stages],
+           **{k: getattr(cfg, k) for k in ("finger_iterations", "face_iterations", "pose3d_iterations")}}
+    return yaml.safe_dump({"fit": fit}) + extra

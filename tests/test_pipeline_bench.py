@@ -3,7 +3,7 @@ method scored, and the same numbers to the bit from a second, separate run."""
 
 import pytest
 
-from conftest import short_fit_stages
+from conftest import short_fit
 from egomocap.config import RunConfig
 from egomocap.synth.pipeline_bench import pipeline_suite, rendered, run_sequence, spec_key
 from egomocap.synth.sequence import SynthSpec
@@ -22,8 +22,7 @@ def test_suite_covers_four_interactions_at_three_distances():
 @pytest.mark.slow
 def test_pipeline_sequence_is_cached_and_deterministic(tmp_path):
     spec = SynthSpec(interaction="touring", distance=2.5, frames=12, seed=11)
-    cfg = RunConfig()
-    cfg.fit.stages = short_fit_stages()  # caching and determinism, not accuracy
+    cfg = RunConfig(fit=short_fit())  # caching and determinism, not accuracy
     a = run_sequence(spec, tmp_path / "a", dense="none", cfg=cfg)
     assert "failed" not in a, a.get("failed")
     assert a["detected"] >= 0.9 and a["posed"] >= 0.9

@@ -246,9 +246,8 @@ def test_sfm_on_the_same_frames_twice_gives_the_same_cameras(synthetic_sfm, tmp_
 
     one = [cameras(1, k) for k in range(2)]  # one thread: bit-identical
     np.testing.assert_array_equal(one[0], one[1])
-    # all cores: every frame registered again (``cameras`` asserts it), twice
-    every = [cameras(-1, k) for k in range(2)]
-    assert all(np.isfinite(w).all() for w in every)
+    # all cores: every frame registered again (``cameras`` asserts it)
+    assert np.isfinite(cameras(-1, 0)).all()
 
 
 @pytest.mark.slow

@@ -157,10 +157,9 @@ def fit_points(bodies, js: str) -> tuple[np.ndarray, np.ndarray]:
     import torch
 
     from ..body.base import BodyParams
-    from ..config import FitConfig
-    from ..fitting.stage import make_body
+    from ..fitting.stage import body_named
 
-    body = make_body(FitConfig(body=bodies.model))
+    body = body_named(bodies.model)
     with torch.no_grad():
         kcam = body(BodyParams.from_arrays({k: np.asarray(v) for k, v in bodies.params.items()}), js
                     ).keypoints.double().numpy()

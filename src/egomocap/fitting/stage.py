@@ -35,8 +35,9 @@ def make_body(cfg: FitConfig):
 
 @functools.lru_cache(maxsize=4)
 def body_named(model: str, model_path: str | None = None):
-    """The body model of that name (and SMPL-X path), built once per process: render, compare
-    and export of one run share it."""
+    """The body model of that name (and SMPL-X path), built once per process (6 s for anny here):
+    the fits of several methods, and render, compare and export of one run, share it. A fit
+    changes nothing in the model."""
     return make_body(FitConfig(body=model, body_model_path=model_path))
 
 
@@ -97,7 +98,7 @@ def run_fit(ws, cfg: FitConfig, *args, out_dir=None, with_people: bool = True) -
             log.warning("%s: person %d was never detected; not fitted", ws.person_keypoints_npz(tid), tid)
         else:
             others[tid] = pinhole_keypoints(usable_keypoints(k, ws.person_keypoints_npz(tid)), lens)
-    body = make_body(cfg)
+    body = body_named(cfg.body, cfg.body_model_path)
     fps = frame_rate(ws) if cfg.motion_prior_file else None  # the learned motion prior's check
     fitter = Fitter(body, kps, cams, scene, cfg, fps)
     # the partner's height, where given, is the partner's alone
