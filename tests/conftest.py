@@ -14,6 +14,16 @@ os.environ.setdefault("ANNY_CACHE_DIR", str(ROOT / ".cache" / "anny"))
 from egomocap.threads import short_spins  # noqa: E402
 
 short_spins()
+# and each worker's torch, OpenMP, BLAS and OpenCV get its share of the cores, in this process and
+# those it starts (COLMAP keeps its own pool: its threads do not spin): two workers at two torch
+# threads each on 2 cores ran two fits 22% slower than at one each (docs/decisions.md, *The
+# test suite's time*)
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0"))
+if _WORKERS > 1 and "OMP_NUM_THREADS" not in os.environ:
+    _SHARE = str(max(1, (os.cpu_count() or 1) // _WORKERS))
+    for _key in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[_key] = _SHARE
+    cv2.setNumThreads(int(_SHARE))
 
 
 def shared(rel: str) -> Path:

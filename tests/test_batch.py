@@ -165,17 +165,17 @@ def test_a_killed_worker_loses_nothing_finished_and_the_clip_completes_next_run(
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     driver = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     run = out / "rgb"
-    deadline = time.time() + 180
-    while time.time() < deadline:  # kill the worker once detect has finished and SfM runs
+    deadline = time.time() + 240
+    while time.time() < deadline:  # kill the worker once the cameras are done and the fit runs
         try:
-            if _stages(run).get("sfm", {}).get("status") == "running":
+            if _stages(run).get("fit", {}).get("status") == "running":
                 break
         except (OSError, ValueError, KeyError):
             pass
         time.sleep(0.2)
     else:
         driver.kill()
-        pytest.fail("the clip never reached the sfm stage")
+        pytest.fail("the clip never reached the fit stage")
     worker = json.loads((run / ".lock").read_text())["pid"]
     assert worker != driver.pid
     os.kill(worker, signal.SIGKILL)
@@ -184,12 +184,15 @@ def test_a_killed_worker_loses_nothing_finished_and_the_clip_completes_next_run(
     row = next(csv.DictReader(open(out / "batch.csv")))
     assert row["status"] == "interrupted" and "worker process died" in row["error"]
     st = _stages(run)
-    assert st["detect"]["status"] == "done" and "fit" not in st
-    detect_before = st["detect"]
+    assert st["detect"]["status"] == "done" and st["sfm"]["status"] == "done"
+    assert st.get("fit", {}).get("status") != "done" and not (run / "fit" / "bodies.npz").exists()
+    before = {k: st[k] for k in ("detect", "sfm")}
+    cameras = (run / "cameras.npz").stat().st_mtime_ns
 
     rerun = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     st = _stages(run)
-    assert st["detect"] == detect_before  # not redone
-    assert st["sfm"]["status"] == "done" and st["fit"]["status"] == "done"
+    assert {k: st[k] for k in ("detect", "sfm")} == before  # not redone
+    assert (run / "cameras.npz").stat().st_mtime_ns == cameras
+    assert st["fit"]["status"] == "done" and (run / "fit" / "bodies.npz").exists()
     assert next(csv.DictReader(open(out / "batch.csv")))["status"] == "done"

@@ -67,8 +67,8 @@ def rendered(spec: SynthSpec, cache: Path, body=None) -> Path:
 
 
 def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, dense: str | None = None,
-                 cfg=None) -> dict:
-    """Render (or reuse), detect, pose the cameras, fit the four methods and score them.
+                 cfg=None, methods: tuple[str, ...] | None = None) -> dict:
+    """Render (or reuse), detect, pose the cameras, fit the four methods (or ``methods``) and score them.
 
     ``cfg``: the run config every stage uses (default settings when None); the bench's own
     conventions override it: every rendered frame is kept and COLMAP runs on one thread.
@@ -108,6 +108,8 @@ def run_sequence(spec: SynthSpec, out_dir: Path, threads: int | None = None, den
                mode=str(sfm.get("mode", "sfm")), detect_s=float(rep["detect"].get("wall_s", np.nan)),
                sfm_s=float(rep["sfm"].get("wall_s", np.nan)))
     for method, _ in METHOD_ROWS:
+        if methods is not None and method not in methods:
+            continue
         name = f"fit_{method.replace('+', '_')}"
         t1 = time.perf_counter()
         try:
