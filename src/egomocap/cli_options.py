@@ -34,7 +34,8 @@ class Option:
 
 OPTIONS: dict[str, Option] = {
     "out": Option("Run folder to write (created if missing).", type=Optional[Path], flags=("--out", "-o")),
-    "config": Option("YAML or JSON config file (on a run folder: its keys over the run's saved config); flags override it.", type=Optional[Path], flags=("--config", "-c")),
+    "config": Option("YAML or JSON config file (on a run folder: its keys over the run's saved config); "
+                     "flags override it.", type=Optional[Path], flags=("--config", "-c")),
     "fps": Option("Subsample the video to this frame rate.", key="video.fps"),
     "all_frames": Option("Keep every frame (no temporal subsampling).", type=bool, default=False),
     "max_size": Option("Cap the long side of frames, pixels.", key="video.max_size"),
