@@ -11,7 +11,7 @@ SHARED_DATA = ROOT.parent / "shared" / "data"
 os.environ.setdefault("ANNY_CACHE_DIR", str(ROOT / ".cache" / "anny"))
 # the suite runs on two workers (the Makefile's ``-n 2``) beside each other's torch and COLMAP:
 # OpenMP threads that wait sleep soon rather than spin (egomocap.threads), set before torch loads
-from egomocap.threads import short_spins  # noqa: E402
+from egomocap.threads import RUNTIME_ENV, short_spins  # noqa: E402
 
 short_spins()
 # and each worker's torch, OpenMP, BLAS and OpenCV get its share of the cores, in this process and
@@ -21,7 +21,7 @@ short_spins()
 _WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "0"))
 if _WORKERS > 1 and "OMP_NUM_THREADS" not in os.environ:
     _SHARE = str(max(1, (os.cpu_count() or 1) // _WORKERS))
-    for _key in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    for _key in RUNTIME_ENV:
         os.environ[_key] = _SHARE
     cv2.setNumThreads(int(_SHARE))
 
@@ -82,7 +82,4 @@ def short_fit_yaml(extra: str = "") -> str:
 
     import yaml
 
-    cfg = short_fit()
-    fit = {"stages": [dataclasses.asdict(s) for s in cfg.stages],
-           **{k: getattr(cfg, k) for k in ("finger_iterations", "face_iterations", "pose3d_iterations")}}
-    return yaml.safe_dump({"fit": fit}) + extra
+    return yaml.safe_dump({"fit": dataclasses.asdict(short_fit())}) + extra

@@ -22,7 +22,7 @@ from .errors import InputError
 ENV = "EGOMOCAP_THREADS"
 # read at start-up by the OpenMP and BLAS runtimes of child processes (and of this one, if set
 # before torch is imported)
-_RUNTIME_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+RUNTIME_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
 # 3,000: alone, a 300-frame fit within 12% of libgomp's default spinning (sleeping at once,
@@ -60,7 +60,7 @@ def use_threads(n: int | None) -> None:
         return
     n = int(n)
     os.environ[ENV] = str(n)
-    for key in _RUNTIME_ENV:
+    for key in RUNTIME_ENV:
         os.environ[key] = str(n)
     import cv2
     import torch
