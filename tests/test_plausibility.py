@@ -80,3 +80,45 @@ def test_a_crouching_partner_who_leans_on_purpose_is_not_called_tilted():
     w = check_world(kw, "mediapipe33", np.ones(T, bool), np.array([0, 0, 1.0, 0]), cams)
     assert w["ok"] and w["standing_frames"] == 0 and "never stands straight" in w["upright"]
     assert "tilt_deg" not in w
+
+
+def _bowing(T=10):
+    """Straight legs, the trunk bent 60 deg forward at the hips (a dribbling player, a bow)."""
+    kw = _standing(T)
+    for side in ("left", "right"):
+        hip = kw[:, NAMES.index(f"{side}_hip")]
+        kw[:, NAMES.index(f"{side}_shoulder")] = hip + 0.5 * np.array([np.sin(np.radians(60)), 0, np.cos(np.radians(60))])
+    kw[:, NAMES.index("nose")] = kw[:, NAMES.index("left_shoulder")] + [0.15, 0.15, 0.05]
+    return kw
+
+
+def test_a_partner_bent_at_the_hips_on_straight_legs_is_upright_by_the_legs_and_caught_upside_down():
+    T = 10
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    ground = np.array([0, 0, 1.0, 0])
+    w = check_world(_bowing(T), "mediapipe33", np.ones(T, bool), ground, cams)
+    assert w["ok"] and w["standing_frames"] == T and w["bent_at_hips_frames"] == T and w["tilt_deg"] < 1
+    flipped = _bowing(T)
+    flipped[..., 2] = 3.0 - flipped[..., 2]
+    w = check_world(flipped, "mediapipe33", np.ones(T, bool), ground, cams)
+    assert not w["ok"] and w["tilt_deg"] > 170 and any("upside down" in p for p in w["problems"])
+
+
+def test_a_tilt_that_varies_frame_to_frame_is_blamed_on_the_pose_and_a_shared_one_on_the_world():
+    T = 10
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    ground = np.array([0, 0, 1.0, 0])
+    kw = _standing(T)
+    for t in range(6):  # six of ten frames lie on the ground, each in its own direction: bad fits
+        a = np.radians(60 * t)
+        rot = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]) @ \
+            np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # lay the body along +x, then turn it about x
+        kw[t] = (kw[t] - kw[t, NAMES.index("left_ankle")]) @ rot.T + [2, 0, 0]
+        kw[t, :, 2] += 0.08 - min(kw[t, NAMES.index(f"{s}_ankle"), 2] for s in ("left", "right"))  # feet down
+    w = check_world(kw, "mediapipe33", np.ones(T, bool), ground, cams)
+    assert not w["ok"] and w["tilt_agreement"] < 0.9 and "pose" in w["likely_cause"]
+    # the world turned 40 deg about x, every frame alike: the ground or the cameras
+    a = np.radians(40)
+    rot = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+    w = check_world(_standing(T) @ rot.T, "mediapipe33", np.ones(T, bool), ground, cams)
+    assert not w["ok"] and w["tilt_agreement"] > 0.99 and "cameras" in w["likely_cause"]

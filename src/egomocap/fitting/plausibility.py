@@ -5,9 +5,12 @@ gravity: "30/30 registered", a fit that converged, an overlay that looked right,
 the partner upside down in the air above the camera. The fit's own numbers cannot see that; the
 world can. In the metric, gravity-aligned world (+Z up) of a finished fit:
 
-* **upright**: the partner's trunk (mid-hip to mid-shoulder) within ``MAX_TILT_DEG`` of +Z, median
-  over the detected frames where they stand or walk (both knees straighter than
-  ``STRAIGHT_KNEE_DEG``: a dribbling player or a sitter leans on purpose);
+* **upright**: the partner's body within ``MAX_TILT_DEG`` of +Z, median over the detected frames
+  where they stand or walk (both knees straighter than ``STRAIGHT_KNEE_DEG``: a sitter or a crouch
+  leans on purpose). The trunk (mid-hip to mid-shoulder) is the measure where the hips are straight
+  too; where the partner bends forward at the hips on straight legs (a dribbling player, a bow)
+  it is the legs (mid-ankle to mid-hip). Both angles are the body's own, so an upside-down or
+  tilted world still counts its frames;
 * **on the ground**: the lower ankle's height above the ground plane, minus an ankle's height
   over the sole, within ``MAX_FOOT_OFFSET_M`` (median over frames), neither under the ground nor
   floating;
@@ -27,10 +30,23 @@ from ..body import joint_sets
 
 MAX_TILT_DEG = 20.0
 STRAIGHT_KNEE_DEG = 150.0  # hip-knee-ankle angle above which a leg is straight (standing, walking)
+# shoulder-hip-knee angle above which the trunk continues the legs; glamr-basketball's dribbler, seen
+# leaning forward in the overlay, fits 80-135 deg on straight knees and his trunk was called 68 deg tilted
+STRAIGHT_HIP_DEG = 150.0
 MIN_STANDING_FRAMES = 3
+# the length of the mean of the frames' unit up directions below which a tilt is the body fit's, frame to
+# frame, rather than a wrong world's (the same in every frame); glamr's lying frames: 0.77, a rotated world: ~1
+TILT_AGREEMENT = 0.9
 MAX_FOOT_OFFSET_M = 0.10
 ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL-X: 7-9 cm)
 CAMERA_HEIGHT_M = (0.3, 2.5)
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """The angle at ``b`` between ``a`` and ``c`` [N, 3], in degrees."""
+    u, v = a - b, c - b
+    cos = (u * v).sum(1) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-9)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
 
 
 def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarray,
@@ -56,23 +72,31 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
     knees, ankles = joint_sets.part_indices(body, "knee"), joint_sets.part_indices(body, "ankle")
     up = np.array([0.0, 0.0, 1.0]) if ground is None else np.asarray(ground[:3], float)
     up = up / np.linalg.norm(up)
-    standing = np.ones(len(kw), bool)
-    if len(hips) == len(knees) == len(ankles) == 2:
-        for h, k, a in zip(hips, knees, ankles):
-            u, v = kw[:, h] - kw[:, k], kw[:, a] - kw[:, k]
-            cosk = (u * v).sum(1) / np.maximum(np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-9)
-            standing &= np.degrees(np.arccos(np.clip(cosk, -1, 1))) > STRAIGHT_KNEE_DEG
+    standing, straight_hips = np.ones(len(kw), bool), np.ones(len(kw), bool)
+    if len(hips) == len(knees) == len(ankles) == len(shoulders) == 2:
+        for s, h, k, a in zip(shoulders, hips, knees, ankles):
+            standing &= _angle_deg(kw[:, h], kw[:, k], kw[:, a]) > STRAIGHT_KNEE_DEG
+            straight_hips &= _angle_deg(kw[:, s], kw[:, h], kw[:, k]) > STRAIGHT_HIP_DEG
     out["standing_frames"] = int(standing.sum())
     if hips and shoulders and standing.sum() < MIN_STANDING_FRAMES:
         out["upright"] = "not checked: the partner never stands straight (bent knees in every frame)"
     elif hips and shoulders:
-        trunk = kw[standing][:, shoulders].mean(1) - kw[standing][:, hips].mean(1)
-        cos = trunk @ up / np.maximum(np.linalg.norm(trunk, axis=1), 1e-9)
-        tilt = float(np.degrees(np.arccos(np.clip(np.median(cos), -1, 1))))
-        out["tilt_deg"] = round(tilt, 1)
+        st = kw[standing]
+        trunk = st[:, shoulders].mean(1) - st[:, hips].mean(1)
+        if ankles:  # bent forward at the hips on straight legs: the legs are the upright part
+            legs = st[:, hips].mean(1) - st[:, ankles].mean(1)
+            trunk = np.where(straight_hips[standing][:, None], trunk, legs)
+        out["bent_at_hips_frames"] = int((standing & ~straight_hips).sum())
+        unit = trunk / np.maximum(np.linalg.norm(trunk, axis=1, keepdims=True), 1e-9)
+        tilt = float(np.degrees(np.arccos(np.clip(np.median(unit @ up), -1, 1))))
+        # 1 where every frame's body points the same way: a tilt shared by all frames is the world's
+        agree = float(np.linalg.norm(unit.mean(0)))
+        out["tilt_deg"], out["tilt_agreement"] = round(tilt, 1), round(agree, 3)
         if tilt > MAX_TILT_DEG:
-            out["problems"].append(f"the partner's trunk is {tilt:.0f} deg from upright (over {MAX_TILT_DEG:.0f}"
+            out["problems"].append(f"the partner's body is {tilt:.0f} deg from upright (over {MAX_TILT_DEG:.0f}"
                                    f"{'; upside down' if tilt > 120 else ''})")
+            if agree < TILT_AGREEMENT:
+                out["pose_problem"] = True
     d = 0.0 if ground is None else float(ground[3])
     if ankles and ground is not None:
         foot = (kw[:, ankles] @ up + d).min(1) - ANKLE_ABOVE_SOLE_M
@@ -91,4 +115,9 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
     elif metric:
         out["problems"].append("no ground plane: feet and camera height not checked")
     out["ok"] = not out["problems"]
+    if not out["ok"]:
+        out["likely_cause"] = ("the body's 3D pose in some frames (the tilt varies frame to frame)"
+                               if out.pop("pose_problem", False) and len(out["problems"]) == 1
+                               else "the cameras, the ground or the scale")
+    out.pop("pose_problem", None)
     return out

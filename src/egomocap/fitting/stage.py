@@ -170,8 +170,8 @@ def world_check(r, kps, cfg, fitter, detected, path) -> dict[str, Any]:
                         metric_cameras(r.world_from_cam, r.scale)[:, :3, 3],
                         metric=cfg.method in ("em+ec", "full"))
     if not world["ok"]:
-        log.warning("%s: the fitted world is not physically plausible: %s; the cameras or the ground are "
-                    "likely wrong (see the report's world check)", path, "; ".join(world["problems"]))
+        log.warning("%s: the fitted world is not physically plausible: %s; likely wrong: %s (see the report's "
+                    "world check)", path, "; ".join(world["problems"]), world["likely_cause"])
     return world
 
 

@@ -118,7 +118,9 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
         w = f.get("plausibility")
         if w:
             t.append(("World check", [("verdict", "plausible" if w["ok"] else "NOT PLAUSIBLE: " + "; ".join(w["problems"])),
-                                      ("partner's trunk from upright, deg", _fmt(w.get("tilt_deg"))),
+                                      ("likely wrong", w.get("likely_cause", "")),
+                                      ("partner's body from upright, deg (standing frames)", _fmt(w.get("tilt_deg"))),
+                                      ("frames' up directions agree (1 = all the same)", _fmt(w.get("tilt_agreement"))),
                                       ("feet above the ground, m", _fmt(w.get("foot_offset_m"))),
                                       ("camera above the ground, m", _fmt(w.get("camera_height_m")))]))
     if "metrics" in info:
