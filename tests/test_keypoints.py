@@ -322,6 +322,34 @@ def test_on_pose2sim_the_product_is_on_the_hand_labelled_partner_in_every_kept_f
 
 
 @pytest.mark.slow
+def test_a_shrunk_skeleton_of_plain_on_the_partner_is_redone_from_a_crop(tmp_path):
+    """glamr-basketball (a tripod, 960 x 540, 30 kept frames at 10 fps): the dribbler on the right
+    bends over two balls; his head is at y 300-345 and his feet at y 445-480 in kept frames 8-29
+    (read off the frames by eye). Video-mode Holistic collapses onto his legs in frames 10 and 11
+    (boxes y 370-455 and 375-428); a crop round the box his neighbouring frames expect finds him
+    whole."""
+    from egomocap.config import RunConfig
+    from egomocap.keypoints.tracking import box_of
+    from egomocap.stages import Inputs, run_stages
+    from egomocap.types import Keypoints2D
+    from egomocap.workspace import Workspace
+
+    clip = shared("video/glamr-basketball.mp4")
+    ws = Workspace(tmp_path / "run")
+    cfg = RunConfig()
+    cfg.video.max_frames = 30
+    run_stages(ws, cfg, Inputs(video=clip), until="detect")
+    kps = Keypoints2D.load(ws.keypoints_npz)
+    assert len(kps) == 30
+    for t in range(8, 30):
+        b = box_of(kps.xyc[t, :33])
+        assert b is not None and b[0] > 480, f"frame {t}: not on the dribbler ({b})"
+        assert b[1] < 350 and b[3] > 440, f"frame {t}: head to feet not covered, box y {b[1]:.0f}-{b[3]:.0f}"
+    info = json.loads(ws.tracks_json.read_text())
+    assert info["source_per_frame"][10] == info["source_per_frame"][11] == "crop (plain shrunk)"
+
+
+@pytest.mark.slow
 def test_two_people_in_view_one_track_and_person_picks_the_other(tmp_path):
     """Two people side by side: full-frame MediaPipe finds neither; the scan finds both."""
     a = _video_frames(shared("video/pexels-walking-dynamic-5738706.mp4"), 6)

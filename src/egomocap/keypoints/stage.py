@@ -28,7 +28,7 @@ from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
-                       intersection, iou, look_distance, near)
+                       diagonal, intersection, iou, look_distance, near)
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -119,6 +119,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
             partner_look = typical_look(partner)
             for i in bar(range(T), desc="detect:partner", unit="frame", leave=False):
                 if owner[i] is partner:
+                    kp = resized_partner(det, load, i, partner, tracks, boxes[i][plain_member[i]])
+                    if kp[0] is not None:
+                        xyc[i], face[i], pose3d[i], source[i] = *kp, "crop (plain shrunk)"
                     continue
                 box = partner.box_at(i)
                 if box is not None:
@@ -166,6 +169,30 @@ def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]
     if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, person, tracks):
         return kp, fc, w3
     return None, None, None
+
+
+# plain's box this much smaller (diagonal) than the partner's boxes in the frames around it: video-mode
+# Holistic's region of interest can collapse onto part of a person (glamr-basketball, a dribbler
+# bending over two balls: 85 and 52 px tall skeletons on his legs where the scan's boxes are 156-177)
+SHRUNK = 0.75
+
+
+def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], plain_box: np.ndarray):
+    """Where plain's detection of the partner is ``SHRUNK`` against their neighbouring boxes, Holistic
+    on a crop round the box those neighbours expect: its (keypoints, face, 3D points) where it found
+    the partner at a size nearer the expected one, else (None, None, None): plain's is kept. A
+    partner who really crouches or leaves the view is found small in the crop too, and stays plain's."""
+    size, box = partner.expected_size(i), partner.box_without(i)
+    if size is None or box is None or diagonal(plain_box) >= SHRUNK * size:
+        return None, None, None
+    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
+    kp, fc, w3 = det.holistic_crop(load(i), box, paint=paint)
+    found = box_of(kp[:33])
+    if found is None or not belongs_to_partner(kp, i, partner, tracks, own=box):
+        return None, None, None
+    if abs(np.log(diagonal(found) / size)) >= abs(np.log(diagonal(plain_box) / size)):
+        return None, None, None
+    return kp, fc, w3
 
 
 def people_besides(tracks: list[Track], partner: Track | None, people: str) -> list[Track]:
@@ -341,7 +368,8 @@ def looks_like(look: np.ndarray | None, typical: np.ndarray | None) -> bool:
     return look is not None and typical is not None and look_distance(look, typical) <= LINK_APPEARANCE
 
 
-def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track]) -> bool:
+def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Track],
+                       own: np.ndarray | None = None) -> bool:
     """Whether a detection at frame t is the partner: it must not match another track's box
     (observed or interpolated) better than the partner's, nor lie away from the partner's box
     (overlapping it less than ``MIN_IOU`` and not ``near`` it: a crop round the partner's box is
@@ -349,14 +377,15 @@ def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Trac
     placed 11 m away by the fit).
 
     Frames where the scan missed everyone keep the detection (video-mode Holistic tracks the
-    person it followed in the frames before, which were the partner's).
+    person it followed in the frames before, which were the partner's). ``own``: the partner's box
+    to judge by, where not their track's box at t.
     """
     box = box_of(kp)
     if box is None:
         return True  # nobody: an all-zero entry either way
     others = [b for b in (tr.box_at(t) for tr in tracks if tr is not partner) if b is not None]
     best_other = max((iou(box, b) for b in others), default=0.0)
-    own = partner.box_at(t)
+    own = partner.box_at(t) if own is None else own
     mine = iou(box, own) if own is not None else 0.0
     if own is not None and mine < MIN_IOU and not near(box, own):
         return False

@@ -73,6 +73,21 @@ class Track:
         b = np.stack(self.boxes)
         return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
 
+    def box_without(self, t: int) -> np.ndarray | None:
+        """The box at frame t from the track's other frames: what its neighbours expect there."""
+        keep = [j for j, f in enumerate(self.frames) if f != t]
+        if not keep or t < self.frames[keep[0]] or t > self.frames[keep[-1]]:
+            return None
+        f = np.asarray(self.frames)[keep]
+        b = np.stack(self.boxes)[keep]
+        return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
+
+    def expected_size(self, t: int, window: int = MAX_GAP) -> float | None:
+        """The median diagonal of the track's boxes within ``window`` frames of t, t itself left out
+        (None with fewer than two)."""
+        d = [diagonal(b) for f, b in zip(self.frames, self.boxes) if f != t and abs(f - t) <= window]
+        return float(np.median(d)) if len(d) >= 2 else None
+
     def score(self, image_size) -> float:
         w, h = image_size
         half_diag = 0.5 * np.hypot(w, h)
@@ -91,6 +106,10 @@ def box_of(xyc: np.ndarray, min_conf: float = 0.1) -> np.ndarray | None:
         return None
     p = xyc[ok, :2]
     return np.concatenate([p.min(0), p.max(0)])
+
+
+def diagonal(b: np.ndarray) -> float:
+    return float(np.hypot(b[2] - b[0], b[3] - b[1]))
 
 
 def near(a: np.ndarray, b: np.ndarray) -> bool:
