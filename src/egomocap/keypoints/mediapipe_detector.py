@@ -181,13 +181,15 @@ class MediaPipeDetector:
             out = self._run_holistic(rgb, static=True)
         return out
 
-    def holistic_crop(self, rgb: np.ndarray, box: np.ndarray, paint: list[np.ndarray] = ()
+    def holistic_crop(self, rgb: np.ndarray, box: np.ndarray, paint: list[np.ndarray] = (), static: bool = False
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Holistic on a square crop around ``box`` (others painted out), in full-image pixels (the
         3D points as they come: the crop is the image's axes, unrotated).
 
         The crop is ``CROP_GROW`` times the box's long side, padded grey where it leaves the
-        image, and resized to ``CROP_SIZE`` so that video mode sees frames of one size.
+        image, and resized to ``CROP_SIZE`` so that video mode sees frames of one size. The crops
+        have their own video-mode graph, which tracks from crop to crop; ``static``: the per-image
+        graph instead (no tracking: a fresh detection).
         """
         h, w = rgb.shape[:2]
         img = rgb
@@ -206,7 +208,7 @@ class MediaPipeDetector:
         if sx1 > sx0 and sy1 > sy0:
             canvas[sy0 - cy0:sy1 - cy0, sx0 - cx0:sx1 - cx0] = img[sy0:sy1, sx0:sx1]
         canvas = cv2.resize(canvas, (CROP_SIZE, CROP_SIZE), interpolation=cv2.INTER_AREA)
-        kps, face, world = self._run_holistic(canvas, crop=True)
+        kps, face, world = self._run_holistic(canvas, static=static, crop=not static)
         for a in (kps, face):  # crop pixels (corner origin) to image pixels: exact affine map
             seen = a[:, 2] > 0
             a[seen, :2] = a[seen, :2] * (side / CROP_SIZE) + np.array([cx0, cy0])

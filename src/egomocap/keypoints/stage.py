@@ -128,6 +128,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                     kp, fc, w3 = person_crop(det, load(i), i, partner, tracks)
                     if kp is not None:
                         xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop"
+                        again = resized_partner(det, load, i, partner, tracks, box_of(kp[:33]), video_crop=False)
+                        if again[0] is not None:
+                            xyc[i], face[i], pose3d[i], source[i] = *again, "crop (per image, shrunk)"
                         continue
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
                     continue  # plain's detection is nobody's track (too brief to be one): kept
@@ -177,22 +180,32 @@ def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]
 SHRUNK = 0.75
 
 
-def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], plain_box: np.ndarray):
-    """Where plain's detection of the partner is ``SHRUNK`` against their neighbouring boxes, Holistic
-    on a crop round the box those neighbours expect: its (keypoints, face, 3D points) where it found
-    the partner at a size nearer the expected one, else (None, None, None): plain's is kept. A
-    partner who really crouches or leaves the view is found small in the crop too, and stays plain's."""
+def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], box_now: np.ndarray,
+                    video_crop: bool = True):
+    """Where a detection of the partner (its box ``box_now``) is ``SHRUNK`` against their
+    neighbouring boxes, Holistic on a crop round the box those neighbours expect, by the crops'
+    video-mode graph (``video_crop``; it tracks from crop to crop, and its region collapses too)
+    and then by the per-image one: the (keypoints, face, 3D points) of the one that found the
+    partner at a size nearest the expected one, where nearer than ``box_now``; else (None, None,
+    None): the detection is kept. A partner who really crouches or leaves the view is found small
+    in the crops too, and keeps the detection."""
     size, box = partner.expected_size(i), partner.box_without(i)
-    if size is None or box is None or diagonal(plain_box) >= SHRUNK * size:
+    if size is None or box is None or diagonal(box_now) >= SHRUNK * size:
         return None, None, None
     paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
-    kp, fc, w3 = det.holistic_crop(load(i), box, paint=paint)
-    found = box_of(kp[:33])
-    if found is None or not belongs_to_partner(kp, i, partner, tracks, own=box):
-        return None, None, None
-    if abs(np.log(diagonal(found) / size)) >= abs(np.log(diagonal(plain_box) / size)):
-        return None, None, None
-    return kp, fc, w3
+    rgb = load(i)
+    best, err = (None, None, None), abs(np.log(diagonal(box_now) / size))
+    for static in ((False, True) if video_crop else (True,)):
+        kp, fc, w3 = det.holistic_crop(rgb, box, paint=paint, static=static)
+        found = box_of(kp[:33])
+        if found is None or not belongs_to_partner(kp, i, partner, tracks, own=box):
+            continue
+        e = abs(np.log(diagonal(found) / size))
+        if e < err:
+            best, err = (kp, fc, w3), e
+        if diagonal(found) >= SHRUNK * size:
+            break
+    return best
 
 
 def people_besides(tracks: list[Track], partner: Track | None, people: str) -> list[Track]:
