@@ -322,14 +322,15 @@ def test_on_pose2sim_the_product_is_on_the_hand_labelled_partner_in_every_kept_f
 
 
 @pytest.mark.slow
-def test_a_shrunk_skeleton_of_plain_on_the_partner_is_redone_from_a_crop(tmp_path):
+def test_a_collapsed_skeleton_is_redone_from_a_crop_and_a_missed_partner_searched_for(tmp_path):
     """glamr-basketball (a tripod, 960 x 540, 30 kept frames at 10 fps): the dribbler on the right
     bends over two balls; his head is at y 300-345 and his feet at y 435-480 in kept frames 2-4
     and 8-29 (read off the frames by eye, over a grid). Plain's video-mode Holistic collapses onto
     his legs in frames 10 and 11 (boxes y 370-455 and 375-428), and the crops' own video-mode
     graph onto his trunk in frames 1-4 (its legs end at the shorts, y 386-405); a crop round the box
     his neighbouring frames expect, by that graph and then per image, finds him whole. (Frames 1
-    and 6 stay collapsed: both graphs give the same.)"""
+    and 6 stay collapsed: both graphs give the same.) In frame 0 no crop on his box finds him, one
+    moved a quarter of its side does (``searched_partner``)."""
     from egomocap.config import RunConfig
     from egomocap.keypoints.tracking import box_of
     from egomocap.stages import Inputs, run_stages
@@ -343,12 +344,13 @@ def test_a_shrunk_skeleton_of_plain_on_the_partner_is_redone_from_a_crop(tmp_pat
     run_stages(ws, cfg, Inputs(video=clip), until="detect")
     kps = Keypoints2D.load(ws.keypoints_npz)
     assert len(kps) == 30
-    for t in [2, 3, 4, *range(8, 30)]:
+    for t in [0, 2, 3, 4, *range(8, 30)]:
         b = box_of(kps.xyc[t, :33])
         assert b is not None and b[0] > 480, f"frame {t}: not on the dribbler ({b})"
         assert b[1] < 350 and b[3] > 430, f"frame {t}: head to feet not covered, box y {b[1]:.0f}-{b[3]:.0f}"
     source = json.loads(ws.tracks_json.read_text())["source_per_frame"]
     assert source[10] == source[11] == "crop (plain shrunk)" and source[3] == "crop (per image, shrunk)"
+    assert source[0] == "crop (searched)"
 
 
 @pytest.mark.slow

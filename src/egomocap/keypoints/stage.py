@@ -29,6 +29,7 @@ from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
                        diagonal, intersection, iou, look_distance, near)
+from .mediapipe_detector import CROP_GROW
 from .truncation import inside_image, partial_frames
 from ..progress import bar
 
@@ -132,6 +133,11 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                         if again[0] is not None:
                             xyc[i], face[i], pose3d[i], source[i] = *again, "crop (per image, shrunk)"
                         continue
+                    if not (plain[i, :, 2] > 0).any():
+                        kp, fc, w3 = searched_partner(det, load(i), i, partner, tracks, partner_look)
+                        if kp is not None:
+                            xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop (searched)"
+                            continue
                 if (plain[i, :, 2] > 0).any() and owner[i] is None:
                     continue  # plain's detection is nobody's track (too brief to be one): kept
                 if plain_member[i] is not None and (box is None or iou(boxes[i][plain_member[i]], box) >= MIN_IOU) \
@@ -206,6 +212,36 @@ def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], box_
         if diagonal(found) >= SHRUNK * size:
             break
     return best
+
+
+# where the crop round the partner's expected box finds nobody (and plain found nobody), crops moved
+# by these fractions of the crop's side, sideways first: a head turn throws the partner across the
+# image faster than the boxes between two scans interpolate (a rendered walk at 3.5 m through a
+# headset's camera: the partner 110 px right of the interpolated box, found only by a crop on them)
+SEARCH_SHIFTS = ((0.25, 0.0), (-0.25, 0.0), (0.5, 0.0), (-0.5, 0.0))
+SEARCH_SIZE = (0.6, 1.6)  # a searched find's box diagonal over the partner's expected one
+
+
+def searched_partner(det, rgb: np.ndarray, i: int, partner: Track, tracks: list[Track], partner_look):
+    """Holistic per image on crops round the partner's expected box moved by ``SEARCH_SHIFTS``:
+    the first find that is about their size (``SEARCH_SIZE``), overlaps no other track's box by
+    ``MIN_IOU`` and has the partner's look (:func:`looks_like`); else (None, None, None)."""
+    box = partner.box_at(i)
+    if box is None or partner_look is None:
+        return None, None, None
+    size = partner.expected_size(i) or diagonal(box)
+    side = max(box[2] - box[0], box[3] - box[1], 32) * CROP_GROW
+    others = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
+    for fx, fy in SEARCH_SHIFTS:
+        kp, fc, w3 = det.holistic_crop(rgb, box + side * np.array([fx, fy, fx, fy]), paint=others, static=True)
+        found = box_of(kp[:33])
+        if found is None or not SEARCH_SIZE[0] <= diagonal(found) / size <= SEARCH_SIZE[1]:
+            continue
+        if max((iou(found, b) for b in others), default=0.0) >= MIN_IOU:
+            continue
+        if looks_like(appearance(rgb[:, :, ::-1], found, kp[:33]), partner_look):
+            return kp, fc, w3
+    return None, None, None
 
 
 def people_besides(tracks: list[Track], partner: Track | None, people: str) -> list[Track]:
