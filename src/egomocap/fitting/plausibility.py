@@ -35,7 +35,7 @@ STRAIGHT_KNEE_DEG = 150.0  # hip-knee-ankle angle above which a leg is straight 
 STRAIGHT_HIP_DEG = 150.0
 MIN_STANDING_FRAMES = 3
 # the length of the mean of the frames' unit up directions below which a tilt is the body fit's, frame to
-# frame, rather than a wrong world's (the same in every frame); glamr's lying frames: 0.77, a rotated world: ~1
+# frame, rather than a wrong world's (the same in every frame); glamr-basketball's: 0.56-0.58, a turned world: ~1
 TILT_AGREEMENT = 0.9
 MAX_FOOT_OFFSET_M = 0.10
 ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL-X: 7-9 cm)

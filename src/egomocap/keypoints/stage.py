@@ -215,15 +215,15 @@ def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], box_
 
 
 # where the crop round the partner's expected box finds nobody (and plain found nobody), crops moved
-# by these fractions of the crop's side, sideways first: a head turn throws the partner across the
-# image faster than the boxes between two scans interpolate (a rendered walk at 3.5 m through a
-# headset's camera: the partner 110 px right of the interpolated box, found only by a crop on them)
-SEARCH_SHIFTS = ((0.25, 0.0), (-0.25, 0.0), (0.5, 0.0), (-0.5, 0.0))
+# sideways by these fractions of the crop's side: a head turn (mostly a yaw) throws the partner
+# across the image faster than the boxes between two scans interpolate (a rendered walk at 3.5 m
+# through a headset's camera: the partner 110 px right of the interpolated box)
+SEARCH_SHIFTS = (0.25, -0.25, 0.5, -0.5)
 SEARCH_SIZE = (0.6, 1.6)  # a searched find's box diagonal over the partner's expected one
 
 
 def searched_partner(det, rgb: np.ndarray, i: int, partner: Track, tracks: list[Track], partner_look):
-    """Holistic per image on crops round the partner's expected box moved by ``SEARCH_SHIFTS``:
+    """Holistic per image on crops round the partner's expected box moved sideways by ``SEARCH_SHIFTS``:
     the first find that is about their size (``SEARCH_SIZE``), overlaps no other track's box by
     ``MIN_IOU`` and has the partner's look (:func:`looks_like`); else (None, None, None)."""
     box = partner.box_at(i)
@@ -232,8 +232,8 @@ def searched_partner(det, rgb: np.ndarray, i: int, partner: Track, tracks: list[
     size = partner.expected_size(i) or diagonal(box)
     side = max(box[2] - box[0], box[3] - box[1], 32) * CROP_GROW
     others = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
-    for fx, fy in SEARCH_SHIFTS:
-        kp, fc, w3 = det.holistic_crop(rgb, box + side * np.array([fx, fy, fx, fy]), paint=others, static=True)
+    for shift in SEARCH_SHIFTS:
+        kp, fc, w3 = det.holistic_crop(rgb, box + side * np.array([shift, 0, shift, 0]), paint=others, static=True)
         found = box_of(kp[:33])
         if found is None or not SEARCH_SIZE[0] <= diagonal(found) / size <= SEARCH_SIZE[1]:
             continue
