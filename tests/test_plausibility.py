@@ -122,3 +122,23 @@ def test_a_tilt_that_varies_frame_to_frame_is_blamed_on_the_pose_and_a_shared_on
     rot = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
     w = check_world(_standing(T) @ rot.T, "mediapipe33", np.ones(T, bool), ground, cams)
     assert not w["ok"] and w["tilt_agreement"] > 0.99 and "cameras" in w["likely_cause"]
+
+
+def test_a_body_that_jumps_metres_between_frames_is_warned_about_and_filled_frames_are_not():
+    T = 10
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    ground = np.array([0, 0, 1.0, 0])
+    times, frames = np.arange(T) * 0.1, np.arange(T) * 3
+    kw = _standing(T)
+    kw[4, :, 0] += 3.0  # frame 4's body 3 m deeper: 30 m/s there and back
+    w = check_world(kw, "mediapipe33", np.ones(T, bool), ground, cams, times=times, frame_indices=frames)
+    assert w["ok"] and w["jumps"] == 2 and w["largest_jumps"][0]["frames"] in ([9, 12], [12, 15])
+    assert "jumps in 2 of 9 steps" in w["warnings"][0] and "3.0 m between frames" in w["warnings"][0]
+    # the same frame filled (not detected): no evidence, no jump; a walk at 1.5 m/s is no jump either
+    detected = np.ones(T, bool)
+    detected[4] = False
+    assert check_world(kw, "mediapipe33", detected, ground, cams, times=times, frame_indices=frames)["jumps"] == 0
+    walk = _standing(T)
+    walk[..., 0] += 0.15 * np.arange(T)[:, None]
+    w = check_world(walk, "mediapipe33", np.ones(T, bool), ground, cams, times=times, frame_indices=frames)
+    assert w["jumps"] == 0 and "warnings" not in w

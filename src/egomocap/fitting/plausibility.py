@@ -17,6 +17,10 @@ world can. In the metric, gravity-aligned world (+Z up) of a finished fit:
 * **camera height**: the camera above the ground at a height a person can hold, within
   ``CAMERA_HEIGHT_M`` (median over frames).
 
+And, not failing the check but warned about: **jumps**, frames between which the partner's
+mid-hip moves faster than ``MAX_SPEED_M_S`` (a fit that put one frame's body metres deeper: a
+confident detection of part of the person, a static camera's depth from size alone).
+
 The result goes to ``fit/summary.json`` (``plausibility``), the report and a warning line.
 """
 
@@ -40,6 +44,10 @@ TILT_AGREEMENT = 0.9
 MAX_FOOT_OFFSET_M = 0.10
 ANKLE_ABOVE_SOLE_M = 0.08  # an adult's ankle joint over the sole (anny and SMPL-X: 7-9 cm)
 CAMERA_HEIGHT_M = (0.3, 2.5)
+# a sprinter's top speed is 10-12 m/s; a partner's mid-hip faster than this between two detected
+# frames jumped (glamr-basketball's session-31 fit: 14 m between two frames 0.1 s apart)
+MAX_SPEED_M_S = 10.0
+JUMPS_LISTED = 5
 
 
 def _angle_deg(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -49,14 +57,31 @@ def _angle_deg(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(cos, -1, 1)))
 
 
+def jumps(hips_world: np.ndarray, detected: np.ndarray, times: np.ndarray, frame_indices: np.ndarray
+          ) -> list[dict[str, Any]]:
+    """Between consecutive detected frames, where the mid-hip [T, 3] (metric) moves faster than
+    ``MAX_SPEED_M_S``: the video frames (``frame_indices``), the distance (m) and the speed."""
+    det = np.flatnonzero(detected)
+    out = []
+    for a, b in zip(det[:-1], det[1:]):
+        dt = float(times[b] - times[a])
+        d = float(np.linalg.norm(hips_world[b] - hips_world[a]))
+        if dt > 0 and d / dt > MAX_SPEED_M_S:
+            out.append({"frames": [int(frame_indices[a]), int(frame_indices[b])], "metres": round(d, 2),
+                        "speed_m_s": round(d / dt, 1)})
+    return out
+
+
 def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarray,
-                ground: np.ndarray | None, camera_centres: np.ndarray, metric: bool = True) -> dict[str, Any]:
+                ground: np.ndarray | None, camera_centres: np.ndarray, metric: bool = True,
+                times: np.ndarray | None = None, frame_indices: np.ndarray | None = None) -> dict[str, Any]:
     """The three checks on a metric world; ``ground`` is the plane (n, d) in that world.
 
     ``keypoints_world`` [T, K, 3] and ``camera_centres`` [T, 3] are metric; ``detected`` [T]
     marks the frames whose body rests on keypoints (filled frames are not evidence). A method
     that does not solve the scale (``em``, ``em+et``: S = 1) has no metric world: only the
-    upright check applies (``metric=False``).
+    upright check applies (``metric=False``). ``times`` [T] (seconds) and ``frame_indices`` [T]:
+    the jumps are looked for (:func:`jumps`), in a metric world.
     """
     out: dict[str, Any] = {"problems": []}
     if not metric:
@@ -114,6 +139,17 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
                                    f"(a person holds it {lo}-{hi} m up)")
     elif metric:
         out["problems"].append("no ground plane: feet and camera height not checked")
+    if metric and times is not None and hips:
+        jumped = jumps(keypoints_world[:, hips].mean(1), detected, np.asarray(times),
+                       np.arange(len(detected)) if frame_indices is None else np.asarray(frame_indices))
+        out["jumps"] = len(jumped)
+        if jumped:
+            worst = sorted(jumped, key=lambda j: -j["metres"])[:JUMPS_LISTED]
+            out["largest_jumps"] = worst
+            out["warnings"] = [f"the partner jumps in {len(jumped)} of {int(detected.sum()) - 1} steps between "
+                               f"detected frames (over {MAX_SPEED_M_S:.0f} m/s), the largest "
+                               + ", ".join(f"{j['metres']:.1f} m between frames {j['frames'][0]} and {j['frames'][1]}"
+                                           for j in worst[:3])]
     out["ok"] = not out["problems"]
     if not out["ok"]:
         out["likely_cause"] = ("the body's 3D pose in some frames (the tilt varies frame to frame)"

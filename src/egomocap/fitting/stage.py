@@ -137,7 +137,7 @@ def _write_person(ws, r, kps, cams, cfg, fitter, path: Path) -> dict[str, Any]:
     seq, detected = bodies_of(r, kps, cams, cfg)
     path.parent.mkdir(parents=True, exist_ok=True)
     seq.save(path)
-    world = world_check(r, kps, cfg, fitter, detected, path)
+    world = world_check(r, kps, cfg, fitter, detected, path, ws.frames())
     return {"bodies": path.name, "frames_detected": int(detected.sum()), "filled_frames": int((~detected).sum()),
             "plausibility": world, "stature_m": float(fitter.body.stature(fitter.v.shape[:1].detach())[0])}
 
@@ -158,20 +158,25 @@ def bodies_of(r, kps, cams, cfg) -> tuple[BodySequence, np.ndarray]:
     return seq, detected
 
 
-def world_check(r, kps, cfg, fitter, detected, path) -> dict[str, Any]:
-    """:func:`.plausibility.check_world` of one person's fit, warned about when it fails."""
+def world_check(r, kps, cfg, fitter, detected, path, frames=None) -> dict[str, Any]:
+    """:func:`.plausibility.check_world` of one person's fit, warned about when it fails or the
+    partner jumps (``frames``: the run's kept frames, for their times; None: no jump check)."""
     from .plausibility import check_world
 
     scene = fitter.scene  # the one the fit used
     ground = None
     if scene is not None and scene.ground is not None:
         ground = metric_plane(scene.ground, r.scale)
+    timed = frames is not None and len(frames) == len(kps)
     world = check_world(r.keypoints_world, kps.joint_set, detected, ground,
                         metric_cameras(r.world_from_cam, r.scale)[:, :3, 3],
-                        metric=cfg.method in ("em+ec", "full"))
+                        metric=cfg.method in ("em+ec", "full"), times=frames.times if timed else None,
+                        frame_indices=kps.frame_indices if timed else None)
     if not world["ok"]:
         log.warning("%s: the fitted world is not physically plausible: %s; likely wrong: %s (see the report's "
                     "world check)", path, "; ".join(world["problems"]), world["likely_cause"])
+    for w in world.get("warnings", []):
+        log.warning("%s: %s: the body's depth is likely wrong in those frames", path, w)
     return world
 
 
@@ -181,7 +186,7 @@ def _write(ws, r, kps, cams, cfg, fitter, diverged: bool = False, out_dir=None,
     out.mkdir(parents=True, exist_ok=True)
     seq, detected = bodies_of(r, kps, cams, cfg)
     seq.save(out / "bodies.npz")
-    world = None if diverged else world_check(r, kps, cfg, fitter, detected, out / "bodies.npz")
+    world = None if diverged else world_check(r, kps, cfg, fitter, detected, out / "bodies.npz", ws.frames())
     summary = {"method": cfg.method, "scale": r.scale, "diverged": diverged, "wall_s": r.wall_s,
                # the two cues S came from (fitting.scale_prior): S from the partner's size ("contact"),
                # from the camera's height at eye level ("eye"), and the chance the camera is at eye level

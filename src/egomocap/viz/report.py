@@ -122,7 +122,9 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
                                       ("partner's body from upright, deg (standing frames)", _fmt(w.get("tilt_deg"))),
                                       ("frames' up directions agree (1 = all the same)", _fmt(w.get("tilt_agreement"))),
                                       ("feet above the ground, m", _fmt(w.get("foot_offset_m"))),
-                                      ("camera above the ground, m", _fmt(w.get("camera_height_m")))]))
+                                      ("camera above the ground, m", _fmt(w.get("camera_height_m"))),
+                                      ("the partner's jumps between detected frames (over 10 m/s)",
+                                       "; ".join(w.get("warnings", [])) or _fmt(w.get("jumps")))]))
     if "metrics" in info:
         t.append(("Metrics against the truth", [(k, _fmt(v)) for k, v in info["metrics"].items()]))
     return t
