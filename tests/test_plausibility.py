@@ -87,7 +87,8 @@ def _bowing(T=10):
     kw = _standing(T)
     for side in ("left", "right"):
         hip = kw[:, NAMES.index(f"{side}_hip")]
-        kw[:, NAMES.index(f"{side}_shoulder")] = hip + 0.5 * np.array([np.sin(np.radians(60)), 0, np.cos(np.radians(60))])
+        lean = np.radians(60)
+        kw[:, NAMES.index(f"{side}_shoulder")] = hip + 0.5 * np.array([np.sin(lean), 0, np.cos(lean)])
     kw[:, NAMES.index("nose")] = kw[:, NAMES.index("left_shoulder")] + [0.15, 0.15, 0.05]
     return kw
 
