@@ -53,3 +53,27 @@ def test_mediapipes_own_lines_leave_the_terminal(tmp_path):
     assert r.returncode == 0, r.stderr
     assert r.stderr.strip() == "done"
     assert "TensorFlow Lite" in log.read_text()
+
+
+def test_native_stdout_lines_go_to_the_file_too_when_asked(tmp_path):
+    """LAPACK's error lines ("On entry to DLASCLS parameter number 4 had an illegal value", from
+    OpenCV's ray bundle adjuster on a degenerate clip) come through C's printf, on descriptor 1."""
+    log = tmp_path / "sfm" / "rotation.log"
+    script = textwrap.dedent(f"""
+        import ctypes, os, sys
+        sys.path.insert(0, {str(SRC)!r})
+        from pathlib import Path
+        from egomocap.native_log import native_stderr_to
+        libc = ctypes.CDLL(None)
+        print("python before", flush=True)
+        with native_stderr_to(Path({str(log)!r}), stdout=True):
+            libc.printf(b"native printf\\n")    # buffered by C, flushed before the swap back
+            os.write(1, b"native write\\n")
+            print("python inside")
+            os.write(2, b"native stderr\\n")
+        print("python after")
+    """)
+    r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == ["python before", "python inside", "python after"]
+    assert sorted(log.read_text().splitlines()) == ["native printf", "native stderr", "native write"]

@@ -675,7 +675,7 @@ def rotation_world(ws, frames: Frames, cfg: SfmConfig, report: dict[str, Any], w
     k1, lens = radial_k1(images, masks, K0)
     if k1 != 0.0:
         images, masks = undistort_frames(images, masks, K0, k1)
-    with native_stderr_to(sfm / "rotation.log"):  # LAPACK's lines from OpenCV's adjuster where it fails
+    with native_stderr_to(sfm / "rotation.log", stdout=True):  # LAPACK's lines (on stdout) from OpenCV's adjuster
         rt = rotation_track(images, masks, K_given)
     K = K_given if K_given is not None else np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]])
     # the same lens in the final focal length's units: k1 r^2 is a property of the pixels
@@ -747,7 +747,7 @@ def trajectory_world(ws, frames: Frames, cfg: SfmConfig, path: Path) -> dict[str
     if K is None:
         from .rotation import rotation_track
 
-        with native_stderr_to(ws.sfm_dir / "rotation.log"):  # the focal length from the frames' homographies
+        with native_stderr_to(ws.sfm_dir / "rotation.log", stdout=True):  # the focal length from the homographies
             rt = rotation_track(images, masks, None)
         K, focal_source = np.array([[rt.focal, 0, w / 2], [0, rt.focal, h / 2], [0, 0, 1.0]]), rt.focal_source
         log.warning("sfm: a trajectory without --intrinsics: the focal length %.0f px comes from %s; give the "
