@@ -120,21 +120,25 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
             partner_look = typical_look(partner)
             for i in bar(range(T), desc="detect:partner", unit="frame", leave=False):
                 if owner[i] is partner:
-                    kp = resized_partner(det, load, i, partner, tracks, boxes[i][plain_member[i]])
-                    if kp[0] is not None:
-                        xyc[i], face[i], pose3d[i], source[i] = *kp, "crop (plain shrunk)"
+                    plain_box = boxes[i][plain_member[i]]
+                    if shrunk(partner, i, plain_box):
+                        kp = resized_partner(det, load(i), i, partner, tracks, plain_box)
+                        if kp[0] is not None:
+                            xyc[i], face[i], pose3d[i], source[i] = *kp, "crop (plain shrunk)"
                     continue
                 box = partner.box_at(i)
                 if box is not None:
-                    kp, fc, w3 = person_crop(det, load(i), i, partner, tracks)
+                    rgb = load(i)
+                    kp, fc, w3 = person_crop(det, rgb, i, partner, tracks)
                     if kp is not None:
                         xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop"
-                        again = resized_partner(det, load, i, partner, tracks, box_of(kp[:33]), video_crop=False)
-                        if again[0] is not None:
-                            xyc[i], face[i], pose3d[i], source[i] = *again, "crop (per image, shrunk)"
+                        if shrunk(partner, i, box_of(kp[:33])):
+                            again = resized_partner(det, rgb, i, partner, tracks, box_of(kp[:33]), video_crop=False)
+                            if again[0] is not None:
+                                xyc[i], face[i], pose3d[i], source[i] = *again, "crop (per image, shrunk)"
                         continue
                     if not (plain[i, :, 2] > 0).any():
-                        kp, fc, w3 = searched_partner(det, load(i), i, partner, tracks, partner_look)
+                        kp, fc, w3 = searched_partner(det, rgb, i, partner, tracks, partner_look)
                         if kp is not None:
                             xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop (searched)"
                             continue
@@ -169,12 +173,16 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                        for tid, (a, f, w) in others.items()}
 
 
+def boxes_besides(tracks: list[Track], person: Track, t: int) -> list[np.ndarray]:
+    """Every other track's box at frame t (observed or interpolated), where it has one."""
+    return [b for b in (tr.box_at(t) for tr in tracks if tr is not person) if b is not None]
+
+
 def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]):
     """Holistic on a crop around ``person``'s box at frame i with everyone else painted out:
     (keypoints [75, 3], face [468, 3], 3D body points [33, 4]) where it found someone who is that
     person (:func:`belongs_to_partner`), else (None, None, None)."""
-    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not person) if b is not None]
-    kp, fc, w3 = det.holistic_crop(rgb, person.box_at(i), paint=paint)
+    kp, fc, w3 = det.holistic_crop(rgb, person.box_at(i), paint=boxes_besides(tracks, person, i))
     if (kp[:, 2] > 0).any() and belongs_to_partner(kp, i, person, tracks):
         return kp, fc, w3
     return None, None, None
@@ -186,20 +194,25 @@ def person_crop(det, rgb: np.ndarray, i: int, person: Track, tracks: list[Track]
 SHRUNK = 0.75
 
 
-def resized_partner(det, load, i: int, partner: Track, tracks: list[Track], box_now: np.ndarray,
+def shrunk(partner: Track, i: int, box_now: np.ndarray | None) -> bool:
+    """Whether a detection of the partner at frame i (its box ``box_now``) is ``SHRUNK`` against
+    their track's boxes in the frames around it (where the track has such boxes)."""
+    size = partner.expected_size(i)
+    return box_now is not None and size is not None and partner.box_without(i) is not None \
+        and diagonal(box_now) < SHRUNK * size
+
+
+def resized_partner(det, rgb: np.ndarray, i: int, partner: Track, tracks: list[Track], box_now: np.ndarray,
                     video_crop: bool = True):
-    """Where a detection of the partner (its box ``box_now``) is ``SHRUNK`` against their
-    neighbouring boxes, Holistic on a crop round the box those neighbours expect, by the crops'
-    video-mode graph (``video_crop``; it tracks from crop to crop, and its region collapses too)
-    and then by the per-image one: the (keypoints, face, 3D points) of the one that found the
-    partner at a size nearest the expected one, where nearer than ``box_now``; else (None, None,
-    None): the detection is kept. A partner who really crouches or leaves the view is found small
-    in the crops too, and keeps the detection."""
+    """For a :func:`shrunk` detection of the partner (its box ``box_now``), Holistic on a crop
+    round the box their neighbouring frames expect, by the crops' video-mode graph
+    (``video_crop``; it tracks from crop to crop, and its region collapses too) and then by the
+    per-image one: the (keypoints, face, 3D points) of the one that found the partner at a size
+    nearest the expected one, where nearer than ``box_now``; else (None, None, None): the
+    detection is kept. A partner who really crouches or leaves the view is found small in the
+    crops too, and keeps the detection."""
     size, box = partner.expected_size(i), partner.box_without(i)
-    if size is None or box is None or diagonal(box_now) >= SHRUNK * size:
-        return None, None, None
-    paint = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
-    rgb = load(i)
+    paint = boxes_besides(tracks, partner, i)
     best, err = (None, None, None), abs(np.log(diagonal(box_now) / size))
     for static in ((False, True) if video_crop else (True,)):
         kp, fc, w3 = det.holistic_crop(rgb, box, paint=paint, static=static)
@@ -231,7 +244,7 @@ def searched_partner(det, rgb: np.ndarray, i: int, partner: Track, tracks: list[
         return None, None, None
     size = partner.expected_size(i) or diagonal(box)
     side = max(box[2] - box[0], box[3] - box[1], 32) * CROP_GROW
-    others = [b for b in (tr.box_at(i) for tr in tracks if tr is not partner) if b is not None]
+    others = boxes_besides(tracks, partner, i)
     for shift in SEARCH_SHIFTS:
         kp, fc, w3 = det.holistic_crop(rgb, box + side * np.array([shift, 0, shift, 0]), paint=others, static=True)
         found = box_of(kp[:33])
@@ -432,7 +445,7 @@ def belongs_to_partner(kp: np.ndarray, t: int, partner: Track, tracks: list[Trac
     box = box_of(kp)
     if box is None:
         return True  # nobody: an all-zero entry either way
-    others = [b for b in (tr.box_at(t) for tr in tracks if tr is not partner) if b is not None]
+    others = boxes_besides(tracks, partner, t)
     best_other = max((iou(box, b) for b in others), default=0.0)
     own = partner.box_at(t) if own is None else own
     mine = iou(box, own) if own is not None else 0.0

@@ -67,20 +67,12 @@ class Track:
 
     def box_at(self, t: int) -> np.ndarray | None:
         """The box at frame t: observed, or linearly interpolated inside the track's span."""
-        if not self.frames or t < self.frames[0] or t > self.frames[-1]:
-            return None
-        f = np.asarray(self.frames)
-        b = np.stack(self.boxes)
-        return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
+        return _interpolated(self.frames, self.boxes, t)
 
     def box_without(self, t: int) -> np.ndarray | None:
         """The box at frame t from the track's other frames: what its neighbours expect there."""
         keep = [j for j, f in enumerate(self.frames) if f != t]
-        if not keep or t < self.frames[keep[0]] or t > self.frames[keep[-1]]:
-            return None
-        f = np.asarray(self.frames)[keep]
-        b = np.stack(self.boxes)[keep]
-        return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
+        return _interpolated([self.frames[j] for j in keep], [self.boxes[j] for j in keep], t)
 
     def expected_size(self, t: int, window: int = MAX_GAP) -> float | None:
         """The median diagonal of the track's boxes within ``window`` frames of t, t itself left out
@@ -97,6 +89,14 @@ class Track:
             c = np.array([(b[0] + b[2]) / 2 - w / 2, (b[1] + b[3]) / 2 - h / 2])
             s += area * max(0.0, 1.0 - np.linalg.norm(c) / half_diag)
         return float(s)
+
+
+def _interpolated(frames: list[int], boxes: list[np.ndarray], t: int) -> np.ndarray | None:
+    """The box at frame t, linearly interpolated between ``boxes`` at ``frames`` (None outside them)."""
+    if not frames or t < frames[0] or t > frames[-1]:
+        return None
+    f, b = np.asarray(frames), np.stack(boxes)
+    return np.array([np.interp(t, f, b[:, k]) for k in range(4)])
 
 
 def box_of(xyc: np.ndarray, min_conf: float = 0.1) -> np.ndarray | None:
