@@ -143,3 +143,10 @@ def test_a_body_that_jumps_metres_between_frames_is_warned_about_and_filled_fram
     walk[..., 0] += 0.15 * np.arange(T)[:, None]
     w = check_world(walk, "mediapipe33", np.ones(T, bool), ground, cams, times=times, frame_indices=frames)
     assert w["jumps"] == 0 and "warnings" not in w
+
+
+def test_a_fit_without_a_detected_frame_fails_with_a_cause_to_report():
+    T = 4
+    cams = np.c_[np.zeros(T), np.zeros(T), np.full(T, 1.6)]
+    w = check_world(_standing(T), "mediapipe33", np.zeros(T, bool), np.array([0, 0, 1.0, 0]), cams)
+    assert not w["ok"] and w["problems"] == ["no detected frame to check"] and "detections" in w["likely_cause"]

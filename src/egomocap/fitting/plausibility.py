@@ -84,12 +84,13 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
     the jumps are looked for (:func:`jumps`), in a metric world.
     """
     out: dict[str, Any] = {"problems": []}
+    tilt_varies = False  # the tilt is over the limit and differs frame to frame: the pose's, not the world's
     if not metric:
         ground = None
     frames = np.flatnonzero(detected)
     if len(frames) == 0:
         out["problems"].append("no detected frame to check")
-        out["ok"] = False
+        out["ok"], out["likely_cause"] = False, "the detections (none in this fit)"
         return out
     kw = keypoints_world[frames]
     body = joint_sets.body_set(joint_set)
@@ -120,8 +121,7 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
         if tilt > MAX_TILT_DEG:
             out["problems"].append(f"the partner's body is {tilt:.0f} deg from upright (over {MAX_TILT_DEG:.0f}"
                                    f"{'; upside down' if tilt > 120 else ''})")
-            if agree < TILT_AGREEMENT:
-                out["pose_problem"] = True
+            tilt_varies = agree < TILT_AGREEMENT
     d = 0.0 if ground is None else float(ground[3])
     if ankles and ground is not None:
         foot = (kw[:, ankles] @ up + d).min(1) - ANKLE_ABOVE_SOLE_M
@@ -153,7 +153,5 @@ def check_world(keypoints_world: np.ndarray, joint_set: str, detected: np.ndarra
     out["ok"] = not out["problems"]
     if not out["ok"]:
         out["likely_cause"] = ("the body's 3D pose in some frames (the tilt varies frame to frame)"
-                               if out.pop("pose_problem", False) and len(out["problems"]) == 1
-                               else "the cameras, the ground or the scale")
-    out.pop("pose_problem", None)
+                               if tilt_varies and len(out["problems"]) == 1 else "the cameras, the ground or the scale")
     return out
