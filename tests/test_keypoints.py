@@ -680,3 +680,41 @@ def test_holistic_gives_no_face_on_the_back_of_a_head_and_keeps_the_faces_turned
     assert bodies == n and found == 0
     bodies, found, n = faces("egobody-S21_S30_02.mp4", 34, 3)
     assert found >= 20, (found, n)
+
+
+def test_the_image_motion_is_the_shift_of_the_whole_frame_and_a_drift_is_none():
+    from egomocap.keypoints.image_motion import MIN_STEP, ImageMotion
+
+    rng = np.random.default_rng(3)
+    scene = cv2.GaussianBlur(rng.integers(0, 255, (400, 1200, 3), np.uint8), (0, 0), 3)
+    mo = ImageMotion()
+    for x in (300, 300, 180, 183):  # still, a head turn of 120 px, then 3 px (under MIN_STEP)
+        mo.add(np.ascontiguousarray(scene[:, x:x + 640]))
+    steps = np.diff(mo.offsets, axis=0)
+    assert np.allclose(steps[0], 0) and np.allclose(steps[2], 0) and 3 < MIN_STEP * 640
+    # the view moved left over the scene: the image's content moved right by 120 px
+    assert abs(steps[1][0] - 120) < 4 and abs(steps[1][1]) < 4
+
+
+def test_a_head_turn_that_throws_everyone_across_the_image_keeps_their_tracks():
+    """Three people 250 px apart; in frame 5 the head turns and all move 170 px with the image.
+    By the boxes alone each one's new box is near the next one's old box and the tracks are
+    linked wrong; with the image's motion each continues. Where the camera follows the people
+    (their boxes still, the background streaming: motion 100 px a frame) the moved boxes would
+    land on a neighbour, and the boxes where they were win."""
+    from egomocap.keypoints.tracking import build_tracks
+
+    def frame(shift):
+        return [np.array([60.0 + 250 * k + shift, 100, 130 + 250 * k + shift, 260]) for k in range(3)]
+
+    boxes = [frame(0)] * 5 + [frame(170)] * 5
+    motion = np.array([[0.0, 0]] * 5 + [[170.0, 0]] * 5)
+
+    def each_moved_170(tracks):
+        return len(tracks) == 3 and all(len(tr.frames) == 10 and abs(tr.boxes[-1][0] - tr.boxes[0][0] - 170) < 1e-9
+                                        for tr in tracks)
+
+    assert not each_moved_170(build_tracks(boxes))
+    assert each_moved_170(build_tracks(boxes, motion=motion))
+    follow = build_tracks([frame(0)] * 10, motion=np.array([[100.0 * t, 0] for t in range(10)]))
+    assert len(follow) == 3 and all(np.ptp([b[0] for b in tr.boxes]) == 0 for tr in follow)

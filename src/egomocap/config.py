@@ -41,8 +41,10 @@ class DetectConfig:
     ``3,5`` (those besides the partner; ids as in ``keypoints_tracks.png``)."""
     min_confidence: float = 0.3
     """Joints below this confidence are set to 0 (not observed)."""
-    max_people: int = 3
-    """People the scan looks for per frame (1 turns the scan off: one person assumed)."""
+    max_people: int = 6
+    """People the scan looks for per frame (1 turns the scan off: one person assumed). 6, not 3:
+    on the crowd renders the partner was often the scan's fourth find (on the partner 205 -> 210
+    of 226 frames, the scan's time the same; the shared clips unchanged; docs/decisions.md)."""
     scan_every: int = 3
     """Scan for people every this many frames (tracks are interpolated between scans); the scan
     costs about five times Holistic's time per scanned frame (benchmarks/detect_speed.py)."""

@@ -29,6 +29,7 @@ from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
                        diagonal, intersection, iou, look_distance, near)
+from .image_motion import ImageMotion
 from .mediapipe_detector import CROP_GROW
 from .truncation import inside_image, partial_frames
 from ..progress import bar
@@ -94,10 +95,12 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
     boxes: list[list[np.ndarray]] = []
     plain_member: list[int | None] = []
     looks: list[list[np.ndarray | None]] = []
+    motion = ImageMotion()
     with MediaPipeDetector(cfg.mode) as det:
         t0 = time.perf_counter()
         for i in bar(range(T), desc="detect:plain", unit="frame", leave=False):
             rgb = load(i)
+            motion.add(rgb)
             plain[i], plain_face[i], plain_3d[i] = det.holistic(rgb)
             people: list[np.ndarray] = []
             if cfg.max_people > 1 and (i % cfg.scan_every == 0 or i == T - 1):
@@ -107,7 +110,7 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
             plain_member.append(member)
             looks.append([appearance(rgb[:, :, ::-1], b, k) for b, k in zip(fb, fk)])  # the image in hand (BGR view)
         t1 = time.perf_counter()
-        tracks = build_tracks(boxes, looks)
+        tracks = build_tracks(boxes, looks, motion.offsets)
         owner = plain_owners(tracks, plain_member)
         followed = [sum(o is tr for o in owner) for tr in tracks]
         partner, rule = choose_partner_by_plain(tracks, followed, frames.image_size, cfg.person)

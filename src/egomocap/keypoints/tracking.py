@@ -2,8 +2,9 @@
 
 Detections are boxes (from keypoints). Tracks are built greedily frame by frame: each detection
 joins the live track whose last box overlaps it most (IoU at least ``MIN_IOU``) and that looks
-like it (torso colours within ``LOOK_GATE``), a track lives
-through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new track. Track
+like it (torso colours within ``LOOK_GATE``); tracks and detections left over are tried again
+with the track's box moved by the image's own motion (a head turn, :mod:`.image_motion`); a
+track lives through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new track. Track
 ids count up in order of first appearance, so ``--person ID`` names the same person on a rerun.
 
 The partner, by default, is the track that is *largest and most central over time*: the sum over
@@ -206,17 +207,41 @@ def look_distance(a: np.ndarray | None, b: np.ndarray | None) -> float:
     return float(cv2.compareHist(a, b, cv2.HISTCMP_BHATTACHARYYA))
 
 
-def build_tracks(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None) -> list[Track]:
-    """Tracks from per-frame lists of boxes (and their looks, :func:`appearance`): associated,
-    linked over gaps, ghosts dropped."""
-    tracks = link_tracks(associate(boxes, looks))
+def build_tracks(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None,
+                 motion: np.ndarray | None = None) -> list[Track]:
+    """Tracks from per-frame lists of boxes (and their looks, :func:`appearance`, and the image's
+    cumulative shift per frame [T, 2], :class:`.image_motion.ImageMotion`): associated, linked
+    over gaps, ghosts dropped."""
+    tracks = link_tracks(associate(boxes, looks, motion), motion)
     tracks = [tr for tr in tracks if len(tr.frames) >= min(MIN_TRACK_FRAMES, len(boxes))]
     for k, tr in enumerate(sorted(tracks, key=lambda tr: tr.frames[0])):
         tr.id = k
     return sorted(tracks, key=lambda tr: tr.id)
 
 
-def fills_gap(a: Track, b: Track) -> bool:
+def moved(box: np.ndarray, motion: np.ndarray | None, f: int, t: int) -> np.ndarray | None:
+    """A box seen at frame f, shifted by the image's motion to frame t (None without ``motion``)."""
+    if motion is None:
+        return None
+    d = motion[t] - motion[f]
+    return np.asarray(box, float) + np.array([d[0], d[1], d[0], d[1]])
+
+
+def overlap(box: np.ndarray, f: int, other: np.ndarray, t: int, motion: np.ndarray | None) -> float:
+    """The IoU of a box seen at frame f with one at frame t: where it was, or where the image's
+    motion moved it, whichever overlaps more (a camera that follows a person keeps them in place
+    while the image streams; a head turn moves everyone with the image)."""
+    m = moved(box, motion, f, t)
+    return max(iou(box, other), 0.0 if m is None else iou(m, other))
+
+
+def near_either(box: np.ndarray, f: int, other: np.ndarray, t: int, motion: np.ndarray | None) -> bool:
+    """:func:`near`, for the box where it was or where the image's motion moved it."""
+    m = moved(box, motion, f, t)
+    return near(box, other) or (m is not None and near(m, other))
+
+
+def fills_gap(a: Track, b: Track, motion: np.ndarray | None = None) -> bool:
     """Whether b lies in a gap of a and continues a on both sides of it (see ``LINK_APPEARANCE``'s
     last rule)."""
     before = [k for k, f in enumerate(a.frames) if f < b.frames[0]]
@@ -227,7 +252,8 @@ def fills_gap(a: Track, b: Track) -> bool:
         return False
     if looks_apart(a.looks[max(0, k + 1 - LOOKS_COMPARED):k + 1], b.looks[:LOOKS_COMPARED]):
         return False
-    return near(a.boxes[k], b.boxes[0]) and near(b.boxes[-1], a.boxes[k + 1])
+    return near_either(a.boxes[k], a.frames[k], b.boxes[0], b.frames[0], motion) and \
+        near_either(b.boxes[-1], b.frames[-1], a.boxes[k + 1], a.frames[k + 1], motion)
 
 
 def merge_into(a: Track, b: Track) -> None:
@@ -237,12 +263,14 @@ def merge_into(a: Track, b: Track) -> None:
     a.frames, a.boxes, a.members, a.looks = (list(c) for c in zip(*rows))
 
 
-def link_tracks(tracks: list[Track]) -> list[Track]:
+def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[Track]:
     """Join tracks that continue each other across a gap (see ``MAX_LINK_GAP``), and short
-    tracks that fill another's gap (``fills_gap``)."""
+    tracks that fill another's gap (``fills_gap``); boxes compared where they were and where the
+    image's ``motion`` moved them (:func:`overlap`)."""
     tracks = sorted(tracks, key=lambda tr: tr.frames[0])
     for b in sorted(tracks, key=lambda tr: len(tr.frames)):
-        host = next((a for a in tracks if a is not b and len(a.frames) > len(b.frames) and fills_gap(a, b)), None)
+        host = next((a for a in tracks if a is not b and len(a.frames) > len(b.frames) and fills_gap(a, b, motion)),
+                    None)
         if host is not None:
             merge_into(host, b)
             tracks.remove(b)
@@ -258,7 +286,9 @@ def link_tracks(tracks: list[Track]) -> list[Track]:
                 if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]):
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
-                if (v >= LINK_IOU or (gap <= MAX_GAP + 1 and near(a.boxes[-1], b.boxes[0]))
+                moved_v = overlap(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion)
+                if (moved_v >= LINK_IOU or (gap <= MAX_GAP + 1 and
+                                      near_either(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion))
                         or alike_and_alone(a, b, tracks)) and \
                         (best is None or (gap, -v) < best[0]):
                     best = ((gap, -v), a, b)
@@ -293,25 +323,33 @@ def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
     return min((look_distance(x, y) for x in a.looks[-n:] for y in b.looks[:n]), default=1.0) <= LINK_APPEARANCE
 
 
-def associate(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None) -> list[Track]:
-    """Greedy frame-to-frame association by IoU (see the module docstring)."""
+def associate(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | None]] | None = None,
+              motion: np.ndarray | None = None) -> list[Track]:
+    """Greedy frame-to-frame association by IoU (see the module docstring). Tracks and
+    detections left unmatched are then tried once more with each track's last box moved by the
+    image's ``motion`` (:func:`moved`): only there, because a camera that follows a person (the
+    background streaming past, the people in place) would otherwise move boxes onto a neighbour
+    (measured on the shared rugby clip: tried on every box, the partner's track broke in two)."""
     tracks: list[Track] = []
     for t, frame_boxes in enumerate(boxes):
         frame_looks = looks[t] if looks is not None else [None] * len(frame_boxes)
         live = [tr for tr in tracks if t - tr.frames[-1] <= MAX_GAP + 1]
-        pairs = sorted(((iou(tr.boxes[-1], b), k, j) for k, tr in enumerate(live)
-                        for j, b in enumerate(frame_boxes)), reverse=True)
-        used_t, used_d = set(), set()
-        for v, k, j in pairs:
-            if v < MIN_IOU or k in used_t or j in used_d or \
-                    looks_apart(live[k].looks[-LOOKS_COMPARED:], [frame_looks[j]]):
-                continue
-            used_t.add(k)
-            used_d.add(j)
-            live[k].frames.append(t)
-            live[k].boxes.append(np.asarray(frame_boxes[j], float))
-            live[k].members.append(j)
-            live[k].looks.append(frame_looks[j])
+        used_t: set[int] = set()
+        used_d: set[int] = set()
+        for compensated in (False, True) if motion is not None else (False,):
+            pairs = sorted(((iou(moved(tr.boxes[-1], motion, tr.frames[-1], t) if compensated else tr.boxes[-1], b),
+                             k, j) for k, tr in enumerate(live) if k not in used_t
+                            for j, b in enumerate(frame_boxes) if j not in used_d), reverse=True)
+            for v, k, j in pairs:
+                if v < MIN_IOU or k in used_t or j in used_d or \
+                        looks_apart(live[k].looks[-LOOKS_COMPARED:], [frame_looks[j]]):
+                    continue
+                used_t.add(k)
+                used_d.add(j)
+                live[k].frames.append(t)
+                live[k].boxes.append(np.asarray(frame_boxes[j], float))
+                live[k].members.append(j)
+                live[k].looks.append(frame_looks[j])
         for j, b in enumerate(frame_boxes):
             if j not in used_d:
                 tracks.append(Track(id=len(tracks), frames=[t], boxes=[np.asarray(b, float)], members=[j],
