@@ -718,3 +718,32 @@ def test_a_head_turn_that_throws_everyone_across_the_image_keeps_their_tracks():
     assert each_moved_170(build_tracks(boxes, motion=motion))
     follow = build_tracks([frame(0)] * 10, motion=np.array([[100.0 * t, 0] for t in range(10)]))
     assert len(follow) == 3 and all(np.ptp([b[0] for b in tr.boxes]) == 0 for tr in follow)
+
+
+def test_a_track_whose_looks_run_from_one_person_to_another_is_split_and_stays_split():
+    """A walker crossing close in front of the partner: the boxes overlap all the way and the
+    looks pass from the partner's to the walker's through two frames of both (each step within
+    ``LOOK_GATE``), so the association alone runs one track through both people. Its looks fall
+    in two runs a whole distance apart: two tracks, and their ends (the mixed frames) do not join
+    them again."""
+    from egomocap.keypoints.tracking import (LOOK_GATE, associate, build_tracks, look_distance, look_distances,
+                                             split_by_look)
+
+    def look(v, w=0.0, other=12):
+        h = np.zeros((16, 8, 1), np.float32)
+        h[v] = 1.0 - w
+        h[other] += w
+        return h
+
+    looks = [look(3)] * 8 + [look(3, 0.5)] * 2 + [look(12)] * 6
+    assert max(look_distance(a, b) for a, b in zip(looks[:-1], looks[1:])) < LOOK_GATE
+    np.testing.assert_allclose(look_distances(looks[6:12]),
+                               [[look_distance(a, b) for b in looks[6:12]] for a in looks[6:12]], atol=1e-6)
+    boxes = [[np.array([280.0 + 3 * t, 100, 360 + 3 * t, 320])] for t in range(16)]
+    assert len(associate(boxes, [[x] for x in looks])) == 1
+    tracks = build_tracks(boxes, [[x] for x in looks])
+    assert len(tracks) == 2, [tr.frames for tr in tracks]
+    first, second = sorted(tracks, key=lambda tr: tr.frames[0])
+    assert first.frames[:8] == list(range(8)) and second.frames[-6:] == list(range(10, 16))
+    one = [look(3, 0.1 * (t % 2)) for t in range(16)]  # one person, the look flickering a little
+    assert len(split_by_look(build_tracks(boxes, [[x] for x in one])[0])) == 1

@@ -28,7 +28,7 @@ from ..io import openpose
 from ..io.video import probe
 from ..types import Frames, Keypoints2D
 from .tracking import (LINK_APPEARANCE, MIN_IOU, Track, appearance, area, box_of, build_tracks, choose_partner,
-                       diagonal, intersection, iou, look_distance, near)
+                       diagonal, intersection, iou, look_distance, near, typical_look)
 from .image_motion import ImageMotion
 from .mediapipe_detector import CROP_GROW
 from .truncation import inside_image, partial_frames
@@ -406,16 +406,6 @@ def choose_partner_by_plain(tracks: list[Track], followed: list[int], image_size
         best = max(range(len(tracks)), key=lambda k: (followed[k], tracks[k].score(image_size)))
         return tracks[best], "the person plain MediaPipe followed most"
     return choose_partner(tracks, image_size), "largest and most central over time (sum of box area x centrality)"
-
-
-def typical_look(track: Track) -> np.ndarray | None:
-    """The medoid of a track's looks (robust to the few frames an occluder's torso stood in for
-    it), of at most ~20 spread over the track; None where it has none."""
-    seen = [x for x in track.looks if x is not None]
-    if not seen:
-        return None
-    seen = seen[::max(1, len(seen) // 20)]
-    return seen[int(np.argmin([sum(look_distance(a, b) for b in seen) for a in seen]))]
 
 
 def looks_like(look: np.ndarray | None, typical: np.ndarray | None) -> bool:

@@ -53,6 +53,15 @@ LOOKS_COMPARED = 3
 # docs/decisions.md: label changes inside tracks 30 -> 16 on 8 crowd renders). 0.5 split the
 # walker of davis-lucia in two; the partner's look moves 0.05-0.33 (median) frame to frame.
 LOOK_GATE = 0.6
+# A track whose looks fall in two runs, each of one look (the median distance to its own medoid at
+# most SPLIT_WITHIN) and apart by more than LOOK_GATE, is two people and is split (``split_by_look``):
+# a walker who crosses close in front of the partner passes the gate box by box (the nearest of the
+# last three looks), and the track goes on with the walker. On the crowd renders the tracks of two
+# people scored 0.80-0.97 apart with 0.14-0.22 within; one person's tracks at most 0.45 apart; the
+# shared clips' tracks 0.08-0.63 apart, the one over the gate (dance-circle's) 0.36 within
+# (docs/decisions.md, *Tracks of two people*).
+SPLIT_WITHIN = 0.3
+SPLIT_SIDE = 3  # looks on each side of a split at least
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
 # (a head or a pair of legs fitted as a whole person) and are dropped.
 MIN_TRACK_FRAMES = 3
@@ -212,11 +221,53 @@ def build_tracks(boxes: list[list[np.ndarray]], looks: list[list[np.ndarray | No
     """Tracks from per-frame lists of boxes (and their looks, :func:`appearance`, and the image's
     cumulative shift per frame [T, 2], :class:`.image_motion.ImageMotion`): associated, linked
     over gaps, ghosts dropped."""
-    tracks = link_tracks(associate(boxes, looks, motion), motion)
+    tracks = link_tracks([part for tr in associate(boxes, looks, motion) for part in split_by_look(tr)], motion)
     tracks = [tr for tr in tracks if len(tr.frames) >= min(MIN_TRACK_FRAMES, len(boxes))]
     for k, tr in enumerate(sorted(tracks, key=lambda tr: tr.frames[0])):
         tr.id = k
     return sorted(tracks, key=lambda tr: tr.id)
+
+
+def look_distances(looks: list[np.ndarray]) -> np.ndarray:
+    """[n, n] :func:`look_distance` of every pair of looks (none missing), at once: OpenCV's
+    Bhattacharyya distance is sqrt(1 - sum(sqrt(a * b))) of the histograms scaled to sum 1."""
+    h = np.stack([np.asarray(x, np.float64).ravel() for x in looks])
+    r = np.sqrt(h / np.maximum(h.sum(1, keepdims=True), 1e-12))
+    return np.sqrt(np.clip(1.0 - r @ r.T, 0.0, 1.0))
+
+
+def typical_look(track: Track) -> np.ndarray | None:
+    """The medoid of a track's looks (robust to the few frames an occluder's torso stood in for
+    it), of at most ~20 spread over the track; None where it has none."""
+    seen = [x for x in track.looks if x is not None]
+    if not seen:
+        return None
+    seen = seen[::max(1, len(seen) // 20)]
+    return seen[int(np.argmin(look_distances(seen).sum(1)))]
+
+
+def split_by_look(track: Track) -> list[Track]:
+    """The track, or its pieces where its looks say it holds two people (see ``SPLIT_WITHIN``);
+    each piece split again where it too holds two."""
+    seen = [k for k, x in enumerate(track.looks) if x is not None]
+    n = len(seen)
+    if n < 2 * SPLIT_SIDE:
+        return [track]
+    d = look_distances([track.looks[k] for k in seen])
+    before = np.cumsum(d, axis=1)  # before[i, c - 1]: distances of look i to looks 0 .. c-1
+    best = None
+    for c in range(SPLIT_SIDE, n - SPLIT_SIDE + 1):
+        a = int(np.argmin(before[:c, c - 1]))
+        b = c + int(np.argmin(before[c:, -1] - before[c:, c - 1]))
+        within = max(np.median(d[:c, a]), np.median(d[c:, b]))
+        if d[a, b] > LOOK_GATE and within <= SPLIT_WITHIN and (best is None or d[a, b] - within > best[0]):
+            best = (d[a, b] - within, seen[c])
+    if best is None:
+        return [track]
+    k = best[1]
+    head = Track(track.id, track.frames[:k], track.boxes[:k], track.members[:k], track.looks[:k])
+    tail = Track(track.id, track.frames[k:], track.boxes[k:], track.members[k:], track.looks[k:])
+    return split_by_look(head) + split_by_look(tail)
 
 
 def moved(box: np.ndarray, motion: np.ndarray | None, f: int, t: int) -> np.ndarray | None:
@@ -250,7 +301,7 @@ def fills_gap(a: Track, b: Track, motion: np.ndarray | None = None) -> bool:
     k = before[-1]
     if a.frames[k + 1] - a.frames[k] > MAX_LINK_GAP:
         return False
-    if looks_apart(a.looks[max(0, k + 1 - LOOKS_COMPARED):k + 1], b.looks[:LOOKS_COMPARED]):
+    if looks_apart(a.looks[max(0, k + 1 - LOOKS_COMPARED):k + 1], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b):
         return False
     return near_either(a.boxes[k], a.frames[k], b.boxes[0], b.frames[0], motion) and \
         near_either(b.boxes[-1], b.frames[-1], a.boxes[k + 1], a.frames[k + 1], motion)
@@ -283,7 +334,7 @@ def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[T
                 gap = b.frames[0] - a.frames[-1]
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
-                if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]):
+                if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b):
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
                 moved_v = overlap(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion)
@@ -308,6 +359,14 @@ def looks_apart(a: list[np.ndarray | None], b: list[np.ndarray | None]) -> bool:
     where either side has no look: no evidence against)."""
     d = [look_distance(x, y) for x in a for y in b if x is not None and y is not None]
     return bool(d) and min(d) > LOOK_GATE
+
+
+def typically_apart(a: Track, b: Track) -> bool:
+    """Whether two tracks' typical looks (:func:`typical_look`) are farther apart than ``LOOK_GATE``
+    (False where either has none): so the pieces of a track that :func:`split_by_look` cut are not
+    joined again by their ends, whose looks are the crossing's mixture."""
+    ta, tb = typical_look(a), typical_look(b)
+    return ta is not None and tb is not None and look_distance(ta, tb) > LOOK_GATE
 
 
 def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
