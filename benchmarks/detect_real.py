@@ -6,7 +6,7 @@ each frame alone), how often the product's detect stage finds the partner, how m
 product's frames are on the person plain MediaPipe found (box IoU >= 0.3, where both found one),
 and the detect stage's time per frame. The rule (issue 17): the product never below plain.
 
-    python benchmarks/detect_real.py [--clips DIR] [--out DIR] [--max-frames N]
+    python benchmarks/detect_real.py [--clips DIR] [--out DIR] [--max-frames N] [--fps F (0: every frame)]
 """
 
 from __future__ import annotations
@@ -48,9 +48,11 @@ def plain_pose(images: list[np.ndarray], static: bool) -> list[np.ndarray | None
     return out
 
 
-def measure(clip: Path, work: Path, max_frames: int | None) -> dict:
+def measure(clip: Path, work: Path, max_frames: int | None, fps: float | None = -1) -> dict:
     cfg = RunConfig()
     cfg.video.max_frames = max_frames
+    if fps != -1:
+        cfg.video.fps = fps
     ws = Workspace(work / clip.stem)
     run_stages(ws, cfg, Inputs(video=clip), until="frames")
     frames = Frames.load(ws.frames_npz)
@@ -84,13 +86,15 @@ def main() -> None:
     ap.add_argument("--clips", type=Path, default=ROOT.parent / "shared" / "data" / "video")
     ap.add_argument("--out", type=Path, default=None, help="keep the run folders here")
     ap.add_argument("--max-frames", type=int, default=None)
+    ap.add_argument("--fps", type=float, default=None, help="kept frame rate (default: the product's; 0: every frame)")
     args = ap.parse_args()
     clips = sorted(p for p in args.clips.iterdir() if p.suffix.lower() in (".mp4", ".mov", ".avi"))
     pose2sim = args.clips.parent / "openpose_json" / "pose2sim_cam01.mp4"
     if pose2sim.exists():
         clips.append(pose2sim)
     work = args.out or Path(tempfile.mkdtemp(prefix="detect_real_"))
-    rows = [measure(c, work, args.max_frames) for c in clips]
+    fps = -1 if args.fps is None else (None if args.fps == 0 else args.fps)
+    rows = [measure(c, work, args.max_frames, fps) for c in clips]
     print("| clip | kept frames | plain MediaPipe, video mode | plain, image mode | product (partner) | "
           "product on plain's person | tracks | partner chosen by | detect ms/frame |")
     print("|---|---|---|---|---|---|---|---|---|")
