@@ -4,10 +4,11 @@ A head turn throws everyone in view across the image together (a rendered greeti
 headset: 170 px in one frame, where the people's boxes are 60-120 px wide), so a box from the
 frame before overlaps nobody and the tracker splits every track there. Phase correlation of the
 two frames, downscaled (``SCALE``), gives that common shift: on the crowd renders it predicted the
-partner's move within 10 px on jumps of 80-170 px (docs/decisions.md, *The image's own motion*).
-People moving on their own, or a camera that follows one person (the background streams, the
-person stays), are not a shift of the whole image; the tracker therefore tries a box both where
-it was and where the image's motion puts it (:mod:`.tracking`).
+partner's move within 10 px on jumps of 80-170 px (docs/decisions.md, *The image's own motion in
+the tracker*). People moving on their own, or a camera that follows one person (the background
+streams, the person stays), are not a shift of the whole image; the tracker therefore matches a
+box where it was first, and where the image's motion puts it only for what is left unmatched
+(:mod:`.tracking`).
 """
 
 from __future__ import annotations

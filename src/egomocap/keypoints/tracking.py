@@ -4,8 +4,10 @@ Detections are boxes (from keypoints). Tracks are built greedily frame by frame:
 joins the live track whose last box overlaps it most (IoU at least ``MIN_IOU``) and that looks
 like it (torso colours within ``LOOK_GATE``); tracks and detections left over are tried again
 with the track's box moved by the image's own motion (a head turn, :mod:`.image_motion`); a
-track lives through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new track. Track
-ids count up in order of first appearance, so ``--person ID`` names the same person on a rerun.
+track lives through gaps of up to ``MAX_GAP`` frames, and an unmatched detection starts a new
+track. A track whose looks fall in two runs is cut in two (``split_by_look``), then tracks that
+continue each other are linked (``link_tracks``). Track ids count up in order of first
+appearance, so ``--person ID`` names the same person on a rerun.
 
 The partner, by default, is the track that is *largest and most central over time*: the sum over
 its frames of box area (as a fraction of the image) times centrality (1 at the image centre,
@@ -59,7 +61,7 @@ LOOK_GATE = 0.6
 # last three looks), and the track goes on with the walker. On the crowd renders the tracks of two
 # people scored 0.80-0.97 apart with 0.14-0.22 within; one person's tracks at most 0.45 apart; the
 # shared clips' tracks 0.08-0.63 apart, the one over the gate (dance-circle's) 0.36 within
-# (docs/decisions.md, *Tracks of two people*).
+# (docs/decisions.md, *The image's own motion in the tracker; tracks of two people split by their looks*).
 SPLIT_WITHIN = 0.3
 SPLIT_SIDE = 3  # looks on each side of a split at least
 # A "person" is a track seen in at least this many frames; shorter ones are detector ghosts
