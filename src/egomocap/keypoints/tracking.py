@@ -328,6 +328,7 @@ def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[T
             merge_into(host, b)
             tracks.remove(b)
     changed = True
+    typical: dict[int, np.ndarray | None] = {}  # typically_apart's, by track; a merged track's dropped
     while changed:
         changed = False
         best = None
@@ -336,7 +337,7 @@ def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[T
                 gap = b.frames[0] - a.frames[-1]
                 if a is b or gap <= 0 or gap > MAX_LINK_GAP:
                     continue
-                if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b):
+                if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b, typical):
                     continue
                 v = iou(a.boxes[-1], b.boxes[0])
                 moved_v = overlap(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion)
@@ -352,6 +353,8 @@ def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[T
             a.members += b.members
             a.looks += b.looks
             tracks.remove(b)
+            typical.pop(id(a), None)
+            typical.pop(id(b), None)
             changed = True
     return tracks
 
@@ -363,11 +366,16 @@ def looks_apart(a: list[np.ndarray | None], b: list[np.ndarray | None]) -> bool:
     return bool(d) and min(d) > LOOK_GATE
 
 
-def typically_apart(a: Track, b: Track) -> bool:
+def typically_apart(a: Track, b: Track, cache: dict | None = None) -> bool:
     """Whether two tracks' typical looks (:func:`typical_look`) are farther apart than ``LOOK_GATE``
     (False where either has none): so the pieces of a track that :func:`split_by_look` cut are not
-    joined again by their ends, whose looks are the crossing's mixture."""
-    ta, tb = typical_look(a), typical_look(b)
+    joined again by their ends, whose looks are the crossing's mixture. ``cache``: typical looks
+    by track (``id``), kept by the caller while the tracks do not change."""
+    cache = {} if cache is None else cache
+    for tr in (a, b):
+        if id(tr) not in cache:
+            cache[id(tr)] = typical_look(tr)
+    ta, tb = cache[id(a)], cache[id(b)]
     return ta is not None and tb is not None and look_distance(ta, tb) > LOOK_GATE
 
 
