@@ -17,6 +17,7 @@ both close (large) and in the middle of the view most of the time.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -379,13 +380,19 @@ def typically_apart(a: Track, b: Track, cache: dict | None = None) -> bool:
     return ta is not None and tb is not None and look_distance(ta, tb) > LOOK_GATE
 
 
+def seen_between(track: Track, lo: int, hi: int) -> bool:
+    """Whether the track has a box at a frame in [lo, hi] (its frames are in order)."""
+    k = bisect.bisect_left(track.frames, lo)
+    return k < len(track.frames) and track.frames[k] <= hi
+
+
 def alike_and_alone(a: Track, b: Track, tracks: list[Track]) -> bool:
     """Whether b continues a by the camera-turn rule (see ``LINK_APPEARANCE``): nobody else
     tracked within ``MAX_GAP`` frames of the gap (ghosts, too short to be people, aside), and the
     looks alike: the closest of a's last and b's first ``LOOKS_COMPARED`` boxes (one box cut by
     the frame edge shows mostly background, and its size says nothing either)."""
     lo, hi = a.frames[-1] - MAX_GAP, b.frames[0] + MAX_GAP
-    if any(len(tr.frames) >= MIN_TRACK_FRAMES and any(lo <= f <= hi for f in tr.frames)
+    if any(len(tr.frames) >= MIN_TRACK_FRAMES and seen_between(tr, lo, hi)
            for tr in tracks if tr is not a and tr is not b):
         return False
     n = LOOKS_COMPARED
