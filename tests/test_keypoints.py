@@ -747,3 +747,11 @@ def test_a_track_whose_looks_run_from_one_person_to_another_is_split_and_stays_s
     assert first.frames[:8] == list(range(8)) and second.frames[-6:] == list(range(10, 16))
     one = [look(3, 0.1 * (t % 2)) for t in range(16)]  # one person, the look flickering a little
     assert len(split_by_look(build_tracks(boxes, [[x] for x in one])[0])) == 1
+
+
+def test_a_track_is_seen_between_two_frames_only_where_it_has_a_box_there():
+    from egomocap.keypoints.tracking import Track, seen_between
+
+    tr = Track(id=0, frames=[2, 5, 9])
+    assert seen_between(tr, 5, 5) and seen_between(tr, 3, 6) and seen_between(tr, 0, 2)
+    assert not seen_between(tr, 6, 8) and not seen_between(tr, 10, 20) and not seen_between(tr, 0, 1)
