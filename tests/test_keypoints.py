@@ -700,8 +700,8 @@ def test_a_head_turn_that_throws_everyone_across_the_image_keeps_their_tracks():
     """Three people 250 px apart; in frame 5 the head turns and all move 170 px with the image.
     By the boxes alone each one's new box is near the next one's old box and the tracks are
     linked wrong; with the image's motion each continues. Where the camera follows the people
-    (their boxes still, the background streaming: motion 100 px a frame) the moved boxes would
-    land on a neighbour, and the boxes where they were win."""
+    (their boxes all but still, the background streaming past) the moved boxes land on a
+    neighbour, and the boxes where they were win."""
     from egomocap.keypoints.tracking import build_tracks
 
     def frame(shift):
@@ -716,8 +716,13 @@ def test_a_head_turn_that_throws_everyone_across_the_image_keeps_their_tracks():
 
     assert not each_moved_170(build_tracks(boxes))
     assert each_moved_170(build_tracks(boxes, motion=motion))
-    follow = build_tracks([frame(0)] * 10, motion=np.array([[100.0 * t, 0] for t in range(10)]))
-    assert len(follow) == 3 and all(np.ptp([b[0] for b in tr.boxes]) == 0 for tr in follow)
+    # people 100 px apart drifting 2 px a frame, the image streaming 102 px a frame: each track's
+    # box moved by the image lands exactly on the next person's
+    drift = [[np.array([60.0 + 100 * k + 2 * t, 100, 130 + 100 * k + 2 * t, 260]) for k in range(3)]
+             for t in range(10)]
+    follow = build_tracks(drift, motion=np.array([[102.0 * t, 0] for t in range(10)]))
+    assert len(follow) == 3
+    assert all(np.ptp([b[0] - 2 * f for f, b in zip(tr.frames, tr.boxes)]) == 0 for tr in follow)
 
 
 def test_a_track_whose_looks_run_from_one_person_to_another_is_split_and_stays_split():
