@@ -48,11 +48,9 @@ def plain_pose(images: list[np.ndarray], static: bool) -> list[np.ndarray | None
     return out
 
 
-def measure(clip: Path, work: Path, max_frames: int | None, fps: float | None = -1) -> dict:
+def measure(clip: Path, work: Path, max_frames: int | None, fps: float | None) -> dict:
     cfg = RunConfig()
-    cfg.video.max_frames = max_frames
-    if fps != -1:
-        cfg.video.fps = fps
+    cfg.video.max_frames, cfg.video.fps = max_frames, fps
     ws = Workspace(work / clip.stem)
     run_stages(ws, cfg, Inputs(video=clip), until="frames")
     frames = Frames.load(ws.frames_npz)
@@ -93,7 +91,7 @@ def main() -> None:
     if pose2sim.exists():
         clips.append(pose2sim)
     work = args.out or Path(tempfile.mkdtemp(prefix="detect_real_"))
-    fps = -1 if args.fps is None else (None if args.fps == 0 else args.fps)
+    fps = RunConfig().video.fps if args.fps is None else (args.fps or None)  # None: every frame
     rows = [measure(c, work, args.max_frames, fps) for c in clips]
     print("| clip | kept frames | plain MediaPipe, video mode | plain, image mode | product (partner) | "
           "product on plain's person | tracks | partner chosen by | detect ms/frame |")

@@ -135,8 +135,9 @@ def detect_mediapipe(frames: Frames, frames_dir: Path, cfg: DetectConfig) -> tup
                     kp, fc, w3 = person_crop(det, rgb, i, partner, tracks)
                     if kp is not None:
                         xyc[i], face[i], pose3d[i], source[i] = kp, fc, w3, "crop"
-                        if shrunk(partner, i, box_of(kp[:33])):
-                            again = resized_partner(det, rgb, i, partner, tracks, box_of(kp[:33]), video_crop=False)
+                        crop_box = box_of(kp[:33])
+                        if shrunk(partner, i, crop_box):
+                            again = resized_partner(det, rgb, i, partner, tracks, crop_box, video_crop=False)
                             if again[0] is not None:
                                 xyc[i], face[i], pose3d[i], source[i] = *again, "crop (per image, shrunk)"
                         continue

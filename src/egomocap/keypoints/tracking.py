@@ -281,18 +281,12 @@ def moved(box: np.ndarray, motion: np.ndarray | None, f: int, t: int) -> np.ndar
     return np.asarray(box, float) + np.array([d[0], d[1], d[0], d[1]])
 
 
-def overlap(box: np.ndarray, f: int, other: np.ndarray, t: int, motion: np.ndarray | None) -> float:
-    """The IoU of a box seen at frame f with one at frame t: where it was, or where the image's
-    motion moved it, whichever overlaps more (a camera that follows a person keeps them in place
-    while the image streams; a head turn moves everyone with the image)."""
+def placements(box: np.ndarray, f: int, t: int, motion: np.ndarray | None) -> list[np.ndarray]:
+    """Where a box seen at frame f may be at frame t: where it was, and, with ``motion``, where
+    the image's motion moved it (a camera that follows a person keeps them in place while the
+    image streams; a head turn moves everyone with the image)."""
     m = moved(box, motion, f, t)
-    return max(iou(box, other), 0.0 if m is None else iou(m, other))
-
-
-def near_either(box: np.ndarray, f: int, other: np.ndarray, t: int, motion: np.ndarray | None) -> bool:
-    """:func:`near`, for the box where it was or where the image's motion moved it."""
-    m = moved(box, motion, f, t)
-    return near(box, other) or (m is not None and near(m, other))
+    return [box] if m is None else [box, m]
 
 
 def fills_gap(a: Track, b: Track, motion: np.ndarray | None = None) -> bool:
@@ -306,8 +300,8 @@ def fills_gap(a: Track, b: Track, motion: np.ndarray | None = None) -> bool:
         return False
     if looks_apart(a.looks[max(0, k + 1 - LOOKS_COMPARED):k + 1], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b):
         return False
-    return near_either(a.boxes[k], a.frames[k], b.boxes[0], b.frames[0], motion) and \
-        near_either(b.boxes[-1], b.frames[-1], a.boxes[k + 1], a.frames[k + 1], motion)
+    return any(near(p, b.boxes[0]) for p in placements(a.boxes[k], a.frames[k], b.frames[0], motion)) and \
+        any(near(p, a.boxes[k + 1]) for p in placements(b.boxes[-1], b.frames[-1], a.frames[k + 1], motion))
 
 
 def merge_into(a: Track, b: Track) -> None:
@@ -320,7 +314,7 @@ def merge_into(a: Track, b: Track) -> None:
 def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[Track]:
     """Join tracks that continue each other across a gap (see ``MAX_LINK_GAP``), and short
     tracks that fill another's gap (``fills_gap``); boxes compared where they were and where the
-    image's ``motion`` moved them (:func:`overlap`)."""
+    image's ``motion`` moved them (:func:`placements`)."""
     tracks = sorted(tracks, key=lambda tr: tr.frames[0])
     for b in sorted(tracks, key=lambda tr: len(tr.frames)):
         host = next((a for a in tracks if a is not b and len(a.frames) > len(b.frames) and fills_gap(a, b, motion)),
@@ -340,19 +334,16 @@ def link_tracks(tracks: list[Track], motion: np.ndarray | None = None) -> list[T
                     continue
                 if looks_apart(a.looks[-LOOKS_COMPARED:], b.looks[:LOOKS_COMPARED]) or typically_apart(a, b, typical):
                     continue
-                v = iou(a.boxes[-1], b.boxes[0])
-                moved_v = overlap(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion)
-                if (moved_v >= LINK_IOU or (gap <= MAX_GAP + 1 and
-                                      near_either(a.boxes[-1], a.frames[-1], b.boxes[0], b.frames[0], motion))
+                v = iou(a.boxes[-1], b.boxes[0])  # the order of candidates: by the box where it was
+                where = placements(a.boxes[-1], a.frames[-1], b.frames[0], motion)
+                if (any(iou(p, b.boxes[0]) >= LINK_IOU for p in where)
+                        or (gap <= MAX_GAP + 1 and any(near(p, b.boxes[0]) for p in where))
                         or alike_and_alone(a, b, tracks)) and \
                         (best is None or (gap, -v) < best[0]):
                     best = ((gap, -v), a, b)
         if best is not None:
             _, a, b = best
-            a.frames += b.frames
-            a.boxes += b.boxes
-            a.members += b.members
-            a.looks += b.looks
+            merge_into(a, b)
             tracks.remove(b)
             typical.pop(id(a), None)
             typical.pop(id(b), None)

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..atomic import read_json as _load
 from ..atomic import write_text
+from ..fitting.plausibility import MAX_SPEED_M_S
 
 
 def collect(run: Path) -> dict[str, Any]:
@@ -123,7 +124,7 @@ def _tables(info: dict[str, Any]) -> list[tuple[str, list[tuple[str, str]]]]:
                                       ("frames' up directions agree (1 = all the same)", _fmt(w.get("tilt_agreement"))),
                                       ("feet above the ground, m", _fmt(w.get("foot_offset_m"))),
                                       ("camera above the ground, m", _fmt(w.get("camera_height_m"))),
-                                      ("the partner's jumps between detected frames (over 10 m/s)",
+                                      (f"the partner's jumps between detected frames (over {MAX_SPEED_M_S:.0f} m/s)",
                                        "; ".join(w.get("warnings", [])) or _fmt(w.get("jumps")))]))
     if "metrics" in info:
         t.append(("Metrics against the truth", [(k, _fmt(v)) for k, v in info["metrics"].items()]))
